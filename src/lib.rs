@@ -1,0 +1,8 @@
+//! cotiming: cooperative timing for teams of fixed-wing UAVs, after McLain & Beard,
+//! "Coordination Variables, Coordination Functions, and Cooperative Timing Missions" (JGCD 2005).
+//!
+//! The planning core is pure: no IO, no clocks, no threads. Time is an argument.
+
+pub mod exposure;
+pub mod geom;
+pub mod oracle;

@@ -1,0 +1,152 @@
+//! Slow, obviously-right reference implementations that the tests hold the fast code against.
+//!
+//! Nothing in the planner calls these; they are public so that integration tests and
+//! benchmarks can use the same references as the unit tests.
+
+/// Gauss-Kronrod 7/15 abscissae on [-1, 1] (QUADPACK qk15), non-negative half.
+const XGK: [f64; 8] = [
+    0.991_455_371_120_812_6,
+    0.949_107_912_342_758_5,
+    0.864_864_423_359_769_1,
+    0.741_531_185_599_394_4,
+    0.586_087_235_467_691_1,
+    0.405_845_151_377_397_2,
+    0.207_784_955_007_898_5,
+    0.0,
+];
+/// Kronrod weights for `XGK`.
+const WGK: [f64; 8] = [
+    0.022_935_322_010_529_22,
+    0.063_092_092_629_978_55,
+    0.104_790_010_322_250_2,
+    0.140_653_259_715_525_9,
+    0.169_004_726_639_267_9,
+    0.190_350_578_064_785_4,
+    0.204_432_940_075_298_9,
+    0.209_482_141_084_727_8,
+];
+/// Gauss weights for the odd-indexed `XGK` (the 7-point rule).
+const WG: [f64; 4] = [
+    0.129_484_966_168_869_7,
+    0.279_705_391_489_276_7,
+    0.381_830_050_505_118_9,
+    0.417_959_183_673_469_4,
+];
+
+/// One Gauss-Kronrod panel: (Kronrod estimate, |Kronrod - Gauss|).
+fn gk15(f: &dyn Fn(f64) -> f64, a: f64, b: f64) -> (f64, f64) {
+    let c = 0.5 * (a + b);
+    let h = 0.5 * (b - a);
+    let fc = f(c);
+    let mut k = WGK[7] * fc;
+    let mut g = WG[3] * fc;
+    for i in 0..7 {
+        let dx = h * XGK[i];
+        let s = f(c - dx) + f(c + dx);
+        k += WGK[i] * s;
+        if i % 2 == 1 {
+            g += WG[i / 2] * s;
+        }
+    }
+    (k * h, ((k - g) * h).abs())
+}
+
+/// Integral of `f` over [a, b] to a relative tolerance, by global adaptive refinement:
+/// the panel with the largest error estimate is bisected until the summed estimate is below
+/// the tolerance (or 200,000 panels). `f` must be finite on [a, b]; split at singular points.
+pub fn integrate_adaptive(f: &dyn Fn(f64) -> f64, a: f64, b: f64, rel_tol: f64) -> f64 {
+    use std::cmp::Ordering;
+    use std::collections::BinaryHeap;
+    struct Panel {
+        err: f64,
+        a: f64,
+        b: f64,
+        val: f64,
+    }
+    impl PartialEq for Panel {
+        fn eq(&self, o: &Self) -> bool {
+            self.err.total_cmp(&o.err) == Ordering::Equal
+        }
+    }
+    impl Eq for Panel {}
+    impl PartialOrd for Panel {
+        fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
+            Some(self.cmp(o))
+        }
+    }
+    impl Ord for Panel {
+        fn cmp(&self, o: &Self) -> Ordering {
+            self.err.total_cmp(&o.err)
+        }
+    }
+    if a == b {
+        return 0.0;
+    }
+    let (v, e) = gk15(f, a, b);
+    let mut heap = BinaryHeap::new();
+    heap.push(Panel {
+        err: e,
+        a,
+        b,
+        val: v,
+    });
+    let (mut total, mut total_err) = (v, e);
+    let mut panels = 1usize;
+    let mut done = Vec::new();
+    while total_err > rel_tol * total.abs() && panels < 200_000 {
+        let Some(p) = heap.pop() else { break };
+        let m = 0.5 * (p.a + p.b);
+        if m <= p.a || m >= p.b {
+            // Cannot split further in floating point; keep the panel as it is.
+            total_err -= p.err;
+            done.push(p.val);
+            continue;
+        }
+        let (v1, e1) = gk15(f, p.a, m);
+        let (v2, e2) = gk15(f, m, p.b);
+        total += v1 + v2 - p.val;
+        total_err += e1 + e2 - p.err;
+        heap.push(Panel {
+            err: e1,
+            a: p.a,
+            b: m,
+            val: v1,
+        });
+        heap.push(Panel {
+            err: e2,
+            a: m,
+            b: p.b,
+            val: v2,
+        });
+        panels += 1;
+    }
+    // Re-add from the panels left so the running sum's rounding does not leak into the answer.
+    let mut vals: Vec<f64> = heap.into_iter().map(|p| p.val).chain(done).collect();
+    vals.sort_by(|x, y| x.abs().total_cmp(&y.abs()));
+    let _ = total;
+    vals.iter().sum()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn kronrod_is_exact_for_polynomials() {
+        // The 15-point Kronrod rule integrates degree 22 exactly, the 7-point Gauss rule 13.
+        let (k, _) = gk15(&|x: f64| x.powi(22), -1.0, 1.0);
+        assert!((k - 2.0 / 23.0).abs() < 1e-15);
+        let (k, e) = gk15(&|x: f64| x.powi(12) + 3.0 * x.powi(7), -1.0, 1.0);
+        assert!((k - 2.0 / 13.0).abs() < 1e-15 && e < 1e-14);
+    }
+
+    #[test]
+    fn adaptive_handles_a_spike_at_an_end() {
+        // integral_0^1 dx / (x^2 + e^2)^2 with e = 1e-6: the spike sits at x = 0.
+        let e: f64 = 1e-6;
+        let f = |x: f64| 1.0 / ((x * x + e * e) * (x * x + e * e));
+        let exact = 1.0 / (2.0 * e * e * (1.0 + e * e)) + (1.0 / e).atan() / (2.0 * e * e * e);
+        let got = integrate_adaptive(&f, 0.0, 1.0, 1e-14);
+        assert!(((got - exact) / exact).abs() < 1e-11, "{got} vs {exact}");
+    }
+}
