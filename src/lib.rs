@@ -6,3 +6,4 @@
 pub mod exposure;
 pub mod geom;
 pub mod oracle;
+pub mod wpp;

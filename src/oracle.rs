@@ -127,6 +127,90 @@ pub fn integrate_adaptive(f: &dyn Fn(f64) -> f64, a: f64, b: f64, rel_tol: f64) 
     vals.iter().sum()
 }
 
+/// Every walk from `s` to `t` (no edge taken straight back, ending on first arrival at `t`)
+/// whose cost is at most `bound`, by depth-first enumeration; at most `limit` of them.
+/// Costs are summed along the walk from the start, as the fast search does.
+///
+/// A prefix is abandoned when its cost plus a lower bound on the rest (Dijkstra to `t` on the
+/// undirected graph, a relaxation of the walk rules) exceeds `bound`. With an infinite bound
+/// the caller asserts the walk set is finite; then no walk repeats a directed edge (it could be
+/// pumped), so prefixes that do are abandoned.
+pub fn walks_up_to(
+    n: usize,
+    edges: &[([u32; 2], crate::wpp::walks::Cost)],
+    s: u32,
+    t: u32,
+    bound: crate::wpp::walks::Cost,
+    limit: usize,
+) -> Vec<(crate::wpp::walks::Cost, Vec<u32>)> {
+    use crate::wpp::walks::Cost;
+    use std::cmp::Ordering;
+    let mut adj: Vec<Vec<(u32, usize)>> = vec![Vec::new(); n];
+    for (i, &([a, b], c)) in edges.iter().enumerate() {
+        if a != b && c.is_finite() && (a as usize) < n && (b as usize) < n {
+            adj[a as usize].push((b, i));
+            adj[b as usize].push((a, i));
+        }
+    }
+    let mut out = Vec::new();
+    if s == t || s as usize >= n || t as usize >= n {
+        return out;
+    }
+    // Lower bound on the cost to go, by plain Bellman-Ford relaxation (obviously right).
+    let inf = Cost::new(f64::INFINITY, f64::INFINITY);
+    let mut rem = vec![inf; n];
+    rem[t as usize] = Cost::ZERO;
+    for _ in 0..n {
+        for (v, nb) in adj.iter().enumerate() {
+            for &(w, e) in nb {
+                let c = rem[w as usize] + edges[e].1;
+                if c.total_cmp(&rem[v]) == Ordering::Less {
+                    rem[v] = c;
+                }
+            }
+        }
+    }
+    let finite_set = !bound.is_finite();
+    let mut used = std::collections::HashSet::new();
+    let mut steps = 0usize;
+    let mut path = vec![s];
+    // Explicit stack of (vertex, edge taken into it, cost, next neighbour index).
+    let mut stack: Vec<(u32, Option<usize>, Cost, usize)> = vec![(s, None, Cost::ZERO, 0)];
+    while let Some(top) = stack.last_mut() {
+        steps += 1;
+        let (v, last, cost, next) = *top;
+        if next >= adj[v as usize].len() || out.len() >= limit || steps > 50 * limit {
+            stack.pop();
+            path.pop();
+            if let (Some(e), Some(prev)) = (last, stack.last()) {
+                used.remove(&(e, prev.0));
+            }
+            continue;
+        }
+        top.3 += 1;
+        let (w, e) = adj[v as usize][next];
+        if Some(e) == last {
+            continue;
+        }
+        let c = cost + edges[e].1;
+        if (c + rem[w as usize]).total_cmp(&bound) == Ordering::Greater {
+            continue;
+        }
+        if w == t {
+            let mut p = path.clone();
+            p.push(w);
+            out.push((c, p));
+            continue;
+        }
+        if finite_set && !used.insert((e, v)) {
+            continue;
+        }
+        path.push(w);
+        stack.push((w, Some(e), c, 0));
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

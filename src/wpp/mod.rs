@@ -1,0 +1,4 @@
+//! Waypoint Path Planner: Voronoi graph of the threats, edge costs, k best walks.
+
+pub mod voronoi;
+pub mod walks;
