@@ -18,7 +18,7 @@
 //! with `phi = atan(d / x)`. Both terms are non-negative, `D` comes from one `atan2` of exactly
 //! formed quantities, and `D - sin D` uses its series when small: no cancellation anywhere.
 
-use crate::geom::{V2, cross};
+use crate::geom::{V2, cross, x_minus_sin};
 
 /// Exposure of the segment `a`-`b` to one threat at `h` (m^-3).
 ///
@@ -80,25 +80,6 @@ fn line_integral(x1: f64, x2: f64, len: f64, d: f64) -> f64 {
 fn half_line(x: f64, d: f64) -> f64 {
     let t = x / d;
     t / (1.0 + t * t) + t.atan()
-}
-
-/// `x - sin x` without cancellation for small `x`.
-pub(crate) fn x_minus_sin(x: f64) -> f64 {
-    if x.abs() < 0.5 {
-        // Alternating series x^3/3! - x^5/5! + ...; at |x| = 0.5 the x^17 term is 1e-17 relative.
-        let x2 = x * x;
-        let mut term = x * x2 / 6.0;
-        let mut sum = term;
-        let mut k = 3.0;
-        while k < 17.0 {
-            term *= -x2 / ((k + 1.0) * (k + 2.0));
-            sum += term;
-            k += 2.0;
-        }
-        sum
-    } else {
-        x - x.sin()
-    }
 }
 
 /// The set of known threats, with the sums a planner needs over it.

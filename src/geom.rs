@@ -59,6 +59,25 @@ pub fn point_segment_distance(p: V2, a: V2, b: V2) -> f64 {
     (p - (a + d * t)).norm()
 }
 
+/// `x - sin x` without cancellation for small `x`.
+pub fn x_minus_sin(x: f64) -> f64 {
+    if x.abs() < 0.5 {
+        // Alternating series x^3/3! - x^5/5! + ...; at |x| = 0.5 the x^17 term is 1e-17 relative.
+        let x2 = x * x;
+        let mut term = x * x2 / 6.0;
+        let mut sum = term;
+        let mut k = 3.0;
+        while k < 17.0 {
+            term *= -x2 / ((k + 1.0) * (k + 2.0));
+            sum += term;
+            k += 2.0;
+        }
+        sum
+    } else {
+        x - x.sin()
+    }
+}
+
 /// An axis-aligned rectangle, the operating area.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Rect {

@@ -3,6 +3,9 @@
 //!
 //! The planning core is pure: no IO, no clocks, no threads. Time is an argument.
 
+pub mod cf;
+pub mod cm;
+pub mod dts;
 pub mod exposure;
 pub mod geom;
 pub mod oracle;

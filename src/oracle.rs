@@ -211,6 +211,77 @@ pub fn walks_up_to(
     out
 }
 
+/// The team optimum by brute force: for every combination of one piece per UAV the team cost
+/// is a sum of convex functions of `Ts` on an interval, minimised by golden-section search.
+/// Returns `(Ts, cost)`, or `None` when no combination is feasible.
+pub fn cm_brute_force(members: &[crate::cm::Member]) -> Option<(f64, f64)> {
+    use crate::cf::Piece;
+    let n = members.len();
+    if n == 0 || members.iter().any(|m| m.cf.pieces().is_empty()) {
+        return None;
+    }
+    // Cost of one piece for a window opening at ts: its cheapest point inside the window.
+    let h = |p: &Piece, m: &crate::cm::Member, ts: f64| {
+        let s = m.delta - m.t0;
+        let lo = p.theta_min.max(ts + s);
+        let hi = p.theta_max.min(ts + s + m.tau);
+        p.cost(p.argmin().max(lo).min(hi))
+    };
+    let mut idx = vec![0usize; n];
+    let mut best: Option<(f64, f64)> = None;
+    loop {
+        let (mut a, mut b) = (f64::NEG_INFINITY, f64::INFINITY);
+        for (m, &k) in members.iter().zip(&idx) {
+            let p = &m.cf.pieces()[k];
+            let s = m.delta - m.t0;
+            a = a.max(p.theta_min - s - m.tau);
+            b = b.min(p.theta_max - s);
+        }
+        if a <= b {
+            let f = |ts: f64| -> f64 {
+                members
+                    .iter()
+                    .zip(&idx)
+                    .map(|(m, &k)| h(&m.cf.pieces()[k], m, ts))
+                    .sum()
+            };
+            let mut cand = vec![(f(a), a), (f(b), b)];
+            let g = 0.5 * (5f64.sqrt() - 1.0);
+            let (mut lo, mut hi) = (a, b);
+            while hi - lo > 1e-13 * hi.abs().max(1.0) {
+                let x1 = hi - g * (hi - lo);
+                let x2 = lo + g * (hi - lo);
+                let (f1, f2) = (f(x1), f(x2));
+                cand.push((f1, x1));
+                cand.push((f2, x2));
+                if f1 <= f2 {
+                    hi = x2;
+                } else {
+                    lo = x1;
+                }
+            }
+            for (fv, x) in cand {
+                if best.is_none_or(|(bf, _)| fv < bf) {
+                    best = Some((fv, x));
+                }
+            }
+        }
+        // Next combination (odometer).
+        let mut i = 0;
+        loop {
+            if i == n {
+                return best.map(|(f, x)| (x, f));
+            }
+            idx[i] += 1;
+            if idx[i] < members[i].cf.pieces().len() {
+                break;
+            }
+            idx[i] = 0;
+            i += 1;
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
