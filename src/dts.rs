@@ -613,9 +613,9 @@ mod tests {
 
     #[test]
     fn manoeuvre_closes_on_the_next_leg() {
-        for &deg in &[1.0, 10.0, 45.0, 90.0, 135.0, 170.0, 179.9, 180.0] {
+        for &deg in &[1.0f64, 10.0, 45.0, 90.0, 135.0, 170.0, 179.9, 180.0] {
             for &side in &[1.0, -1.0] {
-                let a = (deg as f64).to_radians() * side;
+                let a = deg.to_radians() * side;
                 let w = vec![
                     V2::new(0.0, 0.0),
                     V2::new(1000.0, 0.0),

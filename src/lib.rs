@@ -9,4 +9,6 @@ pub mod dts;
 pub mod exposure;
 pub mod geom;
 pub mod oracle;
+pub mod plan;
+pub mod scenario;
 pub mod wpp;

@@ -1,1 +1,147 @@
-fn main() {}
+//! `cotiming`: offline planning (`plan`), and the demo of the bundled paper missions.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+use cotiming::plan::{plan_team, to_json, to_text};
+use cotiming::scenario::Scenario;
+
+/// Cooperative timing for teams of fixed-wing UAVs (McLain & Beard 2005).
+#[derive(Parser)]
+#[command(version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Plan a scenario offline: paths, coordination functions, team timing, trajectories.
+    ///
+    /// Exit status 2 with `file:line:column: message` when the scenario is wrong or its timing
+    /// cannot be met.
+    Plan {
+        /// Scenario file (TOML; see the README for its keys).
+        scenario: PathBuf,
+        /// Print the plan as JSON (schema in the README) instead of tables.
+        #[arg(long)]
+        json: bool,
+        /// Include each UAV's reference trajectory sampled at this rate (Hz) in the JSON.
+        #[arg(long, value_name = "HZ", value_parser = parse_hz)]
+        trajectory_hz: Option<f64>,
+    },
+    /// Plan the three paper missions (simultaneous, tight, loose) built in, and report.
+    Demo {
+        /// Print the three plans as a JSON array.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+fn parse_hz(s: &str) -> Result<f64, String> {
+    let v: f64 = s.parse().map_err(|e| format!("{e}"))?;
+    if v.is_finite() && v > 0.0 && v <= 1000.0 {
+        Ok(v)
+    } else {
+        Err("must be a rate in (0, 1000] Hz".into())
+    }
+}
+
+/// The paper missions, built into the binary so `demo` needs no files.
+const DEMO: [(&str, &str); 3] = [
+    (
+        "simultaneous.toml",
+        include_str!("../configs/scenarios/simultaneous.toml"),
+    ),
+    (
+        "tight.toml",
+        include_str!("../configs/scenarios/tight.toml"),
+    ),
+    (
+        "loose.toml",
+        include_str!("../configs/scenarios/loose.toml"),
+    ),
+];
+
+/// Exit status for input the user must fix (scenario, timing).
+const USAGE: u8 = 2;
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Plan {
+            scenario,
+            json,
+            trajectory_hz,
+        } => {
+            let sc = match Scenario::load(&scenario) {
+                Ok(sc) => sc,
+                Err(e) => return fail(&e.to_string()),
+            };
+            for w in &sc.warnings {
+                eprintln!("warning: {w}");
+            }
+            match plan_team(&sc) {
+                Ok(plan) => {
+                    if json || trajectory_hz.is_some() {
+                        println!("{}", to_json(&plan, trajectory_hz));
+                    } else {
+                        print!("{}", to_text(&sc, &plan));
+                    }
+                    ExitCode::SUCCESS
+                }
+                Err(e) => fail(&e.to_string()),
+            }
+        }
+        Command::Demo { json } => demo(json),
+    }
+}
+
+fn fail(msg: &str) -> ExitCode {
+    eprintln!("error: {msg}");
+    ExitCode::from(USAGE)
+}
+
+fn demo(json: bool) -> ExitCode {
+    let mut docs = Vec::new();
+    let mut summary = String::new();
+    for (name, text) in DEMO {
+        let file = format!("configs/scenarios/{name}");
+        let sc = match Scenario::parse(text, &file) {
+            Ok(sc) => sc,
+            Err(e) => return fail(&e.to_string()),
+        };
+        let plan = match plan_team(&sc) {
+            Ok(p) => p,
+            Err(e) => return fail(&e.to_string()),
+        };
+        if json {
+            docs.push(to_json(&plan, None));
+        } else {
+            println!("{}", to_text(&sc, &plan));
+        }
+        let arrivals: Vec<String> = plan
+            .uavs
+            .iter()
+            .map(|u| format!("UAV {} {:.1} s", u.spec.id, u.assignment.arrival))
+            .collect();
+        summary.push_str(&format!(
+            "  {:<13} Ts {:>7.2} s  cost {:>8.4}  {}\n",
+            sc.timing.kind.as_str(),
+            plan.decision.ts,
+            plan.decision.cost,
+            arrivals.join(", ")
+        ));
+    }
+    if json {
+        println!("[{}]", docs.join(",\n"));
+    } else {
+        println!(
+            "Paper missions (planned offline; flying them on the simulator comes with cotiming-sitl):"
+        );
+        print!("{summary}");
+    }
+    ExitCode::SUCCESS
+}

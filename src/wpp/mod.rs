@@ -1,4 +1,536 @@
-//! Waypoint Path Planner: Voronoi graph of the threats, edge costs, k best walks.
+//! Waypoint Path Planner: Voronoi graph of the threats, edge costs, k best walks, and the
+//! flyable speed range of each walk.
+//!
+//! Edge cost (DESIGN.md section 2), at the search speed `v_s` (by default the middle of the
+//! UAV's speed range; configurable):
+//!
+//! ```text
+//! J_e = (1 - kappa) c_threat I_e / v_s + kappa c_fuel v_s L_e
+//! ```
+//!
+//! Walks are ranked by the sum of `J_e`. The exposure of an edge is a sum over every threat,
+//! which is most of the planner's work on large fields; the search therefore runs on a cheap
+//! lower bound of each edge's exposure and computes the exact sum only for edges of walks it
+//! enumerates. Walks come out in nondecreasing lower-bound cost, so once the k-th best exact
+//! cost found is below the next walk's lower bound, no walk not yet seen can be better: the
+//! answer is exactly the one an all-exact search would give.
 
 pub mod voronoi;
 pub mod walks;
+
+use std::cmp::Ordering;
+
+use crate::cf::{CostWeights, Piece};
+use crate::dts::Route;
+use crate::exposure::ThreatField;
+use crate::geom::{Rect, V2};
+use voronoi::{VoronoiError, VoronoiGraph};
+use walks::{Cost, KWalks, WalkGraph};
+
+/// One UAV as the planner sees it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Vehicle {
+    pub start: V2,
+    /// Current heading (rad, from north towards east).
+    pub heading: f64,
+    pub target: V2,
+    pub v_min: f64,
+    pub v_max: f64,
+    /// Turn-rate limit `c` (rad/s).
+    pub turn_rate: f64,
+}
+
+impl Vehicle {
+    /// Radius of the entry turn: the widest the aircraft ever needs, flyable at any speed.
+    pub fn entry_radius(&self) -> f64 {
+        self.v_max / self.turn_rate
+    }
+}
+
+/// How to search.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SearchParams {
+    /// Candidate paths wanted.
+    pub k: usize,
+    pub weights: CostWeights,
+    /// Speed at which edges are costed for the search; `None` for `(v_min + v_max) / 2`.
+    pub search_speed: Option<f64>,
+}
+
+/// A candidate path: a piece of the UAV's coordination function.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Candidate {
+    /// The waypoint path flown (start, the entry point if any, graph vertices, target).
+    pub route: Route,
+    pub length: f64,
+    /// Exposure `I` of the route (m^-3).
+    pub exposure: f64,
+    /// The walk's cost at the search speed, by which candidates are ranked.
+    pub search_cost: f64,
+    /// Speeds at which the smoother can fly it, within the UAV's limits.
+    pub v_lo: f64,
+    pub v_hi: f64,
+    pub piece: Piece,
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum WppError {
+    #[error(transparent)]
+    Voronoi(#[from] VoronoiError),
+    #[error("vehicle: {0}")]
+    BadVehicle(&'static str),
+    #[error("search: {0}")]
+    BadParams(&'static str),
+    #[error("the {what} ({n:.1}, {e:.1}) is outside the operating area", n = .pos.x, e = .pos.y)]
+    OutsideArea { what: &'static str, pos: V2 },
+    #[error("threat {index} sits exactly on the {what}: the exposure of every path is infinite")]
+    ThreatOnEndpoint { what: &'static str, index: usize },
+    #[error("no walk joins start and target")]
+    NoPath,
+    #[error("none of the {tried} walks examined can be flown between {v_min} and {v_max} m/s")]
+    NoFlyablePath {
+        tried: usize,
+        v_min: f64,
+        v_max: f64,
+    },
+}
+
+/// Statistics of one search, for logs and benchmarks.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct SearchStats {
+    pub walks_enumerated: usize,
+    pub exact_edges: usize,
+    pub rejected_unflyable: usize,
+}
+
+/// The planner for one threat set and operating area, shared by every UAV planning against it
+/// (edge exposures are computed once).
+pub struct Planner {
+    field: ThreatField,
+    graph: VoronoiGraph,
+    len: Vec<f64>,
+    lower: Vec<f64>,
+    /// Exact exposure per base edge, NaN until needed.
+    exact: Vec<f64>,
+    exact_count: usize,
+}
+
+/// Most walks looked at in one search before giving up on finding k flyable ones.
+const WALK_CAP: usize = 20_000;
+
+impl Planner {
+    pub fn new(threats: &[V2], area: Rect) -> Result<Planner, WppError> {
+        let graph = VoronoiGraph::build(threats, area)?;
+        let field = ThreatField::new(threats.to_vec());
+        let verts = graph.vertices();
+        let mut len = Vec::with_capacity(graph.edges().len());
+        let mut lower = Vec::with_capacity(graph.edges().len());
+        for &[u, v] in graph.edges() {
+            let (a, b) = (verts[u as usize], verts[v as usize]);
+            len.push((b - a).norm());
+            lower.push(field.exposure_lower_bound(a, b));
+        }
+        let exact = vec![f64::NAN; len.len()];
+        Ok(Planner {
+            field,
+            graph,
+            len,
+            lower,
+            exact,
+            exact_count: 0,
+        })
+    }
+
+    pub fn graph(&self) -> &VoronoiGraph {
+        &self.graph
+    }
+
+    pub fn field(&self) -> &ThreatField {
+        &self.field
+    }
+
+    fn exact_base(&mut self, e: usize) -> f64 {
+        if self.exact[e].is_nan() {
+            let [u, v] = self.graph.edges()[e];
+            let verts = self.graph.vertices();
+            self.exact[e] = self.field.exposure(verts[u as usize], verts[v as usize]);
+            self.exact_count += 1;
+        }
+        self.exact[e]
+    }
+
+    fn check(&self, veh: &Vehicle, params: &SearchParams) -> Result<(), WppError> {
+        let finite = [
+            veh.start.x,
+            veh.start.y,
+            veh.target.x,
+            veh.target.y,
+            veh.heading,
+            veh.v_min,
+            veh.v_max,
+            veh.turn_rate,
+        ];
+        if finite.iter().any(|x| !x.is_finite()) {
+            return Err(WppError::BadVehicle("every value must be finite"));
+        }
+        if !(veh.v_min > 0.0 && veh.v_min <= veh.v_max) {
+            return Err(WppError::BadVehicle("need 0 < v_min <= v_max"));
+        }
+        if veh.turn_rate <= 0.0 {
+            return Err(WppError::BadVehicle("turn rate must be positive"));
+        }
+        if veh.start == veh.target {
+            return Err(WppError::BadVehicle("start and target coincide"));
+        }
+        let w = params.weights;
+        if !(w.kappa >= 0.0 && w.kappa <= 1.0) {
+            return Err(WppError::BadParams("kappa must be in [0, 1]"));
+        }
+        if !(w.c_threat >= 0.0 && w.c_threat.is_finite() && w.c_fuel >= 0.0 && w.c_fuel.is_finite())
+        {
+            return Err(WppError::BadParams(
+                "cost constants must be finite and >= 0",
+            ));
+        }
+        if let Some(v) = params.search_speed {
+            if !(v > 0.0 && v.is_finite()) {
+                return Err(WppError::BadParams("search speed must be positive"));
+            }
+        }
+        let area = self.graph.area();
+        for (what, pos) in [("start", veh.start), ("target", veh.target)] {
+            if !area.contains(pos) {
+                return Err(WppError::OutsideArea { what, pos });
+            }
+            if let Some(index) = self.field.threats().iter().position(|&h| h == pos) {
+                return Err(WppError::ThreatOnEndpoint { what, index });
+            }
+        }
+        Ok(())
+    }
+
+    /// The k best flyable candidate paths for `veh`, best first.
+    pub fn plan(
+        &mut self,
+        veh: &Vehicle,
+        params: &SearchParams,
+    ) -> Result<(Vec<Candidate>, SearchStats), WppError> {
+        self.check(veh, params)?;
+        let vs = params.search_speed.unwrap_or(0.5 * (veh.v_min + veh.v_max));
+        let w = params.weights;
+        let aug = self.augment(veh);
+        let cost_of = |len: f64, exposure: f64| Cost::new(w.cost(len, exposure, vs), len);
+        let base = self.graph.edges().len();
+        let mut edge_list: Vec<([u32; 2], Cost)> = Vec::with_capacity(base + aug.extra.len());
+        for (e, &ends) in self.graph.edges().iter().enumerate() {
+            let i = if self.exact[e].is_nan() {
+                self.lower[e]
+            } else {
+                self.exact[e]
+            };
+            edge_list.push((ends, cost_of(self.len[e], i)));
+        }
+        for x in &aug.extra {
+            edge_list.push((x.ends, cost_of(x.len, x.exposure)));
+        }
+        let graph = WalkGraph::new(aug.points.len(), &edge_list);
+        let mut stats = SearchStats::default();
+        let before = self.exact_count;
+        let mut found: Vec<(Cost, Vec<u32>, Candidate)> = Vec::new();
+        let mut any_walk = false;
+        for walk in KWalks::new(&graph, aug.s, aug.t) {
+            stats.walks_enumerated += 1;
+            any_walk = true;
+            if found.len() >= params.k
+                && walk.cost.total_cmp(&found[params.k - 1].0) == Ordering::Greater
+            {
+                break;
+            }
+            if stats.walks_enumerated > WALK_CAP {
+                break;
+            }
+            // Exact cost, summed along the walk from the start as the search sums.
+            let mut exact = Cost::ZERO;
+            let mut exposures = Vec::with_capacity(walk.edges.len());
+            for &e in &walk.edges {
+                let e = e as usize;
+                let (len, i) = if e < base {
+                    (self.len[e], self.exact_base(e))
+                } else {
+                    let x = &aug.extra[e - base];
+                    (x.len, x.exposure)
+                };
+                exposures.push(i);
+                exact = exact + cost_of(len, i);
+            }
+            if !exact.is_finite() {
+                continue;
+            }
+            match self.candidate(veh, &aug, &walk.vertices, &exposures, exact.cost, w) {
+                Some(c) => {
+                    let at = found
+                        .binary_search_by(|(fc, fv, _)| {
+                            fc.total_cmp(&exact).then_with(|| fv.cmp(&walk.vertices))
+                        })
+                        .unwrap_or_else(|i| i);
+                    found.insert(at, (exact, walk.vertices, c));
+                }
+                None => stats.rejected_unflyable += 1,
+            }
+        }
+        stats.exact_edges = self.exact_count - before;
+        if found.is_empty() {
+            return Err(if any_walk {
+                WppError::NoFlyablePath {
+                    tried: stats.walks_enumerated,
+                    v_min: veh.v_min,
+                    v_max: veh.v_max,
+                }
+            } else {
+                WppError::NoPath
+            });
+        }
+        found.truncate(params.k);
+        Ok((found.into_iter().map(|(_, _, c)| c).collect(), stats))
+    }
+
+    /// The candidate for a walk, or `None` if the smoother cannot fly it in the speed range.
+    fn candidate(
+        &self,
+        veh: &Vehicle,
+        aug: &Augmented,
+        vertices: &[u32],
+        exposures: &[f64],
+        search_cost: f64,
+        w: CostWeights,
+    ) -> Option<Candidate> {
+        // The walk's points, with the exact start and target (they may have merged into a
+        // vertex within the tolerance).
+        let mut pts: Vec<V2> = vertices.iter().map(|&v| aug.points[v as usize]).collect();
+        let n = pts.len();
+        pts[0] = veh.start;
+        pts[n - 1] = veh.target;
+        let route =
+            Route::with_entry(veh.start, veh.heading, &pts[1..], veh.entry_radius()).ok()?;
+        let v_hi = route.max_speed(veh.turn_rate).min(veh.v_max);
+        if v_hi < veh.v_min {
+            return None;
+        }
+        // Exposure: graph edges strictly inside the walk are exact already; the first and the
+        // last segments of the route are recomputed for the exact start, entry point and target.
+        let wp = route.waypoints();
+        let first_inner = wp.len() - (n - 1); // index of pts[1] in the route
+        let mut exposure = 0.0;
+        for s in wp[..=first_inner].windows(2) {
+            exposure += self.field.exposure(s[0], s[1]);
+        }
+        if n >= 3 {
+            exposure += exposures[1..n - 2].iter().sum::<f64>();
+            exposure += self.field.exposure(pts[n - 2], pts[n - 1]);
+        }
+        let length = route.length();
+        let piece = Piece::for_path(length, exposure, veh.v_min, v_hi, &w)?;
+        Some(Candidate {
+            route,
+            length,
+            exposure,
+            search_cost,
+            v_lo: veh.v_min,
+            v_hi,
+            piece,
+        })
+    }
+
+    /// The base graph plus this vehicle's start and target, joined to the corners of their cells.
+    fn augment(&self, veh: &Vehicle) -> Augmented {
+        let g = &self.graph;
+        let mut points: Vec<V2> = g.vertices().to_vec();
+        let node = |p: V2, points: &mut Vec<V2>| match g.vertex_at(p) {
+            Some(v) => v,
+            None => {
+                points.push(p);
+                (points.len() - 1) as u32
+            }
+        };
+        let s = node(veh.start, &mut points);
+        let t = node(veh.target, &mut points);
+        let mut extra: Vec<Extra> = Vec::new();
+        let mut seen = std::collections::BTreeSet::new();
+        for &(p, id) in &[(veh.start, s), (veh.target, t)] {
+            for &v in g.cell(g.cell_of(p)) {
+                if v != id && seen.insert((id.min(v), id.max(v))) {
+                    let q = points[v as usize];
+                    extra.push(Extra {
+                        ends: [id, v],
+                        len: (q - p).norm(),
+                        exposure: self.field.exposure(p, q),
+                    });
+                }
+            }
+        }
+        if g.cell_of(veh.start) == g.cell_of(veh.target) && seen.insert((s.min(t), s.max(t))) {
+            extra.push(Extra {
+                ends: [s, t],
+                len: (veh.target - veh.start).norm(),
+                exposure: self.field.exposure(veh.start, veh.target),
+            });
+        }
+        Augmented {
+            points,
+            extra,
+            s,
+            t,
+        }
+    }
+}
+
+struct Extra {
+    ends: [u32; 2],
+    len: f64,
+    exposure: f64,
+}
+
+struct Augmented {
+    points: Vec<V2>,
+    extra: Vec<Extra>,
+    s: u32,
+    t: u32,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn weights() -> CostWeights {
+        CostWeights {
+            kappa: 0.5,
+            c_threat: 1e9,
+            c_fuel: 1e-4,
+        }
+    }
+
+    fn vehicle(start: V2, target: V2) -> Vehicle {
+        Vehicle {
+            start,
+            heading: 0.7,
+            target,
+            v_min: 18.0,
+            v_max: 30.0,
+            turn_rate: 20f64.to_radians(),
+        }
+    }
+
+    fn area() -> Rect {
+        Rect {
+            min: V2::new(-500.0, -500.0),
+            max: V2::new(5500.0, 5500.0),
+        }
+    }
+
+    fn lattice(n: usize, seed: u64) -> Vec<V2> {
+        let mut s = seed;
+        let mut r = move || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        (0..n)
+            .map(|_| V2::new(5000.0 * r(), 5000.0 * r()))
+            .collect()
+    }
+
+    #[test]
+    fn plans_k_flyable_paths_in_cost_order() {
+        let threats = lattice(33, 7);
+        let mut p = Planner::new(&threats, area()).unwrap();
+        let params = SearchParams {
+            k: 10,
+            weights: weights(),
+            search_speed: None,
+        };
+        let (c, _) = p
+            .plan(
+                &vehicle(V2::new(100.0, 200.0), V2::new(4600.0, 4500.0)),
+                &params,
+            )
+            .unwrap();
+        assert_eq!(c.len(), 10);
+        assert!(c.windows(2).all(|w| w[0].search_cost <= w[1].search_cost));
+        for cand in &c {
+            let wp = cand.route.waypoints();
+            assert_eq!(wp[0], V2::new(100.0, 200.0));
+            assert_eq!(*wp.last().unwrap(), V2::new(4600.0, 4500.0));
+            assert!(cand.v_hi >= cand.v_lo && cand.v_lo == 18.0);
+            // The smoother flies it at both ends of its speed range.
+            for v in [cand.v_lo, cand.v_hi] {
+                let path = cand.route.smooth(v, 20f64.to_radians()).unwrap();
+                assert!((path.length() - cand.length).abs() < 1e-9 * cand.length);
+            }
+            // Exposure is the exact sum along the route.
+            let direct: f64 = wp.windows(2).map(|s| p.field().exposure(s[0], s[1])).sum();
+            assert!((direct - cand.exposure).abs() <= 1e-12 * direct);
+        }
+    }
+
+    #[test]
+    fn degenerate_threat_sets_still_give_paths() {
+        let params = SearchParams {
+            k: 5,
+            weights: weights(),
+            search_speed: Some(25.0),
+        };
+        let veh = vehicle(V2::new(100.0, 200.0), V2::new(4600.0, 4500.0));
+        let sets: Vec<Vec<V2>> = vec![
+            vec![],
+            vec![V2::new(2500.0, 2500.0)],
+            vec![V2::new(2000.0, 2500.0), V2::new(3000.0, 2500.0)],
+            (0..8)
+                .map(|i| V2::new(600.0 * i as f64, 600.0 * i as f64 + 300.0))
+                .collect(),
+            vec![V2::new(2000.0, 2000.0); 5],
+        ];
+        for t in sets {
+            let mut p = Planner::new(&t, area()).unwrap();
+            let (c, _) = p
+                .plan(&veh, &params)
+                .unwrap_or_else(|e| panic!("{t:?}: {e}"));
+            assert!(!c.is_empty());
+        }
+    }
+
+    #[test]
+    fn endpoint_problems_are_errors() {
+        let threats = lattice(20, 3);
+        let mut p = Planner::new(&threats, area()).unwrap();
+        let params = SearchParams {
+            k: 3,
+            weights: weights(),
+            search_speed: None,
+        };
+        let on = vehicle(threats[4], V2::new(4600.0, 4500.0));
+        assert_eq!(
+            p.plan(&on, &params).unwrap_err(),
+            WppError::ThreatOnEndpoint {
+                what: "start",
+                index: 4
+            }
+        );
+        let out = vehicle(V2::new(-900.0, 0.0), V2::new(4600.0, 4500.0));
+        assert!(matches!(
+            p.plan(&out, &params),
+            Err(WppError::OutsideArea { what: "start", .. })
+        ));
+        let mut bad = vehicle(V2::new(100.0, 200.0), V2::new(4600.0, 4500.0));
+        bad.v_min = 40.0;
+        assert!(matches!(
+            p.plan(&bad, &params),
+            Err(WppError::BadVehicle(_))
+        ));
+        bad.v_min = f64::NAN;
+        assert!(matches!(
+            p.plan(&bad, &params),
+            Err(WppError::BadVehicle(_))
+        ));
+    }
+}

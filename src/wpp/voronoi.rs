@@ -18,7 +18,7 @@ use spade::{DelaunayTriangulation, Point2, Triangulation};
 use crate::geom::{Rect, V2};
 
 /// Why a diagram could not be built.
-#[derive(Debug, thiserror::Error, PartialEq)]
+#[derive(Debug, Clone, thiserror::Error, PartialEq)]
 pub enum VoronoiError {
     #[error("operating area is empty or not finite: {0:?}")]
     BadArea(Rect),

@@ -504,7 +504,10 @@ mod tests {
         assert_eq!(w[1].vertices, vec![0, 1, 2]);
     }
 
-    fn arb_graph() -> impl Strategy<Value = (usize, Vec<([u32; 2], Cost)>, u32, u32, usize)> {
+    /// Vertex count, edges, start, target, k.
+    type Case = (usize, Vec<([u32; 2], Cost)>, u32, u32, usize);
+
+    fn arb_graph() -> impl Strategy<Value = Case> {
         (3usize..8).prop_flat_map(|n| {
             let edge = (
                 0..n as u32,

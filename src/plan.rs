@@ -1,0 +1,418 @@
+//! Offline team planning: a scenario to each UAV's candidate paths, coordination function,
+//! the team decision, and the smoothed trajectory each UAV would fly.
+//!
+//! Times are seconds from the scenario start: every UAV plans at `t0 = 0`.
+
+use serde::Serialize;
+
+use crate::cf::CoordinationFunction;
+use crate::cm::{self, Assignment, CmError, Decision, Member};
+use crate::dts::{DtsError, Path};
+use crate::geom::{Rect, V2};
+use crate::scenario::{Scenario, Timing, UavSpec};
+use crate::wpp::{Candidate, Planner, SearchParams, SearchStats, Vehicle, WppError};
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PlanError {
+    #[error("{location}: the operating area: {source}")]
+    Area { location: String, source: WppError },
+    #[error("{location}: UAV {id}: {source}")]
+    Uav {
+        location: String,
+        id: u8,
+        source: WppError,
+    },
+    #[error("{location}: {source}")]
+    Timing { location: String, source: CmError },
+    #[error("{location}: UAV {id}: smoothing the chosen path: {source}")]
+    Smooth {
+        location: String,
+        id: u8,
+        source: DtsError,
+    },
+}
+
+/// One UAV's part of the plan.
+#[derive(Debug, Clone)]
+pub struct UavPlan {
+    pub spec: UavSpec,
+    /// Candidate paths in cost order: the pieces of its coordination function.
+    pub candidates: Vec<Candidate>,
+    pub assignment: Assignment,
+    /// Speed flown on the chosen path (m/s).
+    pub speed: f64,
+    /// The chosen path smoothed at that speed.
+    pub path: Path,
+    pub stats: SearchStats,
+}
+
+#[derive(Debug, Clone)]
+pub struct TeamPlan {
+    pub area: Rect,
+    pub timing: Timing,
+    pub decision: Decision,
+    /// In the scenario's `[[uav]]` order.
+    pub uavs: Vec<UavPlan>,
+}
+
+/// The operating area: the scenario's, or the bounding box of threats, starts and targets
+/// grown by a tenth of its size and at least four of the widest turn radii, so that corner
+/// manoeuvres near the border stay in it.
+pub fn operating_area(sc: &Scenario) -> Rect {
+    if let Some(a) = sc.area {
+        return a;
+    }
+    let pts = sc
+        .threats
+        .iter()
+        .copied()
+        .chain(sc.uavs.iter().flat_map(|u| [u.start, u.target]));
+    let bb = Rect::bounding(pts).unwrap_or(Rect {
+        min: V2::zeros(),
+        max: V2::zeros(),
+    });
+    let radius = sc
+        .uavs
+        .iter()
+        .map(|u| u.v_max / u.turn_rate)
+        .fold(0.0, f64::max);
+    let extent = bb.size().x.max(bb.size().y);
+    bb.grow((0.1 * extent).max(4.0 * radius).max(100.0))
+}
+
+pub fn vehicle_of(u: &UavSpec) -> Vehicle {
+    Vehicle {
+        start: u.start,
+        heading: u.heading,
+        target: u.target,
+        v_min: u.v_min,
+        v_max: u.v_max,
+        turn_rate: u.turn_rate,
+    }
+}
+
+/// Plans the whole team.
+pub fn plan_team(sc: &Scenario) -> Result<TeamPlan, PlanError> {
+    let area = operating_area(sc);
+    let mut planner = Planner::new(&sc.threats, area).map_err(|source| PlanError::Area {
+        location: format!("{}:1:1", sc.file),
+        source,
+    })?;
+    let params = SearchParams {
+        k: sc.planner.k_paths,
+        weights: sc.planner.weights,
+        search_speed: sc.planner.search_speed,
+    };
+    let mut found = Vec::with_capacity(sc.uavs.len());
+    let mut members = Vec::with_capacity(sc.uavs.len());
+    for (i, u) in sc.uavs.iter().enumerate() {
+        let (cands, stats) =
+            planner
+                .plan(&vehicle_of(u), &params)
+                .map_err(|source| PlanError::Uav {
+                    location: sc.uav_location(i),
+                    id: u.id,
+                    source,
+                })?;
+        let cf =
+            CoordinationFunction::new(cands.iter().map(|c| c.piece).collect()).map_err(|_| {
+                PlanError::Uav {
+                    location: sc.uav_location(i),
+                    id: u.id,
+                    source: WppError::NoPath,
+                }
+            })?;
+        members.push(Member {
+            id: u.id as u32,
+            t0: 0.0,
+            delta: sc.timing.delta[i],
+            tau: sc.timing.tau[i],
+            cf,
+        });
+        found.push((cands, stats));
+    }
+    let decision = cm::solve(&members).map_err(|source| PlanError::Timing {
+        location: sc.timing_location(),
+        source,
+    })?;
+    let mut uavs = Vec::with_capacity(sc.uavs.len());
+    for (i, (u, (cands, stats))) in sc.uavs.iter().zip(found).enumerate() {
+        let Some(a) = decision
+            .members
+            .iter()
+            .find(|a| a.id == u.id as u32)
+            .copied()
+        else {
+            continue;
+        };
+        let c = &cands[a.piece];
+        let speed = (c.length / a.theta).clamp(c.v_lo, c.v_hi);
+        let path = c
+            .route
+            .smooth(speed, u.turn_rate)
+            .map_err(|source| PlanError::Smooth {
+                location: sc.uav_location(i),
+                id: u.id,
+                source,
+            })?;
+        uavs.push(UavPlan {
+            spec: *u,
+            candidates: cands,
+            assignment: a,
+            speed,
+            path,
+            stats,
+        });
+    }
+    Ok(TeamPlan {
+        area,
+        timing: sc.timing.clone(),
+        decision,
+        uavs,
+    })
+}
+
+/// The trajectory sampled at `hz` by the real-time generator: rows of
+/// `[t_s, north_m, east_m, heading_rad, speed_mps, turn_rate_radps]`, from the start to the
+/// arrival (the last row is exactly at arrival).
+pub fn trajectory(path: &Path, hz: f64) -> Vec<[f64; 6]> {
+    let mut g = path.generator();
+    let end = g.end_time();
+    let dt = 1.0 / hz;
+    let mut rows = Vec::with_capacity((end * hz) as usize + 2);
+    let row = |r: crate::dts::Reference| [r.t, r.pos.x, r.pos.y, r.heading, r.speed, r.turn_rate];
+    rows.push(row(g.reference()));
+    let mut k = 0u64;
+    while g.reference().t < end {
+        k += 1;
+        // Sample times are k / hz exactly (no drift from summing dt), then the arrival.
+        let next = (k as f64 * dt).min(end);
+        let r = g.step(next - g.reference().t);
+        rows.push(row(r));
+    }
+    rows
+}
+
+#[derive(Serialize)]
+struct JsonPlan {
+    team: JsonTeam,
+    timing: JsonTiming,
+    uavs: Vec<JsonUav>,
+}
+
+#[derive(Serialize)]
+struct JsonTeam {
+    ts_s: f64,
+    cost: f64,
+}
+
+#[derive(Serialize)]
+struct JsonTiming {
+    delta_s: Vec<f64>,
+    tau_s: Vec<f64>,
+}
+
+#[derive(Serialize)]
+struct JsonUav {
+    id: u8,
+    arrival_s: f64,
+    path: usize,
+    speed_mps: f64,
+    cost: f64,
+    paths: Vec<JsonPath>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    trajectory: Option<Vec<[f64; 6]>>,
+}
+
+#[derive(Serialize)]
+struct JsonPath {
+    waypoints: Vec<[f64; 2]>,
+    length_m: f64,
+    exposure: f64,
+    theta_min_s: f64,
+    theta_max_s: f64,
+    a: f64,
+    b: f64,
+}
+
+/// The plan as the documented JSON (`cotiming plan --json`).
+pub fn to_json(plan: &TeamPlan, trajectory_hz: Option<f64>) -> String {
+    let doc = JsonPlan {
+        team: JsonTeam {
+            ts_s: plan.decision.ts,
+            cost: plan.decision.cost,
+        },
+        timing: JsonTiming {
+            delta_s: plan.timing.delta.clone(),
+            tau_s: plan.timing.tau.clone(),
+        },
+        uavs: plan
+            .uavs
+            .iter()
+            .map(|u| JsonUav {
+                id: u.spec.id,
+                arrival_s: u.assignment.arrival,
+                path: u.assignment.piece,
+                speed_mps: u.speed,
+                cost: u.assignment.cost,
+                paths: u
+                    .candidates
+                    .iter()
+                    .map(|c| JsonPath {
+                        waypoints: c.route.waypoints().iter().map(|p| [p.x, p.y]).collect(),
+                        length_m: c.length,
+                        exposure: c.exposure,
+                        theta_min_s: c.piece.theta_min,
+                        theta_max_s: c.piece.theta_max,
+                        a: c.piece.a,
+                        b: c.piece.b,
+                    })
+                    .collect(),
+                trajectory: trajectory_hz.map(|hz| trajectory(&u.path, hz)),
+            })
+            .collect(),
+    };
+    serde_json::to_string_pretty(&doc).unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"))
+}
+
+/// The plan as tables for a person.
+pub fn to_text(sc: &Scenario, plan: &TeamPlan) -> String {
+    use std::fmt::Write;
+    let mut s = String::new();
+    let d = &plan.decision;
+    let _ = writeln!(
+        s,
+        "{}: {} UAVs, {} threats, {} timing",
+        sc.file,
+        plan.uavs.len(),
+        sc.threats.len(),
+        plan.timing.kind.as_str()
+    );
+    let a = plan.area;
+    let _ = writeln!(
+        s,
+        "operating area n {:.0}..{:.0} m, e {:.0}..{:.0} m; kappa {}, c_threat {:e}, c_fuel {:e}",
+        a.min.x,
+        a.max.x,
+        a.min.y,
+        a.max.y,
+        sc.planner.weights.kappa,
+        sc.planner.weights.c_threat,
+        sc.planner.weights.c_fuel
+    );
+    let _ = writeln!(s, "team: Ts = {:.2} s, cost {:.4}", d.ts, d.cost);
+    for (i, u) in plan.uavs.iter().enumerate() {
+        let asg = &u.assignment;
+        let (lo, hi) = (
+            d.ts + plan.timing.delta[i],
+            d.ts + plan.timing.delta[i] + plan.timing.tau[i],
+        );
+        let _ = writeln!(
+            s,
+            "\nUAV {}: arrives {:.2} s (window {:.2}..{:.2}) on path {} at {:.2} m/s, cost {:.4}",
+            u.spec.id, asg.arrival, lo, hi, asg.piece, u.speed, asg.cost
+        );
+        let _ = writeln!(
+            s,
+            "  walks examined {}, exact edge sums {}, unflyable {}",
+            u.stats.walks_enumerated, u.stats.exact_edges, u.stats.rejected_unflyable
+        );
+        let _ = writeln!(
+            s,
+            "  {:>5} {:>9} {:>12} {:>6} {:>13} {:>17} {:>11} {:>11}",
+            "path", "length m", "exposure", "wpts", "speeds m/s", "arrival s", "a", "b"
+        );
+        for (k, c) in u.candidates.iter().enumerate() {
+            let mark = if k == asg.piece { "*" } else { " " };
+            let _ = writeln!(
+                s,
+                "  {mark}{k:>4} {:>9.1} {:>12.4e} {:>6} {:>6.2}-{:<6.2} {:>8.2}-{:<8.2} {:>11.4e} {:>11.4e}",
+                c.length,
+                c.exposure,
+                c.route.waypoints().len(),
+                c.v_lo,
+                c.v_hi,
+                c.piece.theta_min,
+                c.piece.theta_max,
+                c.piece.a,
+                c.piece.b
+            );
+        }
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn load(name: &str) -> Scenario {
+        let path = format!(
+            "{}/configs/scenarios/{name}.toml",
+            env!("CARGO_MANIFEST_DIR")
+        );
+        Scenario::load(std::path::Path::new(&path)).unwrap()
+    }
+
+    #[test]
+    fn paper_missions_plan_and_meet_their_timing() {
+        for name in ["simultaneous", "tight", "loose"] {
+            let sc = load(name);
+            let plan = plan_team(&sc).unwrap_or_else(|e| panic!("{name}: {e}"));
+            let ts = plan.decision.ts;
+            for (i, u) in plan.uavs.iter().enumerate() {
+                let lo = ts + sc.timing.delta[i];
+                let hi = lo + sc.timing.tau[i];
+                assert!(u.assignment.arrival >= lo - 1e-9 && u.assignment.arrival <= hi + 1e-9);
+                // The smoothed path takes exactly the assigned time at the assigned speed.
+                assert!((u.path.duration() - u.assignment.theta).abs() < 1e-6);
+                assert!(u.speed >= u.spec.v_min - 1e-12 && u.speed <= u.spec.v_max + 1e-12);
+                assert_eq!(u.candidates.len(), sc.planner.k_paths);
+            }
+        }
+    }
+
+    #[test]
+    fn neither_cost_term_dominates_on_the_paper_missions() {
+        for name in ["simultaneous", "tight", "loose"] {
+            let sc = load(name);
+            let plan = plan_team(&sc).unwrap();
+            let w = sc.planner.weights;
+            for u in &plan.uavs {
+                let c = &u.candidates[u.assignment.piece];
+                let threat = w.threat_cost(c.exposure, u.speed);
+                let fuel = w.fuel_cost(c.length, u.speed);
+                let ratio = threat / fuel;
+                assert!(
+                    (0.1..=10.0).contains(&ratio),
+                    "{name} UAV {}: threat {threat:.3} vs fuel {fuel:.3}",
+                    u.spec.id
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn trajectory_rows_run_from_start_to_arrival() {
+        let sc = load("simultaneous");
+        let plan = plan_team(&sc).unwrap();
+        for u in &plan.uavs {
+            let rows = trajectory(&u.path, 10.0);
+            let first = rows[0];
+            let last = rows[rows.len() - 1];
+            assert_eq!(first[0], 0.0);
+            assert!(
+                (first[1] - u.spec.start.x).abs() < 1e-9
+                    && (first[2] - u.spec.start.y).abs() < 1e-9
+            );
+            assert!((last[0] - u.assignment.theta).abs() < 1e-9);
+            let end = V2::new(last[1], last[2]);
+            assert!(
+                (end - u.spec.target).norm() < 0.1,
+                "ends {:.3} m from the target",
+                (end - u.spec.target).norm()
+            );
+            assert!(rows.windows(2).all(|w| w[1][0] > w[0][0]));
+        }
+    }
+}
