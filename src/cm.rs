@@ -410,6 +410,11 @@ struct Cursor {
 
 /// The team-optimal decision for the given members (any order; the result is the same).
 pub fn solve(members: &[Member]) -> Result<Decision, CmError> {
+    solve_with(members, true)
+}
+
+/// `solve` with the block pruning on or off (off: every block is scanned; for tests).
+fn solve_with(members: &[Member], prune: bool) -> Result<Decision, CmError> {
     let sorted = validate(members)?;
     let prep: Vec<Prepared> = sorted
         .iter()
@@ -437,63 +442,68 @@ pub fn solve(members: &[Member]) -> Result<Decision, CmError> {
     xs.sort_by(f64::total_cmp);
     xs.dedup();
 
+    // Branch and bound over blocks of consecutive breakpoints: a block's lower bound is the
+    // sum of each member's least value on it (each term is convex, so its least value on an
+    // interval is at an end or its stationary point). Blocks are scanned exactly in order of
+    // their bounds until the next bound exceeds the best value found.
+    let block = ((xs.len() as f64).sqrt() as usize).max(16);
+    let reach: Vec<Vec<f64>> = prep
+        .iter()
+        .map(|p| {
+            p.segs
+                .iter()
+                .scan(f64::NEG_INFINITY, |m, s| {
+                    *m = m.max(s.hi);
+                    Some(*m)
+                })
+                .collect()
+        })
+        .collect();
+    let start_at = |i: usize, x: f64| reach[i].partition_point(|&h| h < x);
+    let mut bounds: Vec<(f64, usize)> = Vec::new();
+    for (b, k0) in (0..xs.len()).step_by(block).enumerate() {
+        let (xa, xb) = (xs[k0], xs[(k0 + block).min(xs.len() - 1)]);
+        let mut lb = 0.0;
+        for (i, p) in prep.iter().enumerate() {
+            let mut least = f64::INFINITY;
+            for s in p.segs[start_at(i, xa)..].iter().take_while(|s| s.lo <= xb) {
+                if s.hi >= xa {
+                    least = least.min(term_min(&p.m.cf, s, s.lo.max(xa), s.hi.min(xb)));
+                }
+            }
+            lb += least;
+        }
+        if lb.is_finite() {
+            bounds.push((lb, b));
+        }
+    }
+    bounds.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+    let mut best: Option<(f64, f64)> = None; // (F, Ts)
     let mut cur = Cursor {
         next: vec![0; prep.len()],
     };
-    let mut best: Option<(f64, f64)> = None; // (F, Ts)
-    let consider = |f: f64, x: f64, best: &mut Option<(f64, f64)>| {
-        let better = match *best {
-            None => true,
-            Some((bf, bx)) => f < bf || (f == bf && x < bx),
-        };
-        if better && f.is_finite() {
-            *best = Some((f, x));
-        }
-    };
     let mut active: Vec<Form> = Vec::with_capacity(prep.len());
-    for (k, &x) in xs.iter().enumerate() {
-        // Point value at x: each member's least segment containing x.
-        if let Some(f) = point_value(&prep, &mut cur, x) {
-            consider(f, x, &mut best);
-        }
-        // The open interval to the next breakpoint.
-        let Some(&x1) = xs.get(k + 1) else { break };
-        if !feasible.iter().any(|&(a, b)| x >= a && x1 <= b) {
-            continue;
-        }
-        active.clear();
-        let mut all = true;
-        for (i, p) in prep.iter().enumerate() {
-            match p.segs[cur.next[i]..]
-                .iter()
-                .find(|s| s.lo <= x && s.hi >= x1 && s.lo < s.hi)
-            {
-                Some(s) => active.push(s.form),
-                None => {
-                    all = false;
-                    break;
-                }
+    for &(lb, b) in &bounds {
+        if let (Some((bf, _)), true) = (best, prune) {
+            // Equal values are still scanned: the earliest Ts wins a tie.
+            if lb > bf + 1e-12 * bf.abs() {
+                break;
             }
         }
-        if !all {
-            continue;
+        let k0 = b * block;
+        for (i, c) in cur.next.iter_mut().enumerate() {
+            *c = start_at(i, xs[k0]);
         }
-        let slope = |t: f64| -> f64 {
-            prep.iter()
-                .zip(&active)
-                .map(|(p, f)| f.slope(&p.m.cf, t))
-                .sum()
-        };
-        let (d0, d1) = (slope(x), slope(x1));
-        if d0 < 0.0 && d1 > 0.0 {
-            let t = bisect(slope, x, x1);
-            let f: f64 = prep
-                .iter()
-                .zip(&active)
-                .map(|(p, f)| f.value(&p.m.cf, t))
-                .sum();
-            consider(f, t, &mut best);
-        }
+        scan_block(
+            &prep,
+            &feasible,
+            &xs,
+            k0,
+            (k0 + block).min(xs.len()),
+            &mut cur,
+            &mut active,
+            &mut best,
+        );
     }
     let Some((_, ts)) = best else {
         return Err(infeasible(&prep, &domains));
@@ -527,6 +537,88 @@ pub fn solve(members: &[Member]) -> Result<Decision, CmError> {
         cost: total,
         members: out,
     })
+}
+
+/// Least value of a segment's term on [a, b] (within the segment).
+fn term_min(cf: &CoordinationFunction, s: &Term, a: f64, b: f64) -> f64 {
+    match s.form {
+        Form::Eval { piece, shift } => {
+            let p = cf.pieces()[piece as usize];
+            let x = (p.stationary() - shift).clamp(a, b.max(a));
+            p.cost(x + shift)
+        }
+        Form::Const { value, .. } => value,
+    }
+}
+
+fn consider(f: f64, x: f64, best: &mut Option<(f64, f64)>) {
+    let better = match *best {
+        None => true,
+        Some((bf, bx)) => f < bf || (f == bf && x < bx),
+    };
+    if better && f.is_finite() {
+        *best = Some((f, x));
+    }
+}
+
+/// Exact minimum of `F` over the breakpoints `xs[k0..k1]` and the open intervals after them.
+#[allow(clippy::too_many_arguments)]
+fn scan_block(
+    prep: &[Prepared],
+    feasible: &[(f64, f64)],
+    xs: &[f64],
+    k0: usize,
+    k1: usize,
+    cur: &mut Cursor,
+    active: &mut Vec<Form>,
+    best: &mut Option<(f64, f64)>,
+) {
+    for k in k0..k1 {
+        let x = xs[k];
+        // Point value at x: each member's least segment containing x.
+        if let Some(f) = point_value(prep, cur, x) {
+            consider(f, x, best);
+        }
+        // The open interval to the next breakpoint.
+        let Some(&x1) = xs.get(k + 1) else { break };
+        if !feasible.iter().any(|&(a, b)| x >= a && x1 <= b) {
+            continue;
+        }
+        active.clear();
+        let mut all = true;
+        for (i, p) in prep.iter().enumerate() {
+            let found = p.segs[cur.next[i]..]
+                .iter()
+                .take_while(|s| s.lo <= x)
+                .find(|s| s.hi >= x1 && s.lo < s.hi);
+            match found {
+                Some(s) => active.push(s.form),
+                None => {
+                    all = false;
+                    break;
+                }
+            }
+        }
+        if !all {
+            continue;
+        }
+        let slope = |t: f64| -> f64 {
+            prep.iter()
+                .zip(active.iter())
+                .map(|(p, f)| f.slope(&p.m.cf, t))
+                .sum()
+        };
+        let (d0, d1) = (slope(x), slope(x1));
+        if d0 < 0.0 && d1 > 0.0 {
+            let t = bisect(slope, x, x1);
+            let f: f64 = prep
+                .iter()
+                .zip(active.iter())
+                .map(|(p, f)| f.value(&p.m.cf, t))
+                .sum();
+            consider(f, t, best);
+        }
+    }
 }
 
 /// `F(x)` at a breakpoint, advancing the cursors past segments that end before `x`.
@@ -712,6 +804,53 @@ mod tests {
         })
     }
 
+    /// Teams of `n` UAVs with up to `p` pieces, loosely or tightly sequenced, with fuel.
+    fn team_of(
+        n: std::ops::Range<usize>,
+        p: std::ops::Range<usize>,
+    ) -> impl Strategy<Value = Vec<Member>> {
+        let piece = (
+            150.0..230.0f64,
+            5.0..90.0f64,
+            0.0..2.0f64,
+            prop::bool::weighted(0.7),
+            0.0..4e4f64,
+        );
+        let uav = (
+            prop::collection::vec(piece, p),
+            0.0..30.0f64,
+            0.0..40.0f64,
+            prop::bool::ANY,
+        );
+        prop::collection::vec(uav, n).prop_map(|uavs| {
+            uavs.into_iter()
+                .enumerate()
+                .map(|(i, (ps, delta, tau, window))| {
+                    let pieces: Vec<(f64, f64, f64, f64)> = ps
+                        .into_iter()
+                        .map(|(lo, w, a, fuel, b)| (lo, lo + w, a, if fuel { b } else { 0.0 }))
+                        .collect();
+                    let delta = if i == 0 { 0.0 } else { delta };
+                    Member {
+                        id: 1 + i as u32,
+                        t0: 0.0,
+                        delta,
+                        tau: if window { tau } else { 0.0 },
+                        cf: cf(&pieces),
+                    }
+                })
+                .collect()
+        })
+    }
+
+    fn arb_big_team() -> impl Strategy<Value = Vec<Member>> {
+        team_of(5..40, 1..9)
+    }
+
+    fn arb_medium_team() -> impl Strategy<Value = Vec<Member>> {
+        team_of(5..8, 1..4)
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(1500))]
 
@@ -735,6 +874,31 @@ mod tests {
                         sum += a.cost;
                     }
                     prop_assert!((sum - d.cost).abs() <= 1e-9 * d.cost.max(1.0));
+                }
+                (Err(CmError::Infeasible { .. }), None) => {}
+                (got, want) => prop_assert!(false, "cm {:?} brute {:?}", got, want),
+            }
+        }
+
+        /// Pruned and unpruned sweeps agree to the bit on teams spanning many blocks.
+        #[test]
+        fn pruning_changes_nothing(team in arb_big_team()) {
+            let (a, b) = (solve_with(&team, true), solve_with(&team, false));
+            match (a, b) {
+                (Ok(a), Ok(b)) => {
+                    prop_assert_eq!(a.ts.to_bits(), b.ts.to_bits());
+                    prop_assert_eq!(a.cost.to_bits(), b.cost.to_bits());
+                }
+                (a, b) => prop_assert_eq!(a, b),
+            }
+        }
+
+        /// Brute force on teams large enough for several blocks of breakpoints.
+        #[test]
+        fn matches_brute_force_on_medium_teams(team in arb_medium_team()) {
+            match (solve(&team), cm_brute_force(&team)) {
+                (Ok(d), Some((_, bf))) => {
+                    prop_assert!((d.cost - bf).abs() <= 1e-9 * bf.abs().max(1.0), "cm {} brute {}", d.cost, bf);
                 }
                 (Err(CmError::Infeasible { .. }), None) => {}
                 (got, want) => prop_assert!(false, "cm {:?} brute {:?}", got, want),

@@ -95,6 +95,14 @@ pub enum WppError {
     },
 }
 
+/// A walk of the graph with its exact edge exposures and cost at the search speed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GraphWalk {
+    pub points: Vec<V2>,
+    pub exposures: Vec<f64>,
+    pub cost: Cost,
+}
+
 /// Statistics of one search, for logs and benchmarks.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct SearchStats {
@@ -215,7 +223,44 @@ impl Planner {
         veh: &Vehicle,
         params: &SearchParams,
     ) -> Result<(Vec<Candidate>, SearchStats), WppError> {
+        let w = params.weights;
+        self.search(veh, params, |me, aug, walk, exposures, cost| {
+            me.candidate(veh, aug, &walk.vertices, exposures, cost.cost, w)
+        })
+    }
+
+    /// The k cheapest walks of the graph for `veh`, best first, whether flyable or not (the
+    /// graph search on its own, as benchmarked and as compared with brute force).
+    pub fn best_walks(
+        &mut self,
+        veh: &Vehicle,
+        params: &SearchParams,
+    ) -> Result<(Vec<GraphWalk>, SearchStats), WppError> {
+        self.search(veh, params, |_, aug, walk, exposures, cost| {
+            Some(GraphWalk {
+                points: walk
+                    .vertices
+                    .iter()
+                    .map(|&v| aug.points[v as usize])
+                    .collect(),
+                exposures: exposures.to_vec(),
+                cost,
+            })
+        })
+    }
+
+    /// Walks in exact-cost order (ties by vertex sequence); `accept` turns a walk into a result
+    /// or rejects it, and the search stops once `k` accepted results are certainly the best.
+    fn search<T>(
+        &mut self,
+        veh: &Vehicle,
+        params: &SearchParams,
+        mut accept: impl FnMut(&Self, &Augmented, &walks::Walk, &[f64], Cost) -> Option<T>,
+    ) -> Result<(Vec<T>, SearchStats), WppError> {
         self.check(veh, params)?;
+        if params.k == 0 {
+            return Err(WppError::BadParams("k must be at least 1"));
+        }
         let vs = params.search_speed.unwrap_or(0.5 * (veh.v_min + veh.v_max));
         let w = params.weights;
         let aug = self.augment(veh);
@@ -236,7 +281,7 @@ impl Planner {
         let graph = WalkGraph::new(aug.points.len(), &edge_list);
         let mut stats = SearchStats::default();
         let before = self.exact_count;
-        let mut found: Vec<(Cost, Vec<u32>, Candidate)> = Vec::new();
+        let mut found: Vec<(Cost, Vec<u32>, T)> = Vec::new();
         let mut any_walk = false;
         for walk in KWalks::new(&graph, aug.s, aug.t) {
             stats.walks_enumerated += 1;
@@ -266,7 +311,7 @@ impl Planner {
             if !exact.is_finite() {
                 continue;
             }
-            match self.candidate(veh, &aug, &walk.vertices, &exposures, exact.cost, w) {
+            match accept(self, &aug, &walk, &exposures, exact) {
                 Some(c) => {
                     let at = found
                         .binary_search_by(|(fc, fv, _)| {

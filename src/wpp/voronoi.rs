@@ -229,41 +229,89 @@ fn clip_halfplane(poly: &[V2], site: V2, other: V2, out: &mut Vec<V2>) {
     }
 }
 
-/// Assigns one id to all points within a tolerance (hash grid of tolerance-sized buckets).
+/// A multiply-shift hasher for integer bucket keys (SipHash is the slow part otherwise).
+#[derive(Default)]
+struct BucketHasher(u64);
+
+impl std::hash::Hasher for BucketHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.write_u64(b as u64);
+        }
+    }
+    fn write_u64(&mut self, x: u64) {
+        self.0 = (self.0.rotate_left(5) ^ x).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    }
+    fn write_i64(&mut self, x: i64) {
+        self.write_u64(x as u64);
+    }
+}
+
+type Buckets = HashMap<(i64, i64), u32, std::hash::BuildHasherDefault<BucketHasher>>;
+
+/// Assigns one id to all points within a tolerance: a hash grid of buckets 64 tolerances wide,
+/// each a linked list of ids; neighbouring buckets are searched only for points near an edge.
 struct VertexMerger {
     origin: V2,
     tol: f64,
-    buckets: HashMap<(i64, i64), Vec<u32>>,
+    bucket: f64,
+    heads: Buckets,
+    next: Vec<u32>,
     vertices: Vec<V2>,
 }
+
+const END: u32 = u32::MAX;
 
 impl VertexMerger {
     fn new(origin: V2, tol: f64) -> Self {
         VertexMerger {
             origin,
             tol,
-            buckets: HashMap::new(),
+            bucket: 64.0 * tol,
+            heads: Buckets::default(),
+            next: Vec::new(),
             vertices: Vec::new(),
         }
     }
 
-    fn bucket(&self, p: V2) -> (i64, i64) {
-        let r = (p - self.origin) / self.tol;
-        (r.x.floor() as i64, r.y.floor() as i64)
-    }
-
     fn id(&mut self, p: V2) -> u32 {
-        let (bx, by) = self.bucket(p);
+        let r = (p - self.origin) / self.bucket;
+        let (bx, by) = (r.x.floor(), r.y.floor());
+        let key = (bx as i64, by as i64);
+        // Which neighbours can hold a point within tol: only those whose edge is that close.
+        let f = self.tol / self.bucket;
+        let (fx, fy) = (r.x - bx, r.y - by);
+        let xs: &[i64] = if fx < f {
+            &[0, -1]
+        } else if fx > 1.0 - f {
+            &[0, 1]
+        } else {
+            &[0]
+        };
+        let ys: &[i64] = if fy < f {
+            &[0, -1]
+        } else if fy > 1.0 - f {
+            &[0, 1]
+        } else {
+            &[0]
+        };
         let mut best: Option<(f64, u32)> = None;
-        for dx in -1..=1 {
-            for dy in -1..=1 {
-                if let Some(ids) = self.buckets.get(&(bx + dx, by + dy)) {
-                    for &id in ids {
-                        let d = (self.vertices[id as usize] - p).norm();
-                        if d <= self.tol && best.is_none_or(|(bd, bid)| (d, id) < (bd, bid)) {
-                            best = Some((d, id));
-                        }
+        for &dx in xs {
+            for &dy in ys {
+                let mut id = self
+                    .heads
+                    .get(&(key.0 + dx, key.1 + dy))
+                    .copied()
+                    .unwrap_or(END);
+                while id != END {
+                    let d = (self.vertices[id as usize] - p).norm();
+                    if d <= self.tol && best.is_none_or(|(bd, bid)| (d, id) < (bd, bid)) {
+                        best = Some((d, id));
                     }
+                    id = self.next[id as usize];
                 }
             }
         }
@@ -272,7 +320,9 @@ impl VertexMerger {
         }
         let id = self.vertices.len() as u32;
         self.vertices.push(p);
-        self.buckets.entry((bx, by)).or_default().push(id);
+        let head = self.heads.entry(key).or_insert(END);
+        self.next.push(*head);
+        *head = id;
         id
     }
 }

@@ -162,7 +162,10 @@ pub struct KWalks<'g> {
     t: u32,
     src: u32,
     sink: u32,
-    paths: Vec<Vec<Rec>>,
+    /// The best path to each node (Dijkstra's tree); `cost.cost` infinite if unreachable.
+    first: Vec<Rec>,
+    /// Paths 2, 3, ... to each node, computed on demand.
+    more: Vec<Vec<Rec>>,
     cand: Vec<BinaryHeap<Reverse<(Key, u32, u32)>>>,
     cand_init: Vec<bool>,
     extended: Vec<u32>,
@@ -181,7 +184,8 @@ impl<'g> KWalks<'g> {
             t,
             src: 2 * m,
             sink: 2 * m + 1,
-            paths: vec![Vec::new(); nodes],
+            first: Vec::new(),
+            more: vec![Vec::new(); nodes],
             cand: (0..nodes).map(|_| BinaryHeap::new()).collect(),
             cand_init: vec![false; nodes],
             extended: vec![1; nodes],
@@ -195,6 +199,30 @@ impl<'g> KWalks<'g> {
             me.exhausted.iter_mut().for_each(|x| *x = true);
         }
         me
+    }
+
+    /// How many paths to `n` are known.
+    #[inline]
+    fn known(&self, n: u32) -> usize {
+        let reachable = self
+            .first
+            .get(n as usize)
+            .is_some_and(|r| r.cost.cost.is_finite());
+        if reachable {
+            1 + self.more[n as usize].len()
+        } else {
+            0
+        }
+    }
+
+    /// The k-th (1-based) path to `n`, which must be known.
+    #[inline]
+    fn path(&self, n: u32, k: usize) -> Rec {
+        if k == 1 {
+            self.first[n as usize]
+        } else {
+            self.more[n as usize][k - 2]
+        }
     }
 
     /// Weight of the arc into line-graph node `n`.
@@ -246,47 +274,51 @@ impl<'g> KWalks<'g> {
     }
 
     fn dijkstra(&mut self) {
-        let nodes = self.paths.len();
-        let mut dist: Vec<Option<Cost>> = vec![None; nodes];
-        let mut pred = vec![NONE; nodes];
+        let nodes = self.more.len();
+        let unreached = Rec {
+            cost: Cost::new(f64::INFINITY, f64::INFINITY),
+            pred: NONE,
+            pred_k: 1,
+        };
+        let mut first = vec![unreached; nodes];
         let mut done = vec![false; nodes];
+        // Non-negative floats order as their bit patterns: compare integers, not floats.
+        let key = |c: Cost| ((c.cost + 0.0).to_bits(), (c.length + 0.0).to_bits());
         let mut heap = BinaryHeap::new();
-        dist[self.src as usize] = Some(Cost::ZERO);
-        heap.push(Reverse((Key(Cost::ZERO), self.src)));
-        while let Some(Reverse((Key(c), n))) = heap.pop() {
+        first[self.src as usize].cost = Cost::ZERO;
+        heap.push(Reverse((key(Cost::ZERO), self.src)));
+        while let Some(Reverse((_, n))) = heap.pop() {
             if done[n as usize] {
                 continue;
             }
             done[n as usize] = true;
+            let c = first[n as usize].cost;
             let mut relax = |m: u32| {
+                if done[m as usize] {
+                    return;
+                }
                 let nc = c + self.w(m);
-                let better = match dist[m as usize] {
-                    None => true,
-                    Some(old) => nc.total_cmp(&old) == Ordering::Less,
-                };
-                if better && !done[m as usize] {
-                    dist[m as usize] = Some(nc);
-                    pred[m as usize] = n;
-                    heap.push(Reverse((Key(nc), m)));
+                if nc.total_cmp(&first[m as usize].cost) == Ordering::Less {
+                    first[m as usize] = Rec {
+                        cost: nc,
+                        pred: n,
+                        pred_k: 1,
+                    };
+                    heap.push(Reverse((key(nc), m)));
                 }
             };
             self.successors(n, &mut relax);
         }
-        for n in 0..nodes {
-            if let Some(c) = dist[n] {
-                self.paths[n].push(Rec {
-                    cost: c,
-                    pred: pred[n],
-                    pred_k: 1,
-                });
-            } else {
+        for (n, r) in first.iter().enumerate() {
+            if !r.cost.cost.is_finite() {
                 self.exhausted[n] = true;
             }
         }
+        self.first = first;
     }
 
     fn init_candidates(&mut self, n: u32) {
-        let tree = self.paths[n as usize][0].pred;
+        let tree = self.first[n as usize].pred;
         let wn = self.w(n);
         let mut found = Vec::new();
         self.predecessors(n, &mut |p| {
@@ -295,8 +327,8 @@ impl<'g> KWalks<'g> {
             }
         });
         for p in found {
-            if let Some(first) = self.paths[p as usize].first() {
-                let c = first.cost + wn;
+            if self.known(p) >= 1 {
+                let c = self.first[p as usize].cost + wn;
                 self.cand[n as usize].push(Reverse((Key(c), p, 1)));
             }
         }
@@ -309,8 +341,8 @@ impl<'g> KWalks<'g> {
         self.on_stack[n0 as usize] = true;
         while let Some(&(n, k)) = stack.last() {
             let ni = n as usize;
-            if self.paths[ni].len() >= k || self.exhausted[ni] || n == self.src {
-                if n == self.src && self.paths[ni].len() < k {
+            if self.known(n) >= k || self.exhausted[ni] || n == self.src {
+                if n == self.src && self.known(n) < k {
                     self.exhausted[ni] = true;
                 }
                 self.on_stack[ni] = false;
@@ -322,10 +354,10 @@ impl<'g> KWalks<'g> {
             }
             if (self.extended[ni] as usize) < k {
                 // The (k-1)-th path is pi^j(p) + n; its successor pi^(j+1)(p) + n is a candidate.
-                let last = self.paths[ni][k - 2];
+                let last = self.path(n, k - 1);
                 let (p, j) = (last.pred, last.pred_k as usize);
                 let pi = p as usize;
-                if self.paths[pi].len() < j + 1 && !self.exhausted[pi] {
+                if self.known(p) < j + 1 && !self.exhausted[pi] {
                     if self.on_stack[pi] {
                         // Only possible with a zero-cost cycle, which Cost rules out; stop safely.
                         debug_assert!(false, "REA recursion revisited node {p}");
@@ -336,31 +368,31 @@ impl<'g> KWalks<'g> {
                         continue;
                     }
                 }
-                if let Some(next) = self.paths[pi].get(j) {
-                    let c = next.cost + self.w(n);
+                if self.known(p) > j {
+                    let c = self.path(p, j + 1).cost + self.w(n);
                     self.cand[ni].push(Reverse((Key(c), p, j as u32 + 1)));
                 }
                 self.extended[ni] = k as u32;
             }
             match self.cand[ni].pop() {
                 Some(Reverse((Key(cost), pred, pred_k))) => {
-                    self.paths[ni].push(Rec { cost, pred, pred_k })
+                    self.more[ni].push(Rec { cost, pred, pred_k })
                 }
                 None => self.exhausted[ni] = true,
             }
             self.on_stack[ni] = false;
             stack.pop();
         }
-        self.paths[n0 as usize].len() >= k0
+        self.known(n0) >= k0
     }
 
     fn reconstruct(&self, k: usize) -> Walk {
-        let top = self.paths[self.sink as usize][k - 1];
+        let top = self.path(self.sink, k);
         let mut directed = Vec::new();
         let (mut n, mut kk) = (top.pred, top.pred_k as usize);
         while n != self.src {
             directed.push(n);
-            let r = self.paths[n as usize][kk - 1];
+            let r = self.path(n, kk);
             n = r.pred;
             kk = r.pred_k as usize;
         }
@@ -379,9 +411,7 @@ impl<'g> KWalks<'g> {
 impl Iterator for KWalks<'_> {
     type Item = Walk;
     fn next(&mut self) -> Option<Walk> {
-        if self.exhausted[self.sink as usize]
-            && self.paths[self.sink as usize].len() <= self.emitted
-        {
+        if self.exhausted[self.sink as usize] && self.known(self.sink) <= self.emitted {
             return None;
         }
         let k = self.emitted + 1;
