@@ -163,49 +163,29 @@ impl Route {
         rest: &[V2],
         entry_radius: f64,
     ) -> Result<Route, DtsError> {
+        let first = *rest
+            .iter()
+            .find(|&&p| p != start)
+            .ok_or(DtsError::TooShort)?;
+        let entry = entry_point(start, heading, first, entry_radius)?;
+        Route::with_entry_point(start, entry.map(|p| (p, entry_radius)), rest)
+    }
+
+    /// `with_entry` with the entry point already known (see [`entry_point`]).
+    pub fn with_entry_point(
+        start: V2,
+        entry: Option<(V2, f64)>,
+        rest: &[V2],
+    ) -> Result<Route, DtsError> {
         let mut pts = vec![start];
         pts.extend_from_slice(rest);
         let mut route = Route::new(&pts)?;
-        if !(entry_radius.is_finite() && entry_radius > 0.0 && heading.is_finite()) {
-            return Err(DtsError::BadLimits {
-                speed: entry_radius,
-                turn_rate: heading,
-            });
-        }
-        let h = unit(heading);
-        let next = route.waypoints[1];
-        let alpha_at = |l: f64| turn_angle(h, next - (start + h * l)).abs();
-        if alpha_at(0.0) < STRAIGHT {
-            return Ok(route);
-        }
-        // Smallest l >= 0 with l = R * reach(alpha(l)); f(0) < 0 and f > 0 beyond R * reach(pi).
-        let f = |l: f64| l - entry_radius * corner_reach(alpha_at(l));
-        let l_hi = entry_radius * corner_reach(PI) * (1.0 + 1e-9) + 1e-9;
-        let samples = 256;
-        let mut a = 0.0;
-        let mut b = l_hi;
-        for i in 1..=samples {
-            let l = l_hi * i as f64 / samples as f64;
-            if f(l) >= 0.0 {
-                b = l;
-                break;
-            }
-            a = l;
-        }
-        for _ in 0..200 {
-            let m = 0.5 * (a + b);
-            if m <= a || m >= b {
-                break;
-            }
-            if f(m) >= 0.0 {
-                b = m;
-            } else {
-                a = m;
+        if let Some((p, radius)) = entry {
+            if p != start && p != route.waypoints[1] {
+                route.waypoints.insert(1, p);
+                route.fixed_radius.insert(1, Some(radius));
             }
         }
-        let entry = start + h * b;
-        route.waypoints.insert(1, entry);
-        route.fixed_radius.insert(1, Some(entry_radius));
         Ok(route)
     }
 
@@ -340,6 +320,53 @@ impl Route {
         }
         Ok(Path::new(prims, speed, turn_rate))
     }
+}
+
+/// Where a UAV at `start` flying `heading` must turn, with a length-matching manoeuvre of
+/// `radius`, to fly on towards `next`: the smallest `l >= 0` with `l = radius * reach(alpha(l))`,
+/// `alpha(l)` being the heading change at `start + l * heading`. `None` when already on course.
+pub fn entry_point(start: V2, heading: f64, next: V2, radius: f64) -> Result<Option<V2>, DtsError> {
+    if !(radius.is_finite() && radius > 0.0 && heading.is_finite()) {
+        return Err(DtsError::BadLimits {
+            speed: radius,
+            turn_rate: heading,
+        });
+    }
+    if !(next.x.is_finite() && next.y.is_finite()) || next == start {
+        return Err(DtsError::TooShort);
+    }
+    let h = unit(heading);
+    let alpha_at = |l: f64| turn_angle(h, next - (start + h * l)).abs();
+    if alpha_at(0.0) < STRAIGHT {
+        return Ok(None);
+    }
+    // f(0) < 0, and f > 0 beyond radius * reach(pi). The first sign change on a coarse scan,
+    // then bisection, finds the smallest root (f can cross more than once near `next`).
+    let f = |l: f64| l - radius * corner_reach(alpha_at(l));
+    let l_hi = radius * corner_reach(PI) * (1.0 + 1e-9) + 1e-9;
+    let samples = 48;
+    let mut a = 0.0;
+    let mut b = l_hi;
+    for i in 1..=samples {
+        let l = l_hi * i as f64 / samples as f64;
+        if f(l) >= 0.0 {
+            b = l;
+            break;
+        }
+        a = l;
+    }
+    for _ in 0..200 {
+        let m = 0.5 * (a + b);
+        if m <= a || m >= b {
+            break;
+        }
+        if f(m) >= 0.0 {
+            b = m;
+        } else {
+            a = m;
+        }
+    }
+    Ok(Some(start + h * b))
 }
 
 /// One primitive of a smoothed path: a straight or an arc of constant curvature (1/m, positive

@@ -415,4 +415,105 @@ mod tests {
             assert!(rows.windows(2).all(|w| w[1][0] > w[0][0]));
         }
     }
+
+    fn random_scenario() -> impl proptest::strategy::Strategy<Value = Scenario> {
+        use crate::scenario::{Locations, PlannerConfig, TimingKind};
+        use proptest::prelude::*;
+        let point = || (0.0..5000.0f64, 0.0..5000.0f64).prop_map(|(n, e)| V2::new(n, e));
+        let uav = (
+            point(),
+            -3.2..3.2f64,
+            point(),
+            12.0..25.0f64,
+            0.0..15.0f64,
+            8.0..40.0f64,
+            0.0..60.0f64,
+            0.0..40.0f64,
+        );
+        (
+            prop::collection::vec(point(), 0..60),
+            prop::collection::vec(uav, 1..5),
+            0u8..3,
+            1usize..8,
+            0.0..1.0f64,
+        )
+            .prop_map(|(threats, uavs, kind, k, kappa)| {
+                let n = uavs.len();
+                let kind = [
+                    TimingKind::Simultaneous,
+                    TimingKind::Tight,
+                    TimingKind::Loose,
+                ][kind as usize];
+                let mut delta = vec![0.0; n];
+                let mut tau = vec![0.0; n];
+                let specs = uavs
+                    .iter()
+                    .enumerate()
+                    .map(|(i, &(start, heading, target, v_min, dv, rate, d, t))| {
+                        if i > 0 && kind != TimingKind::Simultaneous {
+                            delta[i] = d;
+                        }
+                        if kind == TimingKind::Loose {
+                            tau[i] = t;
+                        }
+                        UavSpec {
+                            id: i as u8 + 1,
+                            start,
+                            heading,
+                            target,
+                            v_min,
+                            v_max: v_min + dv,
+                            turn_rate: rate.to_radians(),
+                        }
+                    })
+                    .collect();
+                let mut planner = PlannerConfig::default();
+                planner.k_paths = k;
+                planner.weights.kappa = kappa;
+                Scenario {
+                    file: "random.toml".into(),
+                    planner,
+                    timing: Timing { kind, delta, tau },
+                    threats,
+                    area: None,
+                    uavs: specs,
+                    warnings: vec![],
+                    locations: Locations::default(),
+                }
+            })
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(150))]
+
+        /// Random missions either plan consistently or fail with a located error; never a panic.
+        #[test]
+        fn random_missions(sc in random_scenario()) {
+            use proptest::prop_assert;
+            match plan_team(&sc) {
+                Ok(plan) => {
+                    let ts = plan.decision.ts;
+                    for (i, u) in plan.uavs.iter().enumerate() {
+                        let lo = ts + sc.timing.delta[i];
+                        prop_assert!(u.assignment.arrival >= lo - 1e-6);
+                        prop_assert!(u.assignment.arrival <= lo + sc.timing.tau[i] + 1e-6);
+                        prop_assert!(u.speed >= u.spec.v_min - 1e-9 && u.speed <= u.spec.v_max + 1e-9);
+                        prop_assert!((u.path.duration() - u.assignment.theta).abs() < 1e-6);
+                        for c in &u.candidates {
+                            prop_assert!((c.piece.theta_min - c.length / c.v_hi).abs() < 1e-9 * c.piece.theta_min);
+                            prop_assert!(c.route.max_speed(u.spec.turn_rate) >= c.v_hi * (1.0 - 1e-9));
+                        }
+                        let rows = trajectory(&u.path, 5.0);
+                        let last = rows[rows.len() - 1];
+                        prop_assert!((V2::new(last[1], last[2]) - u.spec.target).norm() < 0.1);
+                        prop_assert!(rows.iter().all(|r| r[5].abs() <= u.spec.turn_rate * (1.0 + 1e-12)));
+                    }
+                }
+                Err(e) => {
+                    let msg = e.to_string();
+                    prop_assert!(msg.starts_with("random.toml:"), "{}", msg);
+                }
+            }
+        }
+    }
 }

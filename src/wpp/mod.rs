@@ -87,12 +87,9 @@ pub enum WppError {
     ThreatOnEndpoint { what: &'static str, index: usize },
     #[error("no walk joins start and target")]
     NoPath,
-    #[error("none of the {tried} walks examined can be flown between {v_min} and {v_max} m/s")]
-    NoFlyablePath {
-        tried: usize,
-        v_min: f64,
-        v_max: f64,
-    },
+    #[error("none of the {tried} walks examined can be flown at v_min = {v_min} m/s or faster: {}",
+        unflyable_why(*.best))]
+    NoFlyablePath { tried: usize, best: f64, v_min: f64 },
 }
 
 /// A walk of the graph with its exact edge exposures and cost at the search speed.
@@ -103,12 +100,25 @@ pub struct GraphWalk {
     pub cost: Cost,
 }
 
+fn unflyable_why(best: f64) -> String {
+    if best < 0.0 {
+        "the turn from the start heading onto them does not fit".to_string()
+    } else {
+        format!(
+            "the best allows {best:.1} m/s (legs too short for the turns between them; \
+             a higher turn-rate limit or a lower v_min helps)"
+        )
+    }
+}
+
 /// Statistics of one search, for logs and benchmarks.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct SearchStats {
     pub walks_enumerated: usize,
     pub exact_edges: usize,
     pub rejected_unflyable: usize,
+    /// The highest speed any rejected walk could be flown at (negative: not at all).
+    pub best_rejected_speed: f64,
 }
 
 /// The planner for one threat set and operating area, shared by every UAV planning against it
@@ -165,6 +175,15 @@ impl Planner {
             self.exact_count += 1;
         }
         self.exact[e]
+    }
+
+    /// Replaces every lower bound by the exact exposure: the search then never needs the
+    /// stopping rule's guarantee (the reference the lazy search is tested against).
+    #[cfg(test)]
+    fn make_exact(&mut self) {
+        for e in 0..self.len.len() {
+            self.lower[e] = self.exact_base(e);
+        }
     }
 
     fn check(&self, veh: &Vehicle, params: &SearchParams) -> Result<(), WppError> {
@@ -224,9 +243,35 @@ impl Planner {
         params: &SearchParams,
     ) -> Result<(Vec<Candidate>, SearchStats), WppError> {
         let w = params.weights;
-        self.search(veh, params, |me, aug, walk, exposures, cost| {
-            me.candidate(veh, aug, &walk.vertices, exposures, cost.cost, w)
-        })
+        // The entry turn depends only on a walk's first vertex: work it out once per vertex.
+        let mut entries: std::collections::HashMap<u32, Option<Option<V2>>> = Default::default();
+        self.search(
+            veh,
+            params,
+            |_, aug, walk| {
+                let first = walk.vertices[1];
+                let entry = *entries.entry(first).or_insert_with(|| {
+                    let next = if walk.vertices.len() == 2 {
+                        veh.target
+                    } else {
+                        aug.points[first as usize]
+                    };
+                    crate::dts::entry_point(veh.start, veh.heading, next, veh.entry_radius()).ok()
+                });
+                flyable_route(veh, aug, &walk.vertices, entry)
+            },
+            |me, _, walk, exposures, cost, (route, v_hi)| {
+                me.candidate(
+                    veh,
+                    route,
+                    v_hi,
+                    walk.vertices.len(),
+                    exposures,
+                    cost.cost,
+                    w,
+                )
+            },
+        )
     }
 
     /// The k cheapest walks of the graph for `veh`, best first, whether flyable or not (the
@@ -236,26 +281,34 @@ impl Planner {
         veh: &Vehicle,
         params: &SearchParams,
     ) -> Result<(Vec<GraphWalk>, SearchStats), WppError> {
-        self.search(veh, params, |_, aug, walk, exposures, cost| {
-            Some(GraphWalk {
-                points: walk
-                    .vertices
-                    .iter()
-                    .map(|&v| aug.points[v as usize])
-                    .collect(),
-                exposures: exposures.to_vec(),
-                cost,
-            })
-        })
+        self.search(
+            veh,
+            params,
+            |_, _, _| Ok(()),
+            |_, aug, walk, exposures, cost, ()| {
+                Some(GraphWalk {
+                    points: walk
+                        .vertices
+                        .iter()
+                        .map(|&v| aug.points[v as usize])
+                        .collect(),
+                    exposures: exposures.to_vec(),
+                    cost,
+                })
+            },
+        )
     }
 
-    /// Walks in exact-cost order (ties by vertex sequence); `accept` turns a walk into a result
-    /// or rejects it, and the search stops once `k` accepted results are certainly the best.
-    fn search<T>(
+    /// Walks in exact-cost order (ties by vertex sequence). `pre` looks at a walk's geometry
+    /// first and may reject it (with the best speed it would allow) before any exact sum is
+    /// paid for; `accept` turns it into a result. The search stops once `k` accepted results are
+    /// certainly the best.
+    fn search<T, P>(
         &mut self,
         veh: &Vehicle,
         params: &SearchParams,
-        mut accept: impl FnMut(&Self, &Augmented, &walks::Walk, &[f64], Cost) -> Option<T>,
+        mut pre: impl FnMut(&Self, &Augmented, &walks::Walk) -> Result<P, f64>,
+        mut accept: impl FnMut(&Self, &Augmented, &walks::Walk, &[f64], Cost, P) -> Option<T>,
     ) -> Result<(Vec<T>, SearchStats), WppError> {
         self.check(veh, params)?;
         if params.k == 0 {
@@ -279,7 +332,10 @@ impl Planner {
             edge_list.push((x.ends, cost_of(x.len, x.exposure)));
         }
         let graph = WalkGraph::new(aug.points.len(), &edge_list);
-        let mut stats = SearchStats::default();
+        let mut stats = SearchStats {
+            best_rejected_speed: f64::NEG_INFINITY,
+            ..SearchStats::default()
+        };
         let before = self.exact_count;
         let mut found: Vec<(Cost, Vec<u32>, T)> = Vec::new();
         let mut any_walk = false;
@@ -294,6 +350,14 @@ impl Planner {
             if stats.walks_enumerated > WALK_CAP {
                 break;
             }
+            let pre_ok = match pre(self, &aug, &walk) {
+                Ok(p) => p,
+                Err(speed) => {
+                    stats.rejected_unflyable += 1;
+                    stats.best_rejected_speed = stats.best_rejected_speed.max(speed);
+                    continue;
+                }
+            };
             // Exact cost, summed along the walk from the start as the search sums.
             let mut exact = Cost::ZERO;
             let mut exposures = Vec::with_capacity(walk.edges.len());
@@ -311,7 +375,7 @@ impl Planner {
             if !exact.is_finite() {
                 continue;
             }
-            match accept(self, &aug, &walk, &exposures, exact) {
+            match accept(self, &aug, &walk, &exposures, exact, pre_ok) {
                 Some(c) => {
                     let at = found
                         .binary_search_by(|(fc, fv, _)| {
@@ -328,8 +392,8 @@ impl Planner {
             return Err(if any_walk {
                 WppError::NoFlyablePath {
                     tried: stats.walks_enumerated,
+                    best: stats.best_rejected_speed,
                     v_min: veh.v_min,
-                    v_max: veh.v_max,
                 }
             } else {
                 WppError::NoPath
@@ -339,39 +403,29 @@ impl Planner {
         Ok((found.into_iter().map(|(_, _, c)| c).collect(), stats))
     }
 
-    /// The candidate for a walk, or `None` if the smoother cannot fly it in the speed range.
+    /// The candidate for a flyable route made from a walk of `n` vertices.
+    #[allow(clippy::too_many_arguments)]
     fn candidate(
         &self,
         veh: &Vehicle,
-        aug: &Augmented,
-        vertices: &[u32],
+        route: Route,
+        v_hi: f64,
+        n: usize,
         exposures: &[f64],
         search_cost: f64,
         w: CostWeights,
     ) -> Option<Candidate> {
-        // The walk's points, with the exact start and target (they may have merged into a
-        // vertex within the tolerance).
-        let mut pts: Vec<V2> = vertices.iter().map(|&v| aug.points[v as usize]).collect();
-        let n = pts.len();
-        pts[0] = veh.start;
-        pts[n - 1] = veh.target;
-        let route =
-            Route::with_entry(veh.start, veh.heading, &pts[1..], veh.entry_radius()).ok()?;
-        let v_hi = route.max_speed(veh.turn_rate).min(veh.v_max);
-        if v_hi < veh.v_min {
-            return None;
-        }
         // Exposure: graph edges strictly inside the walk are exact already; the first and the
         // last segments of the route are recomputed for the exact start, entry point and target.
         let wp = route.waypoints();
-        let first_inner = wp.len() - (n - 1); // index of pts[1] in the route
+        let first_inner = wp.len() - (n - 1); // index of the walk's second vertex in the route
         let mut exposure = 0.0;
         for s in wp[..=first_inner].windows(2) {
             exposure += self.field.exposure(s[0], s[1]);
         }
         if n >= 3 {
             exposure += exposures[1..n - 2].iter().sum::<f64>();
-            exposure += self.field.exposure(pts[n - 2], pts[n - 1]);
+            exposure += self.field.exposure(wp[wp.len() - 2], wp[wp.len() - 1]);
         }
         let length = route.length();
         let piece = Piece::for_path(length, exposure, veh.v_min, v_hi, &w)?;
@@ -427,6 +481,31 @@ impl Planner {
             t,
         }
     }
+}
+
+/// The route a walk would be flown on and its highest flyable speed, or the speed it would
+/// allow (negative: not at all) when that is below `v_min`.
+fn flyable_route(
+    veh: &Vehicle,
+    aug: &Augmented,
+    vertices: &[u32],
+    entry: Option<Option<V2>>,
+) -> Result<(Route, f64), f64> {
+    // The walk's points, with the exact start and target (they may have merged into a vertex
+    // within the tolerance).
+    let mut pts: Vec<V2> = vertices.iter().map(|&v| aug.points[v as usize]).collect();
+    let n = pts.len();
+    pts[0] = veh.start;
+    pts[n - 1] = veh.target;
+    let entry = entry.ok_or(-1.0)?;
+    let route =
+        Route::with_entry_point(veh.start, entry.map(|p| (p, veh.entry_radius())), &pts[1..])
+            .map_err(|_| -1.0)?;
+    let v_hi = route.max_speed(veh.turn_rate).min(veh.v_max);
+    if v_hi < veh.v_min {
+        return Err(v_hi);
+    }
+    Ok((route, v_hi))
 }
 
 struct Extra {
@@ -518,6 +597,50 @@ mod tests {
         }
     }
 
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(120))]
+
+        /// The lazy search (lower bounds, exact sums on demand) returns exactly the walks an
+        /// all-exact search returns: same vertices, same costs to the bit, same order.
+        #[test]
+        fn lazy_search_equals_all_exact(m in 0usize..120, seed in 0u64..10_000, k in 1usize..15,
+                                        sx in 0.0..5000.0f64, sy in 0.0..5000.0f64,
+                                        tx in 0.0..5000.0f64, ty in 0.0..5000.0f64) {
+            let threats = lattice(m, seed);
+            let veh = vehicle(V2::new(sx, sy), V2::new(tx, ty));
+            proptest::prop_assume!((veh.target - veh.start).norm() > 1.0);
+            proptest::prop_assume!(!threats.contains(&veh.start) && !threats.contains(&veh.target));
+            let params = SearchParams { k, weights: weights(), search_speed: None };
+            let mut lazy = Planner::new(&threats, area()).unwrap();
+            let mut eager = Planner::new(&threats, area()).unwrap();
+            eager.make_exact();
+            let a = lazy.best_walks(&veh, &params).map(|r| r.0);
+            let b = eager.best_walks(&veh, &params).map(|r| r.0);
+            proptest::prop_assert_eq!(a, b);
+        }
+    }
+
+    #[test]
+    fn start_and_target_outside_the_threats_hull() {
+        // Threats in the middle, start and target far out in unbounded (before clipping) cells.
+        let threats: Vec<V2> = (0..6)
+            .map(|i| V2::new(2000.0 + 150.0 * i as f64, 2500.0 + 90.0 * (i % 2) as f64))
+            .collect();
+        let mut p = Planner::new(&threats, area()).unwrap();
+        let params = SearchParams {
+            k: 4,
+            weights: weights(),
+            search_speed: None,
+        };
+        let (c, _) = p
+            .plan(
+                &vehicle(V2::new(-400.0, -400.0), V2::new(5400.0, 5400.0)),
+                &params,
+            )
+            .unwrap();
+        assert_eq!(c.len(), 4);
+    }
+
     #[test]
     fn degenerate_threat_sets_still_give_paths() {
         let params = SearchParams {
@@ -534,6 +657,22 @@ mod tests {
                 .map(|i| V2::new(600.0 * i as f64, 600.0 * i as f64 + 300.0))
                 .collect(),
             vec![V2::new(2000.0, 2000.0); 5],
+            // Co-circular: eight sites on a circle, one Voronoi vertex of degree eight.
+            (0..8)
+                .map(|i| {
+                    let a = std::f64::consts::FRAC_PI_4 * i as f64;
+                    V2::new(2500.0 + 800.0 * a.cos(), 2500.0 + 800.0 * a.sin())
+                })
+                .collect(),
+            // A square lattice: every Voronoi vertex is degenerate.
+            (0..25)
+                .map(|i| {
+                    V2::new(
+                        500.0 + 1000.0 * (i / 5) as f64,
+                        700.0 + 1000.0 * (i % 5) as f64,
+                    )
+                })
+                .collect(),
         ];
         for t in sets {
             let mut p = Planner::new(&t, area()).unwrap();
