@@ -467,8 +467,10 @@ mod tests {
                         }
                     })
                     .collect();
-                let mut planner = PlannerConfig::default();
-                planner.k_paths = k;
+                let mut planner = PlannerConfig {
+                    k_paths: k,
+                    ..PlannerConfig::default()
+                };
                 planner.weights.kappa = kappa;
                 Scenario {
                     file: "random.toml".into(),
