@@ -15,7 +15,9 @@ fn root() -> PathBuf {
 }
 
 fn scenario(name: &str) -> PathBuf {
-    root().join("configs/scenarios").join(format!("{name}.toml"))
+    root()
+        .join("configs/scenarios")
+        .join(format!("{name}.toml"))
 }
 
 fn run(args: &[&str]) -> Output {
@@ -23,12 +25,7 @@ fn run(args: &[&str]) -> Output {
 }
 
 fn keys(v: &Value) -> Vec<String> {
-    let mut k: Vec<String> = v
-        .as_object()
-        .expect("an object")
-        .keys()
-        .cloned()
-        .collect();
+    let mut k: Vec<String> = v.as_object().expect("an object").keys().cloned().collect();
     k.sort();
     k
 }
@@ -89,7 +86,15 @@ fn plan_json_has_exactly_the_documented_schema() {
             for p in paths {
                 assert_eq!(
                     keys(p),
-                    ["a", "b", "exposure", "length_m", "theta_max_s", "theta_min_s", "waypoints"]
+                    [
+                        "a",
+                        "b",
+                        "exposure",
+                        "length_m",
+                        "theta_max_s",
+                        "theta_min_s",
+                        "waypoints"
+                    ]
                 );
                 let w = p["waypoints"].as_array().expect("waypoints");
                 assert!(w.len() >= 2 && w.iter().all(|q| q.as_array().map(Vec::len) == Some(2)));
@@ -129,7 +134,11 @@ fn trajectory_rows_are_sampled_at_the_rate_and_end_at_arrival() {
         let last = row(rows.len() - 1);
         assert!((last[0] - u["arrival_s"].as_f64().expect("arrival")).abs() < 1e-9);
         let speed = u["speed_mps"].as_f64().expect("speed");
-        assert!(rows.iter().enumerate().all(|(k, _)| (row(k)[4] - speed).abs() < 1e-12));
+        assert!(
+            rows.iter()
+                .enumerate()
+                .all(|(k, _)| (row(k)[4] - speed).abs() < 1e-12)
+        );
     }
 }
 
@@ -170,7 +179,12 @@ fn line_of(text: &str, needle: &str) -> usize {
 fn bad_scenarios_exit_2_with_a_location() {
     let cases = [
         ("v_min = 18.0", "v_min = nan", "v_min = nan", "finite"),
-        ("v_max = 30.0", "v_max = 10.0", "v_max = 10.0", "below v_min"),
+        (
+            "v_max = 30.0",
+            "v_max = 10.0",
+            "v_max = 10.0",
+            "below v_min",
+        ),
         ("kappa = 0.5 ", "kapa = 0.5 ", "kapa = 0.5", "kapa"),
         ("heading_deg = 40.0\n", "", "[[uav]]", "heading_deg"),
     ];
@@ -187,7 +201,12 @@ fn threat_on_a_start_and_an_empty_team() {
     let text = mission_with("[2276.7, 593.8],", "[2276.7, 593.8], [900.0, 1400.0],");
     let f = Scratch::new("on-start.toml", &text);
     let out = run(&["plan", f.path()]);
-    assert_user_error(&out, f.path(), line_of(&text, "start = [900.0, 1400.0]"), "infinite");
+    assert_user_error(
+        &out,
+        f.path(),
+        line_of(&text, "start = [900.0, 1400.0]"),
+        "infinite",
+    );
 
     let full = std::fs::read_to_string(scenario("simultaneous")).expect("read");
     let cut = full.find("[[uav]]").expect("uav");
@@ -205,7 +224,12 @@ fn infeasible_timing_names_the_uavs_at_the_timing_table() {
     let text = mission_with("delta_s = [0.0, 0.0, 0.0]", "delta_s = [0.0, 0.0, 900.0]");
     let f = Scratch::new("infeasible.toml", &text);
     let out = run(&["plan", f.path()]);
-    assert_user_error(&out, f.path(), line_of(&text, "[timing]"), "cannot be met by UAVs");
+    assert_user_error(
+        &out,
+        f.path(),
+        line_of(&text, "[timing]"),
+        "cannot be met by UAVs",
+    );
     assert!(String::from_utf8_lossy(&out.stderr).contains("UAV 3"));
 }
 
@@ -222,7 +246,11 @@ fn missing_file_and_bad_rate() {
 #[test]
 fn demo_plans_the_three_paper_missions() {
     let out = run(&["demo"]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let text = String::from_utf8_lossy(&out.stdout);
     for kind in ["simultaneous", "tight", "loose"] {
         assert!(text.contains(&format!("  {kind}")), "{kind} in {text}");
