@@ -210,9 +210,7 @@ fn threat_on_a_start_and_an_empty_team() {
 
     let full = std::fs::read_to_string(scenario("simultaneous")).expect("read");
     let cut = full.find("[[uav]]").expect("uav");
-    let text = full[..cut]
-        .replace("[0.0, 0.0, 0.0]", "[]")
-        .replace("tau_s = []", "tau_s = []");
+    let text = full[..cut].replace("[0.0, 0.0, 0.0]", "[]");
     let f = Scratch::new("empty.toml", &text);
     let out = run(&["plan", f.path()]);
     assert_eq!(out.status.code(), Some(2));
