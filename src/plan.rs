@@ -312,9 +312,13 @@ pub fn to_text(sc: &Scenario, plan: &TeamPlan) -> String {
             "\nUAV {}: arrives {:.2} s (window {:.2}..{:.2}) on path {} at {:.2} m/s, cost {:.4}",
             u.spec.id, asg.arrival, lo, hi, asg.piece, u.speed, asg.cost
         );
+        let vs = sc
+            .planner
+            .search_speed
+            .unwrap_or(0.5 * (u.spec.v_min + u.spec.v_max));
         let _ = writeln!(
             s,
-            "  walks examined {}, exact edge sums {}, unflyable {}",
+            "  edges costed at {vs:.2} m/s; walks examined {}, exact edge sums {}, unflyable {}",
             u.stats.walks_enumerated, u.stats.exact_edges, u.stats.rejected_unflyable
         );
         let _ = writeln!(
