@@ -625,16 +625,7 @@ mod tests {
     }
 
     fn random_field(n: usize, seed: u64) -> Vec<V2> {
-        let mut s = seed;
-        let mut r = move || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (s >> 11) as f64 / (1u64 << 53) as f64
-        };
-        (0..n)
-            .map(|_| V2::new(3000.0 * r(), 3000.0 * r()))
-            .collect()
+        crate::oracle::random_points(n, 3000.0, seed)
     }
 
     proptest! {

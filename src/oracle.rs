@@ -3,6 +3,21 @@
 //! Nothing in the planner calls these; they are public so that integration tests and
 //! benchmarks can use the same references as the unit tests.
 
+/// `n` points uniform in the square [0, side]^2, the same for the same seed (SplitMix64).
+pub fn random_points(n: usize, side: f64, seed: u64) -> Vec<crate::geom::V2> {
+    let mut state = seed;
+    let mut next = move || {
+        state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+    };
+    (0..n)
+        .map(|_| crate::geom::V2::new(side * next(), side * next()))
+        .collect()
+}
+
 /// Gauss-Kronrod 7/15 abscissae on [-1, 1] (QUADPACK qk15), non-negative half.
 const XGK: [f64; 8] = [
     0.991_455_371_120_812_6,

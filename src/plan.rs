@@ -10,7 +10,7 @@ use crate::cm::{self, Assignment, CmError, Decision, Member};
 use crate::dts::{DtsError, Path};
 use crate::geom::{Rect, V2};
 use crate::scenario::{Scenario, Timing, UavSpec};
-use crate::wpp::{Candidate, Planner, SearchParams, SearchStats, Vehicle, WppError};
+use crate::wpp::{Candidate, Planner, SearchParams, SearchStats, WppError};
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum PlanError {
@@ -62,11 +62,11 @@ pub fn operating_area(sc: &Scenario) -> Rect {
     if let Some(a) = sc.area {
         return a;
     }
-    let pts = sc
-        .threats
-        .iter()
-        .copied()
-        .chain(sc.uavs.iter().flat_map(|u| [u.start, u.target]));
+    let pts = sc.threats.iter().copied().chain(
+        sc.uavs
+            .iter()
+            .flat_map(|u| [u.vehicle.start, u.vehicle.target]),
+    );
     let bb = Rect::bounding(pts).unwrap_or(Rect {
         min: V2::zeros(),
         max: V2::zeros(),
@@ -74,21 +74,10 @@ pub fn operating_area(sc: &Scenario) -> Rect {
     let radius = sc
         .uavs
         .iter()
-        .map(|u| u.v_max / u.turn_rate)
+        .map(|u| u.vehicle.entry_radius())
         .fold(0.0, f64::max);
     let extent = bb.size().x.max(bb.size().y);
     bb.grow((0.1 * extent).max(4.0 * radius).max(100.0))
-}
-
-pub fn vehicle_of(u: &UavSpec) -> Vehicle {
-    Vehicle {
-        start: u.start,
-        heading: u.heading,
-        target: u.target,
-        v_min: u.v_min,
-        v_max: u.v_max,
-        turn_rate: u.turn_rate,
-    }
 }
 
 /// Plans the whole team.
@@ -108,7 +97,7 @@ pub fn plan_team(sc: &Scenario) -> Result<TeamPlan, PlanError> {
     for (i, u) in sc.uavs.iter().enumerate() {
         let (cands, stats) =
             planner
-                .plan(&vehicle_of(u), &params)
+                .plan(&u.vehicle, &params)
                 .map_err(|source| PlanError::Uav {
                     location: sc.uav_location(i),
                     id: u.id,
@@ -149,7 +138,7 @@ pub fn plan_team(sc: &Scenario) -> Result<TeamPlan, PlanError> {
         let speed = (c.length / a.theta).clamp(c.v_lo, c.v_hi);
         let path = c
             .route
-            .smooth(speed, u.turn_rate)
+            .smooth(speed, u.vehicle.turn_rate)
             .map_err(|source| PlanError::Smooth {
                 location: sc.uav_location(i),
                 id: u.id,
@@ -315,7 +304,7 @@ pub fn to_text(sc: &Scenario, plan: &TeamPlan) -> String {
         let vs = sc
             .planner
             .search_speed
-            .unwrap_or(0.5 * (u.spec.v_min + u.spec.v_max));
+            .unwrap_or(0.5 * (u.spec.vehicle.v_min + u.spec.vehicle.v_max));
         let _ = writeln!(
             s,
             "  edges costed at {vs:.2} m/s; walks examined {}, exact edge sums {}, unflyable {}",
@@ -370,7 +359,10 @@ mod tests {
                 assert!(u.assignment.arrival >= lo - 1e-9 && u.assignment.arrival <= hi + 1e-9);
                 // The smoothed path takes exactly the assigned time at the assigned speed.
                 assert!((u.path.duration() - u.assignment.theta).abs() < 1e-6);
-                assert!(u.speed >= u.spec.v_min - 1e-12 && u.speed <= u.spec.v_max + 1e-12);
+                assert!(
+                    u.speed >= u.spec.vehicle.v_min - 1e-12
+                        && u.speed <= u.spec.vehicle.v_max + 1e-12
+                );
                 assert_eq!(u.candidates.len(), sc.planner.k_paths);
             }
         }
@@ -406,15 +398,15 @@ mod tests {
             let last = rows[rows.len() - 1];
             assert_eq!(first[0], 0.0);
             assert!(
-                (first[1] - u.spec.start.x).abs() < 1e-9
-                    && (first[2] - u.spec.start.y).abs() < 1e-9
+                (first[1] - u.spec.vehicle.start.x).abs() < 1e-9
+                    && (first[2] - u.spec.vehicle.start.y).abs() < 1e-9
             );
             assert!((last[0] - u.assignment.theta).abs() < 1e-9);
             let end = V2::new(last[1], last[2]);
             assert!(
-                (end - u.spec.target).norm() < 0.1,
+                (end - u.spec.vehicle.target).norm() < 0.1,
                 "ends {:.3} m from the target",
-                (end - u.spec.target).norm()
+                (end - u.spec.vehicle.target).norm()
             );
             assert!(rows.windows(2).all(|w| w[1][0] > w[0][0]));
         }
@@ -462,12 +454,14 @@ mod tests {
                         }
                         UavSpec {
                             id: i as u8 + 1,
-                            start,
-                            heading,
-                            target,
-                            v_min,
-                            v_max: v_min + dv,
-                            turn_rate: rate.to_radians(),
+                            vehicle: crate::wpp::Vehicle {
+                                start,
+                                heading,
+                                target,
+                                v_min,
+                                v_max: v_min + dv,
+                                turn_rate: rate.to_radians(),
+                            },
                         }
                     })
                     .collect();
@@ -503,16 +497,16 @@ mod tests {
                         let lo = ts + sc.timing.delta[i];
                         prop_assert!(u.assignment.arrival >= lo - 1e-6);
                         prop_assert!(u.assignment.arrival <= lo + sc.timing.tau[i] + 1e-6);
-                        prop_assert!(u.speed >= u.spec.v_min - 1e-9 && u.speed <= u.spec.v_max + 1e-9);
+                        prop_assert!(u.speed >= u.spec.vehicle.v_min - 1e-9 && u.speed <= u.spec.vehicle.v_max + 1e-9);
                         prop_assert!((u.path.duration() - u.assignment.theta).abs() < 1e-6);
                         for c in &u.candidates {
                             prop_assert!((c.piece.theta_min - c.length / c.v_hi).abs() < 1e-9 * c.piece.theta_min);
-                            prop_assert!(c.route.max_speed(u.spec.turn_rate) >= c.v_hi * (1.0 - 1e-9));
+                            prop_assert!(c.route.max_speed(u.spec.vehicle.turn_rate) >= c.v_hi * (1.0 - 1e-9));
                         }
                         let rows = trajectory(&u.path, 5.0);
                         let last = rows[rows.len() - 1];
-                        prop_assert!((V2::new(last[1], last[2]) - u.spec.target).norm() < 0.1);
-                        prop_assert!(rows.iter().all(|r| r[5].abs() <= u.spec.turn_rate * (1.0 + 1e-12)));
+                        prop_assert!((V2::new(last[1], last[2]) - u.spec.vehicle.target).norm() < 0.1);
+                        prop_assert!(rows.iter().all(|r| r[5].abs() <= u.spec.vehicle.turn_rate * (1.0 + 1e-12)));
                     }
                 }
                 Err(e) => {

@@ -12,6 +12,7 @@ use toml::Spanned;
 
 use crate::cf::CostWeights;
 use crate::geom::{Rect, V2};
+use crate::wpp::Vehicle;
 
 /// Default candidate paths per UAV.
 pub const DEFAULT_K_PATHS: usize = 10;
@@ -86,18 +87,12 @@ impl Default for PlannerConfig {
     }
 }
 
+/// One `[[uav]]` table: its system id and the vehicle as the planner sees it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct UavSpec {
     /// MAVLink system id.
     pub id: u8,
-    pub start: V2,
-    /// Heading at the start (rad).
-    pub heading: f64,
-    pub target: V2,
-    pub v_min: f64,
-    pub v_max: f64,
-    /// Turn-rate limit (rad/s).
-    pub turn_rate: f64,
+    pub vehicle: Vehicle,
 }
 
 /// Where each part of the file is, for errors found after parsing (infeasible timing, ...).
@@ -415,12 +410,14 @@ impl Scenario {
             }
             uavs.push(UavSpec {
                 id: id as u8,
-                start,
-                heading,
-                target,
-                v_min,
-                v_max,
-                turn_rate: rate.to_radians(),
+                vehicle: Vehicle {
+                    start,
+                    heading,
+                    target,
+                    v_min,
+                    v_max,
+                    turn_rate: rate.to_radians(),
+                },
             });
         }
 
@@ -554,8 +551,8 @@ turn_rate_max_deg_s = 20.0
         assert_eq!(s.timing.delta, vec![0.0, 40.0]);
         assert_eq!(s.threats[1], V2::new(2400.0, 3100.0));
         assert_eq!(s.uavs[1].id, 2);
-        assert!((s.uavs[0].heading - 45f64.to_radians()).abs() < 1e-15);
-        assert!((s.uavs[0].turn_rate - 20f64.to_radians()).abs() < 1e-15);
+        assert!((s.uavs[0].vehicle.heading - 45f64.to_radians()).abs() < 1e-15);
+        assert!((s.uavs[0].vehicle.turn_rate - 20f64.to_radians()).abs() < 1e-15);
         assert!(s.warnings.is_empty());
         assert_eq!(s.uav_location(1), "s.toml:23:1");
     }

@@ -14,6 +14,7 @@ use cotiming::cm::{self, Member};
 use cotiming::dts::Route;
 use cotiming::exposure::segment_exposure;
 use cotiming::geom::{Rect, V2};
+use cotiming::oracle::random_points;
 use cotiming::wpp::{Planner, SearchParams, Vehicle};
 
 /// A small deterministic generator (SplitMix64) so every run benchmarks the same inputs.
@@ -31,10 +32,7 @@ impl Rng {
 /// `m` threats at the paper's density (33 per 25 km^2), a UAV crossing the field corner to corner.
 fn threat_field(m: usize) -> (Vec<V2>, Rect, Vehicle) {
     let side = 5000.0 * (m as f64 / 33.0).sqrt();
-    let mut r = Rng(m as u64);
-    let threats: Vec<V2> = (0..m)
-        .map(|_| V2::new(side * r.next(), side * r.next()))
-        .collect();
+    let threats = random_points(m, side, m as u64);
     let area = Rect {
         min: V2::new(-0.05 * side, -0.05 * side),
         max: V2::new(1.05 * side, 1.05 * side),
