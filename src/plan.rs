@@ -310,6 +310,13 @@ pub fn to_text(sc: &Scenario, plan: &TeamPlan) -> String {
             "  edges costed at {vs:.2} m/s; walks examined {}, exact edge sums {}, unflyable {}",
             u.stats.walks_enumerated, u.stats.exact_edges, u.stats.rejected_unflyable
         );
+        if u.stats.truncated {
+            let _ = writeln!(
+                s,
+                "  note: the search stopped at its walk cap; these may not be the {} best paths",
+                u.candidates.len()
+            );
+        }
         let _ = writeln!(
             s,
             "  {:>5} {:>9} {:>12} {:>6} {:>13} {:>17} {:>11} {:>11}",

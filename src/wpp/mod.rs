@@ -119,6 +119,8 @@ pub struct SearchStats {
     pub rejected_unflyable: usize,
     /// The highest speed any rejected walk could be flown at (negative: not at all).
     pub best_rejected_speed: f64,
+    /// The search stopped at its walk cap before proving its k paths the best.
+    pub truncated: bool,
 }
 
 /// The planner for one threat set and operating area, shared by every UAV planning against it
@@ -348,6 +350,7 @@ impl Planner {
                 break;
             }
             if stats.walks_enumerated > WALK_CAP {
+                stats.truncated = true;
                 break;
             }
             let pre_ok = match pre(self, &aug, &walk) {
