@@ -1,0 +1,5 @@
+//! cotiming-sitl: the vehicle the cotiming daemon flies. A 12-state fixed-wing model with
+//! successive-loop autopilots (pure code, time passed in), behind a MAVLink face.
+
+pub mod airframe;
+pub mod model;

@@ -1,0 +1,443 @@
+//! The 12-state fixed-wing model of Beard & McLain (*Small Unmanned Aircraft*, ch. 3-4):
+//! position (NED), body velocity, attitude (a unit quaternion internally), body rates;
+//! gravity, aerodynamics with the sigmoid-blended lift and the nonlinear drag, the motor and
+//! propeller model, wind. Pure functions of the state; time is the caller's.
+
+use nalgebra::{Matrix3, Vector3};
+
+use crate::airframe::Airframe;
+
+pub type V3 = Vector3<f64>;
+
+/// The aircraft state. `e` is the attitude quaternion (e0 scalar) rotating body to NED.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct State {
+    /// North, east, down (m).
+    pub pos: V3,
+    /// Body-frame velocity u, v, w (m/s), relative to the ground.
+    pub vel: V3,
+    pub e: [f64; 4],
+    /// Body rates p, q, r (rad/s).
+    pub rates: V3,
+}
+
+/// Control surface deflections (rad) and throttle in [0, 1].
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Controls {
+    pub elevator: f64,
+    pub aileron: f64,
+    pub rudder: f64,
+    pub throttle: f64,
+}
+
+/// Air-relative quantities.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AirData {
+    pub va: f64,
+    pub alpha: f64,
+    pub beta: f64,
+    /// Air-relative velocity in the body frame.
+    pub vel_air: V3,
+}
+
+/// Forces and moments in the body frame, with the propeller's thrust and torque.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Loads {
+    pub force: V3,
+    pub moment: V3,
+    pub thrust: f64,
+    pub torque: f64,
+    pub air: AirData,
+}
+
+/// The time derivative of the state (quaternion as four numbers).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StateDot {
+    pub pos: V3,
+    pub vel: V3,
+    pub e: [f64; 4],
+    pub rates: V3,
+}
+
+impl State {
+    /// Level flight at `airspeed` along `heading` (rad) at `altitude` above the origin.
+    pub fn level(north: f64, east: f64, altitude: f64, heading: f64, airspeed: f64) -> State {
+        State {
+            pos: V3::new(north, east, -altitude),
+            vel: V3::new(airspeed, 0.0, 0.0),
+            e: euler_to_quaternion(0.0, 0.0, heading),
+            rates: V3::zeros(),
+        }
+    }
+
+    /// Rotation from body to NED.
+    pub fn rotation(&self) -> Matrix3<f64> {
+        rotation(&self.e)
+    }
+
+    /// Roll, pitch, yaw (rad).
+    pub fn euler(&self) -> (f64, f64, f64) {
+        quaternion_to_euler(&self.e)
+    }
+
+    /// Ground velocity in NED.
+    pub fn vel_ned(&self) -> V3 {
+        self.rotation() * self.vel
+    }
+
+    pub fn is_finite(&self) -> bool {
+        self.pos
+            .iter()
+            .chain(self.vel.iter())
+            .chain(self.rates.iter())
+            .all(|x| x.is_finite())
+            && self.e.iter().all(|x| x.is_finite())
+    }
+}
+
+pub fn rotation(e: &[f64; 4]) -> Matrix3<f64> {
+    let [e0, e1, e2, e3] = *e;
+    Matrix3::new(
+        e1 * e1 + e0 * e0 - e2 * e2 - e3 * e3,
+        2.0 * (e1 * e2 - e3 * e0),
+        2.0 * (e1 * e3 + e2 * e0),
+        2.0 * (e1 * e2 + e3 * e0),
+        e2 * e2 + e0 * e0 - e1 * e1 - e3 * e3,
+        2.0 * (e2 * e3 - e1 * e0),
+        2.0 * (e1 * e3 - e2 * e0),
+        2.0 * (e2 * e3 + e1 * e0),
+        e3 * e3 + e0 * e0 - e1 * e1 - e2 * e2,
+    )
+}
+
+pub fn euler_to_quaternion(phi: f64, theta: f64, psi: f64) -> [f64; 4] {
+    let (sp, cp) = (0.5 * phi).sin_cos();
+    let (st, ct) = (0.5 * theta).sin_cos();
+    let (ss, cs) = (0.5 * psi).sin_cos();
+    [
+        cs * ct * cp + ss * st * sp,
+        cs * ct * sp - ss * st * cp,
+        cs * st * cp + ss * ct * sp,
+        ss * ct * cp - cs * st * sp,
+    ]
+}
+
+pub fn quaternion_to_euler(e: &[f64; 4]) -> (f64, f64, f64) {
+    let [e0, e1, e2, e3] = *e;
+    let phi = (2.0 * (e0 * e1 + e2 * e3)).atan2(e0 * e0 + e3 * e3 - e1 * e1 - e2 * e2);
+    let theta = (2.0 * (e0 * e2 - e1 * e3)).clamp(-1.0, 1.0).asin();
+    let psi = (2.0 * (e0 * e3 + e1 * e2)).atan2(e0 * e0 + e1 * e1 - e2 * e2 - e3 * e3);
+    (phi, theta, psi)
+}
+
+/// Air data from the state and the wind: `wind_ned` steady (NED), `gust_body` (body frame).
+pub fn air_data(s: &State, wind_ned: V3, gust_body: V3) -> AirData {
+    let wind_body = s.rotation().transpose() * wind_ned + gust_body;
+    let vr = s.vel - wind_body;
+    let va = vr.norm();
+    let alpha = vr.z.atan2(vr.x);
+    // As in the reference simulator: beta = asin(v_r / sqrt(u_r^2 + w_r^2)), kept in range.
+    let uw = (vr.x * vr.x + vr.z * vr.z).sqrt();
+    let beta = if uw > 0.0 {
+        (vr.y / uw).clamp(-1.0, 1.0).asin()
+    } else if vr.y == 0.0 {
+        0.0
+    } else {
+        vr.y.signum() * std::f64::consts::FRAC_PI_2
+    };
+    AirData {
+        va,
+        alpha,
+        beta,
+        vel_air: vr,
+    }
+}
+
+/// Propeller thrust and torque (N, N m) at airspeed `va` and throttle `dt` (the book's
+/// addendum: motor voltage `V_max dt`, shaft speed from the torque balance).
+pub fn propeller(af: &Airframe, va: f64, dt: f64) -> (f64, f64) {
+    use std::f64::consts::PI;
+    let p = &af.prop;
+    let rho = af.geometry.rho;
+    let d = p.D_prop;
+    let kq = af.kq;
+    let v_in = p.V_max * dt;
+    let a = rho * d.powi(5) * p.C_Q0 / (4.0 * PI * PI);
+    let b = rho * d.powi(4) * p.C_Q1 * va / (2.0 * PI) + kq * kq / p.R_motor;
+    let c = rho * d.powi(3) * p.C_Q2 * va * va - kq * v_in / p.R_motor + kq * p.i0;
+    let disc = (b * b - 4.0 * a * c).max(0.0);
+    let omega = (-b + disc.sqrt()) / (2.0 * a);
+    let thrust = rho * d.powi(4) * p.C_T0 * omega * omega / (4.0 * PI * PI)
+        + rho * d.powi(3) * p.C_T1 * va * omega / (2.0 * PI)
+        + rho * d * d * p.C_T2 * va * va;
+    let torque = rho * d.powi(5) * p.C_Q0 * omega * omega / (4.0 * PI * PI)
+        + rho * d.powi(4) * p.C_Q1 * va * omega / (2.0 * PI)
+        + rho * d.powi(3) * p.C_Q2 * va * va;
+    (thrust, torque)
+}
+
+/// Lift coefficient with the sigmoid blend into flat-plate lift past the stall.
+pub fn lift_coefficient(af: &Airframe, alpha: f64) -> f64 {
+    let l = &af.lon;
+    let ep = (-l.M * (alpha - l.alpha0)).exp();
+    let em = (l.M * (alpha + l.alpha0)).exp();
+    let sigma = if ep.is_finite() && em.is_finite() {
+        (1.0 + ep + em) / ((1.0 + ep) * (1.0 + em))
+    } else {
+        1.0 // deep in the stall one of the exponentials overflows: fully blended
+    };
+    let linear = l.C_L_0 + l.C_L_alpha * alpha;
+    let plate = 2.0 * alpha.signum() * alpha.sin().powi(2) * alpha.cos();
+    (1.0 - sigma) * linear + sigma * plate
+}
+
+/// Drag coefficient: parasitic plus induced, `C_D_p + (C_L_0 + C_L_alpha alpha)^2 / (pi e AR)`.
+pub fn drag_coefficient(af: &Airframe, alpha: f64) -> f64 {
+    let l = &af.lon;
+    let cl = l.C_L_0 + l.C_L_alpha * alpha;
+    l.C_D_p + cl * cl / (std::f64::consts::PI * af.geometry.e * af.aspect_ratio)
+}
+
+/// Forces and moments on the aircraft in the body frame, gravity included.
+pub fn loads(af: &Airframe, s: &State, u: &Controls, wind_ned: V3, gust_body: V3) -> Loads {
+    let air = air_data(s, wind_ned, gust_body);
+    let g = &af.geometry;
+    let (lon, lat) = (&af.lon, &af.lat);
+    let m = af.mass.mass;
+    let [e0, e1, e2, e3] = s.e;
+    let grav = m
+        * af.mass.gravity
+        * V3::new(
+            2.0 * (e1 * e3 - e2 * e0),
+            2.0 * (e2 * e3 + e1 * e0),
+            e3 * e3 + e0 * e0 - e1 * e1 - e2 * e2,
+        );
+    let (p, q, r) = (s.rates.x, s.rates.y, s.rates.z);
+    let va = air.va;
+    let (thrust, torque) = propeller(af, va, u.throttle);
+    // At zero airspeed the rate terms b/(2 Va) are undefined; there is no dynamic pressure
+    // either, so only gravity and the propeller act.
+    let (mut force, mut moment) = (grav + V3::new(thrust, 0.0, 0.0), V3::new(-torque, 0.0, 0.0));
+    if va > 1e-6 {
+        let qbar = 0.5 * g.rho * va * va * g.S_wing;
+        let (alpha, beta) = (air.alpha, air.beta);
+        let (sa, ca) = alpha.sin_cos();
+        let cq = g.c / (2.0 * va);
+        let bq = g.b / (2.0 * va);
+        let f_lift = qbar
+            * (lift_coefficient(af, alpha) + lon.C_L_q * cq * q + lon.C_L_delta_e * u.elevator);
+        let f_drag = qbar
+            * (drag_coefficient(af, alpha) + lon.C_D_q * cq * q + lon.C_D_delta_e * u.elevator);
+        let fy = qbar
+            * (lat.C_Y_0
+                + lat.C_Y_beta * beta
+                + lat.C_Y_p * bq * p
+                + lat.C_Y_r * bq * r
+                + lat.C_Y_delta_a * u.aileron
+                + lat.C_Y_delta_r * u.rudder);
+        force += V3::new(-ca * f_drag + sa * f_lift, fy, -sa * f_drag - ca * f_lift);
+        let l = qbar
+            * g.b
+            * (lat.C_ell_0
+                + lat.C_ell_beta * beta
+                + lat.C_ell_p * bq * p
+                + lat.C_ell_r * bq * r
+                + lat.C_ell_delta_a * u.aileron
+                + lat.C_ell_delta_r * u.rudder);
+        let mm = qbar
+            * g.c
+            * (lon.C_m_0
+                + lon.C_m_alpha * alpha
+                + lon.C_m_q * cq * q
+                + lon.C_m_delta_e * u.elevator);
+        let n = qbar
+            * g.b
+            * (lat.C_n_0
+                + lat.C_n_beta * beta
+                + lat.C_n_p * bq * p
+                + lat.C_n_r * bq * r
+                + lat.C_n_delta_a * u.aileron
+                + lat.C_n_delta_r * u.rudder);
+        moment += V3::new(l, mm, n);
+    }
+    Loads {
+        force,
+        moment,
+        thrust,
+        torque,
+        air,
+    }
+}
+
+/// The rigid-body equations of motion (Beard & McLain eq. 3.14-3.17, quaternion kinematics).
+pub fn derivatives(af: &Airframe, s: &State, force: V3, moment: V3) -> StateDot {
+    let gm = &af.gamma;
+    let m = af.mass.mass;
+    let (u, v, w) = (s.vel.x, s.vel.y, s.vel.z);
+    let (p, q, r) = (s.rates.x, s.rates.y, s.rates.z);
+    let [e0, e1, e2, e3] = s.e;
+    let pos = s.rotation() * s.vel;
+    let vel = V3::new(
+        r * v - q * w + force.x / m,
+        p * w - r * u + force.y / m,
+        q * u - p * v + force.z / m,
+    );
+    let e = [
+        0.5 * (-p * e1 - q * e2 - r * e3),
+        0.5 * (p * e0 + r * e2 - q * e3),
+        0.5 * (q * e0 - r * e1 + p * e3),
+        0.5 * (r * e0 + q * e1 - p * e2),
+    ];
+    let (l, mm, n) = (moment.x, moment.y, moment.z);
+    let rates = V3::new(
+        gm.g1 * p * q - gm.g2 * q * r + gm.g3 * l + gm.g4 * n,
+        gm.g5 * p * r - gm.g6 * (p * p - r * r) + mm / af.mass.Jy,
+        gm.g7 * p * q - gm.g1 * q * r + gm.g4 * l + gm.g8 * n,
+    );
+    StateDot { pos, vel, e, rates }
+}
+
+fn add(s: &State, d: &StateDot, h: f64) -> State {
+    State {
+        pos: s.pos + d.pos * h,
+        vel: s.vel + d.vel * h,
+        e: [
+            s.e[0] + d.e[0] * h,
+            s.e[1] + d.e[1] * h,
+            s.e[2] + d.e[2] * h,
+            s.e[3] + d.e[3] * h,
+        ],
+        rates: s.rates + d.rates * h,
+    }
+}
+
+/// One RK4 step of `dt` with the forces and moments held constant over it (as the reference
+/// simulator does), the quaternion renormalised afterwards.
+pub fn step(af: &Airframe, s: &State, force: V3, moment: V3, dt: f64) -> State {
+    let k1 = derivatives(af, s, force, moment);
+    let k2 = derivatives(af, &add(s, &k1, 0.5 * dt), force, moment);
+    let k3 = derivatives(af, &add(s, &k2, 0.5 * dt), force, moment);
+    let k4 = derivatives(af, &add(s, &k3, dt), force, moment);
+    let h6 = dt / 6.0;
+    let comb = |a: f64, b: f64, c: f64, d: f64| h6 * (a + 2.0 * b + 2.0 * c + d);
+    let mut out = State {
+        pos: s.pos + (k1.pos + 2.0 * k2.pos + 2.0 * k3.pos + k4.pos) * h6,
+        vel: s.vel + (k1.vel + 2.0 * k2.vel + 2.0 * k3.vel + k4.vel) * h6,
+        e: [
+            s.e[0] + comb(k1.e[0], k2.e[0], k3.e[0], k4.e[0]),
+            s.e[1] + comb(k1.e[1], k2.e[1], k3.e[1], k4.e[1]),
+            s.e[2] + comb(k1.e[2], k2.e[2], k3.e[2], k4.e[2]),
+            s.e[3] + comb(k1.e[3], k2.e[3], k3.e[3], k4.e[3]),
+        ],
+        rates: s.rates + (k1.rates + 2.0 * k2.rates + 2.0 * k3.rates + k4.rates) * h6,
+    };
+    let n = out.e.iter().map(|x| x * x).sum::<f64>().sqrt();
+    if n > 0.0 {
+        out.e.iter_mut().for_each(|x| *x /= n);
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn close(got: f64, want: f64, digits: f64) {
+        let tol = 0.5 * 10f64.powf(-digits);
+        assert!((got - want).abs() <= tol, "{got} vs {want} (+/- {tol})");
+    }
+
+    #[test]
+    fn rigid_body_derivative_matches_reference_case_1() {
+        let af = Airframe::aerosonde();
+        let s = State {
+            pos: V3::new(5.0, 2.0, -20.0),
+            vel: V3::new(5.0, 0.0, 0.0),
+            e: [1.0, 0.0, 0.0, 0.0],
+            rates: V3::new(1.0, 0.5, 0.0),
+        };
+        let d = derivatives(&af, &s, V3::new(10.0, 5.0, 0.0), V3::new(0.0, 14.0, 0.0));
+        close(d.pos.x, 5.0, 8.0);
+        close(d.pos.y, 0.0, 8.0);
+        close(d.pos.z, 0.0, 8.0);
+        close(d.vel.x, 0.90909091, 8.0);
+        close(d.vel.y, 0.45454545, 8.0);
+        close(d.vel.z, 2.5, 8.0);
+        close(d.e[0], 0.0, 8.0);
+        close(d.e[1], 0.5, 8.0);
+        close(d.e[2], 0.25, 8.0);
+        close(d.e[3], 0.0, 8.0);
+        close(d.rates.x, 0.06073576, 6.0);
+        close(d.rates.y, 12.22872247, 5.0);
+        close(d.rates.z, -0.08413156, 6.0);
+    }
+
+    /// Chapter 4 case 1: the default state, pd = -100, u = 25, level, no wind.
+    fn case_1() -> (Airframe, State, Controls) {
+        let af = Airframe::aerosonde();
+        let s = State {
+            pos: V3::new(0.0, 0.0, -100.0),
+            vel: V3::new(25.0, 0.0, 0.0),
+            e: [1.0, 0.0, 0.0, 0.0],
+            rates: V3::zeros(),
+        };
+        let u = Controls {
+            elevator: -0.2,
+            aileron: 0.0,
+            rudder: 0.005,
+            throttle: 0.5,
+        };
+        (af, s, u)
+    }
+
+    #[test]
+    fn propeller_matches_reference() {
+        let (af, _, u) = case_1();
+        let (t, q) = propeller(&af, 25.0, u.throttle);
+        close(t, -12.43072534597213, 12.0);
+        close(q, -0.49879620097737787, 12.0);
+    }
+
+    #[test]
+    fn forces_and_moments_match_reference() {
+        let (af, s, u) = case_1();
+        let l = loads(&af, &s, &u, V3::zeros(), V3::zeros());
+        close(l.force.x, -12.109717001006562, 11.0);
+        close(l.force.y, 0.20707328125, 11.0);
+        close(l.force.z, 63.44373750624077, 11.0);
+        close(l.moment.x, 0.5063701133123779, 11.0);
+        close(l.moment.y, 8.75643373378125, 11.0);
+        close(l.moment.z, -0.21774997963125006, 11.0);
+        let d = derivatives(&af, &s, l.force, l.moment);
+        close(d.vel.x, -1.1008833637, 10.0);
+        close(d.vel.z, 5.7676125006, 10.0);
+        close(d.rates.x, 0.6021690004, 10.0);
+        close(d.rates.y, 7.7149195892, 10.0);
+        close(d.rates.z, -0.0825746629, 10.0);
+    }
+
+    #[test]
+    fn euler_round_trip() {
+        for &(phi, theta, psi) in &[(0.1, -0.2, 2.5), (-1.0, 0.7, -3.0), (0.0, 0.0, 0.0)] {
+            let e = euler_to_quaternion(phi, theta, psi);
+            let (a, b, c) = quaternion_to_euler(&e);
+            assert!(
+                (a - phi).abs() < 1e-12 && (b - theta).abs() < 1e-12 && (c - psi).abs() < 1e-12
+            );
+        }
+    }
+
+    #[test]
+    fn deep_stall_and_zero_airspeed_stay_finite() {
+        let af = Airframe::aerosonde();
+        assert!(lift_coefficient(&af, 40.0).is_finite());
+        let s = State {
+            pos: V3::zeros(),
+            vel: V3::zeros(),
+            e: [1.0, 0.0, 0.0, 0.0],
+            rates: V3::new(0.3, 0.0, 0.0),
+        };
+        let l = loads(&af, &s, &Controls::default(), V3::zeros(), V3::zeros());
+        assert!(l.force.iter().all(|x| x.is_finite()));
+    }
+}
