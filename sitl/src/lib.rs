@@ -3,3 +3,4 @@
 
 pub mod airframe;
 pub mod model;
+pub mod trim;
