@@ -135,7 +135,7 @@ pub fn trim(af: &Airframe, va: f64, gamma: f64, radius: f64) -> Result<Trim, Tri
         }
     }
     let res = f.amax();
-    if !(res < 1e-8) || !(0.0..=1.0).contains(&z[5]) {
+    if res.is_nan() || res >= 1e-8 || !(0.0..=1.0).contains(&z[5]) {
         return Err(fail(res));
     }
     let (state, controls, theta) = assemble(&z, va, gamma, radius);
@@ -197,6 +197,9 @@ pub fn transfer_functions(af: &Airframe, t: &Trim) -> TransferFunctions {
     }
 }
 
+/// An eigenvalue as (real, imaginary).
+pub type Eigen = (f64, f64);
+
 /// Euler-angle state `(pn, pe, pd, u, v, w, phi, theta, psi, p, q, r)` to the model's state.
 fn from_euler(x: &[f64; 12]) -> State {
     State {
@@ -234,7 +237,7 @@ fn f_euler(af: &Airframe, x: &[f64; 12], u: &Controls) -> [f64; 12] {
 
 /// Eigenvalues (re, im) of the linearised dynamics at a trim, split into the longitudinal
 /// (u, w, q, theta, h) and lateral (v, p, r, phi, psi) subsystems, each sorted by real part.
-pub fn modes(af: &Airframe, t: &Trim) -> (Vec<(f64, f64)>, Vec<(f64, f64)>) {
+pub fn modes(af: &Airframe, t: &Trim) -> (Vec<Eigen>, Vec<Eigen>) {
     let (phi, theta, psi) = t.state.euler();
     let s = t.state;
     let x0 = [
@@ -367,7 +370,7 @@ mod tests {
         let af = Airframe::aerosonde();
         let t = trim(&af, 25.0, 0.0, f64::INFINITY).unwrap();
         let (lon, lat) = modes(&af, &t);
-        let has = |ev: &[(f64, f64)], re: f64, im: f64, tol: f64| {
+        let has = |ev: &[Eigen], re: f64, im: f64, tol: f64| {
             ev.iter()
                 .any(|&(r, i)| (r - re).abs() < tol && (i - im).abs() < tol)
         };
