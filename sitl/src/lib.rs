@@ -2,5 +2,8 @@
 //! successive-loop autopilots (pure code, time passed in), behind a MAVLink face.
 
 pub mod airframe;
+pub mod autopilot;
 pub mod model;
+pub mod sim;
 pub mod trim;
+pub mod wind;
