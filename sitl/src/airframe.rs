@@ -154,6 +154,19 @@ pub struct Airframe {
     pub aspect_ratio: f64,
     /// Motor torque and back-EMF constant (V s / rad).
     pub kq: f64,
+    /// Propeller coefficients premultiplied by rho and powers of D (see `model::propeller`).
+    pub prop_k: PropConstants,
+}
+
+/// `rho D^n C / (2 pi)^m` products of the propeller model, computed once.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PropConstants {
+    pub q0: f64,
+    pub q1: f64,
+    pub q2: f64,
+    pub t0: f64,
+    pub t1: f64,
+    pub t2: f64,
 }
 
 /// The Aerosonde airframe, built into the binaries so the simulator runs without files.
@@ -242,7 +255,18 @@ impl Airframe {
             g7: ((m.Jx - m.Jy) * m.Jx + m.Jxz * m.Jxz) / gamma0,
             g8: m.Jx / gamma0,
         };
+        let pi = std::f64::consts::PI;
+        let (rho, d) = (g.rho, p.D_prop);
+        let prop_k = PropConstants {
+            q0: rho * d.powi(5) * p.C_Q0 / (4.0 * pi * pi),
+            q1: rho * d.powi(4) * p.C_Q1 / (2.0 * pi),
+            q2: rho * d.powi(3) * p.C_Q2,
+            t0: rho * d.powi(4) * p.C_T0 / (4.0 * pi * pi),
+            t1: rho * d.powi(3) * p.C_T1 / (2.0 * pi),
+            t2: rho * d * d * p.C_T2,
+        };
         Ok(Airframe {
+            prop_k,
             aspect_ratio: g.b * g.b / g.S_wing,
             kq: 60.0 / (2.0 * std::f64::consts::PI * p.KV_rpm_per_volt),
             mass: raw.mass,

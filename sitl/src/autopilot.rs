@@ -231,7 +231,7 @@ pub struct Measurement {
 
 impl Measurement {
     pub fn of(s: &model::State, airspeed: f64) -> Measurement {
-        let (phi, theta, _) = s.euler();
+        let (phi, theta) = s.roll_pitch();
         let v = s.vel_ned();
         Measurement {
             phi,
@@ -303,7 +303,11 @@ impl Autopilot {
         let e_chi = wrap(cmd.course - m.course);
         let kp_chi = 2.0 * g.zeta_course * g.omega_course * vg / self.gravity;
         let ki_chi = g.omega_course * g.omega_course * vg / self.gravity;
-        let ff = (vg * cmd.course_rate / self.gravity).atan();
+        let ff = if cmd.course_rate == 0.0 {
+            0.0
+        } else {
+            (vg * cmd.course_rate / self.gravity).atan()
+        };
         let raw = ff + kp_chi * e_chi + ki_chi * self.course_int;
         let phi_c = raw.clamp(-self.roll_max, self.roll_max);
         if raw == phi_c || (raw > phi_c) != (e_chi > 0.0) {

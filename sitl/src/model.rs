@@ -80,6 +80,14 @@ impl State {
         quaternion_to_euler(&self.e)
     }
 
+    /// Roll and pitch only (one transcendental fewer than `euler`).
+    pub fn roll_pitch(&self) -> (f64, f64) {
+        let [e0, e1, e2, e3] = self.e;
+        let phi = (2.0 * (e0 * e1 + e2 * e3)).atan2(e0 * e0 + e3 * e3 - e1 * e1 - e2 * e2);
+        let theta = (2.0 * (e0 * e2 - e1 * e3)).clamp(-1.0, 1.0).asin();
+        (phi, theta)
+    }
+
     /// Ground velocity in NED.
     pub fn vel_ned(&self) -> V3 {
         self.rotation() * self.vel
@@ -156,38 +164,40 @@ pub fn air_data(s: &State, wind_ned: V3, gust_body: V3) -> AirData {
 /// Propeller thrust and torque (N, N m) at airspeed `va` and throttle `dt` (the book's
 /// addendum: motor voltage `V_max dt`, shaft speed from the torque balance).
 pub fn propeller(af: &Airframe, va: f64, dt: f64) -> (f64, f64) {
-    use std::f64::consts::PI;
     let p = &af.prop;
-    let rho = af.geometry.rho;
-    let d = p.D_prop;
+    let k = &af.prop_k;
     let kq = af.kq;
     let v_in = p.V_max * dt;
-    let a = rho * d.powi(5) * p.C_Q0 / (4.0 * PI * PI);
-    let b = rho * d.powi(4) * p.C_Q1 * va / (2.0 * PI) + kq * kq / p.R_motor;
-    let c = rho * d.powi(3) * p.C_Q2 * va * va - kq * v_in / p.R_motor + kq * p.i0;
+    let a = k.q0;
+    let b = k.q1 * va + kq * kq / p.R_motor;
+    let c = k.q2 * va * va - kq * v_in / p.R_motor + kq * p.i0;
     let disc = (b * b - 4.0 * a * c).max(0.0);
     let omega = (-b + disc.sqrt()) / (2.0 * a);
-    let thrust = rho * d.powi(4) * p.C_T0 * omega * omega / (4.0 * PI * PI)
-        + rho * d.powi(3) * p.C_T1 * va * omega / (2.0 * PI)
-        + rho * d * d * p.C_T2 * va * va;
-    let torque = rho * d.powi(5) * p.C_Q0 * omega * omega / (4.0 * PI * PI)
-        + rho * d.powi(4) * p.C_Q1 * va * omega / (2.0 * PI)
-        + rho * d.powi(3) * p.C_Q2 * va * va;
+    let thrust = k.t0 * omega * omega + k.t1 * va * omega + k.t2 * va * va;
+    let torque = k.q0 * omega * omega + k.q1 * va * omega + k.q2 * va * va;
     (thrust, torque)
 }
 
 /// Lift coefficient with the sigmoid blend into flat-plate lift past the stall.
 pub fn lift_coefficient(af: &Airframe, alpha: f64) -> f64 {
+    let (sa, ca) = alpha.sin_cos();
+    lift_coefficient_sc(af, alpha, sa, ca)
+}
+
+/// `lift_coefficient` with sin and cos of alpha known.
+fn lift_coefficient_sc(af: &Airframe, alpha: f64, sa: f64, ca: f64) -> f64 {
     let l = &af.lon;
-    let ep = (-l.M * (alpha - l.alpha0)).exp();
-    let em = (l.M * (alpha + l.alpha0)).exp();
+    // e^{-M(a - a0)} and e^{M(a + a0)} from one exponential.
+    let ea = (l.M * alpha).exp();
+    let e0 = (l.M * l.alpha0).exp();
+    let (ep, em) = (e0 / ea, ea * e0);
     let sigma = if ep.is_finite() && em.is_finite() {
         (1.0 + ep + em) / ((1.0 + ep) * (1.0 + em))
     } else {
         1.0 // deep in the stall one of the exponentials overflows: fully blended
     };
     let linear = l.C_L_0 + l.C_L_alpha * alpha;
-    let plate = 2.0 * alpha.signum() * alpha.sin().powi(2) * alpha.cos();
+    let plate = 2.0 * alpha.signum() * sa * sa * ca;
     (1.0 - sigma) * linear + sigma * plate
 }
 
@@ -200,7 +210,11 @@ pub fn drag_coefficient(af: &Airframe, alpha: f64) -> f64 {
 
 /// Forces and moments on the aircraft in the body frame, gravity included.
 pub fn loads(af: &Airframe, s: &State, u: &Controls, wind_ned: V3, gust_body: V3) -> Loads {
-    let air = air_data(s, wind_ned, gust_body);
+    loads_in(af, s, u, air_data(s, wind_ned, gust_body))
+}
+
+/// `loads` with the air data already known.
+pub fn loads_in(af: &Airframe, s: &State, u: &Controls, air: AirData) -> Loads {
     let g = &af.geometry;
     let (lon, lat) = (&af.lon, &af.lat);
     let m = af.mass.mass;
@@ -225,7 +239,9 @@ pub fn loads(af: &Airframe, s: &State, u: &Controls, wind_ned: V3, gust_body: V3
         let cq = g.c / (2.0 * va);
         let bq = g.b / (2.0 * va);
         let f_lift = qbar
-            * (lift_coefficient(af, alpha) + lon.C_L_q * cq * q + lon.C_L_delta_e * u.elevator);
+            * (lift_coefficient_sc(af, alpha, sa, ca)
+                + lon.C_L_q * cq * q
+                + lon.C_L_delta_e * u.elevator);
         let f_drag = qbar
             * (drag_coefficient(af, alpha) + lon.C_D_q * cq * q + lon.C_D_delta_e * u.elevator);
         let fy = qbar
@@ -271,29 +287,50 @@ pub fn loads(af: &Airframe, s: &State, u: &Controls, wind_ned: V3, gust_body: V3
 
 /// The rigid-body equations of motion (Beard & McLain eq. 3.14-3.17, quaternion kinematics).
 pub fn derivatives(af: &Airframe, s: &State, force: V3, moment: V3) -> StateDot {
+    derivatives_held(af, s, &Held::new(af, force, moment))
+}
+
+/// The parts of the equations of motion that stay fixed while the loads are held over a step.
+#[derive(Debug, Clone, Copy)]
+pub struct Held {
+    /// Force over mass.
+    accel: V3,
+    /// Moment terms of p', q', r': (G3 l + G4 n, m / Jy, G4 l + G8 n).
+    torque: V3,
+}
+
+impl Held {
+    pub fn new(af: &Airframe, force: V3, moment: V3) -> Held {
+        let gm = &af.gamma;
+        let (l, m, n) = (moment.x, moment.y, moment.z);
+        Held {
+            accel: force / af.mass.mass,
+            torque: V3::new(gm.g3 * l + gm.g4 * n, m / af.mass.Jy, gm.g4 * l + gm.g8 * n),
+        }
+    }
+}
+
+fn derivatives_held(af: &Airframe, s: &State, h: &Held) -> StateDot {
     let gm = &af.gamma;
-    let m = af.mass.mass;
     let (u, v, w) = (s.vel.x, s.vel.y, s.vel.z);
     let (p, q, r) = (s.rates.x, s.rates.y, s.rates.z);
     let [e0, e1, e2, e3] = s.e;
-    let pos = s.rotation() * s.vel;
-    let vel = V3::new(
-        r * v - q * w + force.x / m,
-        p * w - r * u + force.y / m,
-        q * u - p * v + force.z / m,
-    );
+    // Body to NED: v + e0 t + qv x t with t = 2 qv x v (unit quaternion).
+    let qv = V3::new(e1, e2, e3);
+    let t = 2.0 * qv.cross(&s.vel);
+    let pos = s.vel + e0 * t + qv.cross(&t);
+    let vel = V3::new(r * v - q * w, p * w - r * u, q * u - p * v) + h.accel;
     let e = [
         0.5 * (-p * e1 - q * e2 - r * e3),
         0.5 * (p * e0 + r * e2 - q * e3),
         0.5 * (q * e0 - r * e1 + p * e3),
         0.5 * (r * e0 + q * e1 - p * e2),
     ];
-    let (l, mm, n) = (moment.x, moment.y, moment.z);
     let rates = V3::new(
-        gm.g1 * p * q - gm.g2 * q * r + gm.g3 * l + gm.g4 * n,
-        gm.g5 * p * r - gm.g6 * (p * p - r * r) + mm / af.mass.Jy,
-        gm.g7 * p * q - gm.g1 * q * r + gm.g4 * l + gm.g8 * n,
-    );
+        gm.g1 * p * q - gm.g2 * q * r,
+        gm.g5 * p * r - gm.g6 * (p * p - r * r),
+        gm.g7 * p * q - gm.g1 * q * r,
+    ) + h.torque;
     StateDot { pos, vel, e, rates }
 }
 
@@ -314,10 +351,11 @@ fn add(s: &State, d: &StateDot, h: f64) -> State {
 /// One RK4 step of `dt` with the forces and moments held constant over it (as the reference
 /// simulator does), the quaternion renormalised afterwards.
 pub fn step(af: &Airframe, s: &State, force: V3, moment: V3, dt: f64) -> State {
-    let k1 = derivatives(af, s, force, moment);
-    let k2 = derivatives(af, &add(s, &k1, 0.5 * dt), force, moment);
-    let k3 = derivatives(af, &add(s, &k2, 0.5 * dt), force, moment);
-    let k4 = derivatives(af, &add(s, &k3, dt), force, moment);
+    let held = Held::new(af, force, moment);
+    let k1 = derivatives_held(af, s, &held);
+    let k2 = derivatives_held(af, &add(s, &k1, 0.5 * dt), &held);
+    let k3 = derivatives_held(af, &add(s, &k2, 0.5 * dt), &held);
+    let k4 = derivatives_held(af, &add(s, &k3, dt), &held);
     let h6 = dt / 6.0;
     let comb = |a: f64, b: f64, c: f64, d: f64| h6 * (a + 2.0 * b + 2.0 * c + d);
     let mut out = State {

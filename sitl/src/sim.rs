@@ -70,19 +70,13 @@ impl Aircraft {
         Measurement::of(&self.state, air.va)
     }
 
-    /// One step of `DT`.
+    /// One step of `DT`: measure, command, load, integrate, then advance the gusts (the next
+    /// step's loads see them; turbulence is low-pass, a 10 ms lag is immaterial).
     pub fn step(&mut self) {
         let air = model::air_data(&self.state, self.wind.steady_ned, self.gust);
-        self.gust = self.wind.step(air.va, DT);
         let m = Measurement::of(&self.state, air.va);
         self.controls = self.autopilot.update(&self.commands, &m, DT);
-        self.loads = model::loads(
-            &self.airframe,
-            &self.state,
-            &self.controls,
-            self.wind.steady_ned,
-            self.gust,
-        );
+        self.loads = model::loads_in(&self.airframe, &self.state, &self.controls, air);
         self.state = model::step(
             &self.airframe,
             &self.state,
@@ -90,6 +84,7 @@ impl Aircraft {
             self.loads.moment,
             DT,
         );
+        self.gust = self.wind.step(air.va, DT);
         self.t += DT;
     }
 

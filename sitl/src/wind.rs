@@ -114,10 +114,11 @@ impl Wind {
         };
         let va = va.max(1.0);
         let pi = std::f64::consts::PI;
-        let ku = d.sigma_u * (2.0 * va / (pi * d.lu)).sqrt();
+        let sv = va.sqrt();
+        let ku = d.sigma_u * (2.0 / (pi * d.lu)).sqrt() * sv;
         let out2 = |x: [f64; 2], l: f64, sigma: f64| {
             // H = sigma sqrt(3 Va / (pi L)) (s + Va / (sqrt(3) L)) / (s + Va / L)^2
-            let k = sigma * (3.0 * va / (pi * l)).sqrt();
+            let k = sigma * (3.0 / (pi * l)).sqrt() * sv;
             k * (x[1] + va / (3f64.sqrt() * l) * x[0])
         };
         V3::new(
