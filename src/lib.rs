@@ -5,9 +5,12 @@
 
 pub mod cf;
 pub mod cm;
+pub mod dialect;
 pub mod dts;
 pub mod exposure;
+pub mod geodesy;
 pub mod geom;
+pub mod mavframe;
 pub mod oracle;
 pub mod plan;
 pub mod scenario;

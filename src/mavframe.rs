@@ -1,0 +1,309 @@
+//! MAVLink framing for datagrams: every frame in a UDP payload, version 1 or 2, checked by its
+//! CRC; encoding as MAVLink 2.
+//!
+//! Typed parsing rejects a frame whose enum fields hold values the dialect does not know (an
+//! unknown command id, say), and such a frame must still be answered with an error code rather
+//! than dropped. So a frame is kept raw until parsed, and the few messages that need an answer
+//! either way (commands, mission items) have raw accessors for the fields the answer needs.
+
+use mavlink_core::{MAVLinkV2MessageRaw, MavHeader, MavlinkVersion, Message};
+
+use crate::dialect::cotiming::MavMessage;
+
+const STX_V1: u8 = 0xFE;
+const STX_V2: u8 = 0xFD;
+const SIGNED: u8 = 0x01;
+
+/// One MAVLink frame from a datagram.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Frame {
+    pub version: MavlinkVersion,
+    pub seq: u8,
+    pub sysid: u8,
+    pub compid: u8,
+    pub msgid: u32,
+    /// The payload, zero-extended to 255 bytes (MAVLink 2 truncates trailing zeros).
+    payload: [u8; 255],
+    pub len: u8,
+}
+
+/// Why bytes were not a frame.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum FrameError {
+    #[error("frame cut short")]
+    Truncated,
+    #[error("bad checksum on message {0}")]
+    Checksum(u32),
+    #[error("message id {0} is not in the dialect")]
+    UnknownMessage(u32),
+}
+
+impl Frame {
+    pub fn payload(&self) -> &[u8] {
+        &self.payload
+    }
+
+    /// The message, if every field is valid in the dialect.
+    pub fn parse(&self) -> Result<MavMessage, mavlink_core::error::ParserError> {
+        MavMessage::parse(self.version, self.msgid, &self.payload)
+    }
+
+    fn f32_at(&self, off: usize) -> f32 {
+        f32::from_le_bytes([
+            self.payload[off],
+            self.payload[off + 1],
+            self.payload[off + 2],
+            self.payload[off + 3],
+        ])
+    }
+    fn u16_at(&self, off: usize) -> u16 {
+        u16::from_le_bytes([self.payload[off], self.payload[off + 1]])
+    }
+
+    /// COMMAND_LONG or COMMAND_INT read raw: (command, target system, target component).
+    pub fn raw_command(&self) -> Option<(u16, u8, u8)> {
+        match self.msgid {
+            75 | 76 => Some((self.u16_at(28), self.payload[30], self.payload[31])),
+            _ => None,
+        }
+    }
+
+    /// The seven parameters of a raw COMMAND_LONG (p1..p7) or COMMAND_INT (p1..p4, x, y, z as
+    /// stored: x and y are integers there).
+    pub fn raw_command_params(&self) -> Option<[f64; 7]> {
+        match self.msgid {
+            76 => Some(std::array::from_fn(|i| self.f32_at(4 * i) as f64)),
+            75 => {
+                let i32_at = |o: usize| {
+                    i32::from_le_bytes([
+                        self.payload[o],
+                        self.payload[o + 1],
+                        self.payload[o + 2],
+                        self.payload[o + 3],
+                    ]) as f64
+                };
+                Some([
+                    self.f32_at(0) as f64,
+                    self.f32_at(4) as f64,
+                    self.f32_at(8) as f64,
+                    self.f32_at(12) as f64,
+                    i32_at(16),
+                    i32_at(20),
+                    self.f32_at(24) as f64,
+                ])
+            }
+            _ => None,
+        }
+    }
+
+    /// MISSION_ITEM or MISSION_ITEM_INT read raw: (seq, command, mission type).
+    pub fn raw_mission_item(&self) -> Option<(u16, u16, u8)> {
+        match self.msgid {
+            39 | 73 => Some((self.u16_at(28), self.u16_at(30), self.payload[37])),
+            _ => None,
+        }
+    }
+}
+
+/// Every frame found in `buf`, with errors for corrupt ones; bytes between frames are skipped.
+pub fn frames(buf: &[u8]) -> Vec<Result<Frame, FrameError>> {
+    let mut out = Vec::new();
+    let mut i = 0;
+    while i < buf.len() {
+        match buf[i] {
+            STX_V2 => {
+                if buf.len() < i + 12 {
+                    out.push(Err(FrameError::Truncated));
+                    break;
+                }
+                let len = buf[i + 1] as usize;
+                let flags = buf[i + 2];
+                let total = 12 + len + if flags & SIGNED != 0 { 13 } else { 0 };
+                if buf.len() < i + total {
+                    out.push(Err(FrameError::Truncated));
+                    break;
+                }
+                let msgid =
+                    buf[i + 7] as u32 | (buf[i + 8] as u32) << 8 | (buf[i + 9] as u32) << 16;
+                let body = &buf[i + 1..i + 10 + len];
+                let crc = u16::from_le_bytes([buf[i + 10 + len], buf[i + 11 + len]]);
+                match check(body, crc, msgid) {
+                    Ok(()) => {
+                        let mut payload = [0u8; 255];
+                        payload[..len].copy_from_slice(&buf[i + 10..i + 10 + len]);
+                        out.push(Ok(Frame {
+                            version: MavlinkVersion::V2,
+                            seq: buf[i + 4],
+                            sysid: buf[i + 5],
+                            compid: buf[i + 6],
+                            msgid,
+                            payload,
+                            len: len as u8,
+                        }));
+                        i += total;
+                    }
+                    Err(e) => {
+                        out.push(Err(e));
+                        i += 1;
+                    }
+                }
+            }
+            STX_V1 => {
+                if buf.len() < i + 8 {
+                    out.push(Err(FrameError::Truncated));
+                    break;
+                }
+                let len = buf[i + 1] as usize;
+                let total = 8 + len;
+                if buf.len() < i + total {
+                    out.push(Err(FrameError::Truncated));
+                    break;
+                }
+                let msgid = buf[i + 5] as u32;
+                let body = &buf[i + 1..i + 6 + len];
+                let crc = u16::from_le_bytes([buf[i + 6 + len], buf[i + 7 + len]]);
+                match check(body, crc, msgid) {
+                    Ok(()) => {
+                        let mut payload = [0u8; 255];
+                        payload[..len].copy_from_slice(&buf[i + 6..i + 6 + len]);
+                        out.push(Ok(Frame {
+                            version: MavlinkVersion::V1,
+                            seq: buf[i + 2],
+                            sysid: buf[i + 3],
+                            compid: buf[i + 4],
+                            msgid,
+                            payload,
+                            len: len as u8,
+                        }));
+                        i += total;
+                    }
+                    Err(e) => {
+                        out.push(Err(e));
+                        i += 1;
+                    }
+                }
+            }
+            _ => i += 1,
+        }
+    }
+    out
+}
+
+fn check(body: &[u8], crc: u16, msgid: u32) -> Result<(), FrameError> {
+    if MavMessage::default_message_from_id(msgid).is_none() {
+        return Err(FrameError::UnknownMessage(msgid));
+    }
+    let extra = MavMessage::extra_crc(msgid);
+    if mavlink_core::calculate_crc(body, extra) == crc {
+        Ok(())
+    } else {
+        Err(FrameError::Checksum(msgid))
+    }
+}
+
+/// One message as a MAVLink 2 frame.
+pub fn encode(sysid: u8, compid: u8, seq: u8, msg: &MavMessage) -> Vec<u8> {
+    let mut raw = MAVLinkV2MessageRaw::new();
+    raw.serialize_message(
+        MavHeader {
+            system_id: sysid as u32,
+            component_id: compid,
+            sequence: seq,
+        },
+        msg,
+    );
+    raw.raw_bytes().to_vec()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dialect::cotiming::*;
+
+    fn cmd_long(command: MavCmd) -> MavMessage {
+        MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            param1: 1.5,
+            param2: 270.0,
+            param7: -3.0,
+            command,
+            target_system: 7,
+            target_component: 191,
+            ..Default::default()
+        })
+    }
+
+    #[test]
+    fn round_trip_with_extensions_and_several_frames_per_datagram() {
+        let count = MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+            target_system: 1,
+            target_component: 1,
+            count: 3,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_FENCE,
+            opaque_id: 77,
+        });
+        let mut dgram = encode(255, 190, 9, &count);
+        dgram.extend_from_slice(b"noise");
+        dgram.extend(encode(
+            1,
+            1,
+            10,
+            &cmd_long(MavCmd::MAV_CMD_GUIDED_CHANGE_HEADING),
+        ));
+        let got = frames(&dgram);
+        assert_eq!(got.len(), 2);
+        let f = got[0].as_ref().unwrap();
+        assert_eq!((f.sysid, f.compid, f.seq, f.msgid), (255, 190, 9, 44));
+        assert_eq!(f.parse().unwrap(), count);
+        let g = got[1].as_ref().unwrap();
+        assert_eq!(g.raw_command(), Some((43002, 7, 191)));
+        assert_eq!(g.raw_command_params().unwrap()[1], 270.0);
+    }
+
+    #[test]
+    fn unknown_command_is_kept_raw() {
+        // A command id the dialect does not know: typed parsing fails, the raw fields remain.
+        let mut bytes = encode(1, 1, 0, &cmd_long(MavCmd::MAV_CMD_DO_SET_MODE));
+        // Patch the command field (payload offset 28) to 43999 and fix the CRC.
+        let len = bytes[1] as usize;
+        bytes[10 + 28..10 + 30].copy_from_slice(&43999u16.to_le_bytes());
+        let crc = mavlink_core::calculate_crc(&bytes[1..10 + len], MavMessage::extra_crc(76));
+        bytes[10 + len..12 + len].copy_from_slice(&crc.to_le_bytes());
+        let f = frames(&bytes).remove(0).unwrap();
+        assert!(f.parse().is_err());
+        assert_eq!(f.raw_command(), Some((43999, 7, 191)));
+    }
+
+    #[test]
+    fn corrupt_and_truncated_frames_are_errors_not_panics() {
+        let mut b = encode(1, 1, 0, &cmd_long(MavCmd::MAV_CMD_DO_SET_MODE));
+        let last = b.len() - 1;
+        b[last] ^= 0xFF;
+        assert!(matches!(frames(&b)[0], Err(FrameError::Checksum(76))));
+        let b = encode(1, 1, 0, &cmd_long(MavCmd::MAV_CMD_DO_SET_MODE));
+        assert!(matches!(
+            frames(&b[..b.len() - 3])[0],
+            Err(FrameError::Truncated)
+        ));
+        for n in 0..64u8 {
+            // Arbitrary bytes never panic.
+            let junk: Vec<u8> = (0..200)
+                .map(|i| (i as u8).wrapping_mul(n).wrapping_add(0xFD))
+                .collect();
+            let _ = frames(&junk);
+        }
+    }
+
+    #[test]
+    fn mission_item_raw_fields() {
+        let item = MavMessage::MISSION_ITEM_INT(MISSION_ITEM_INT_DATA {
+            seq: 4,
+            command: MavCmd::MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_FENCE,
+            x: 401234567,
+            ..Default::default()
+        });
+        let f = frames(&encode(255, 190, 0, &item)).remove(0).unwrap();
+        assert_eq!(f.raw_mission_item(), Some((4, 5004, 1)));
+        assert_eq!(f.parse().unwrap(), item);
+    }
+}
