@@ -3,6 +3,7 @@
 
 pub mod airframe;
 pub mod autopilot;
+pub mod mission;
 pub mod model;
 pub mod sim;
 pub mod trim;
