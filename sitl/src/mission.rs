@@ -15,6 +15,10 @@
 //! * As on ArduPilot, item 0 of the mission is home: whatever is uploaded there, it reads back
 //!   as the current home.
 
+// Ground stations still send the legacy MISSION_ITEM and the *_INT frames that common.xml now
+// marks deprecated (pymavlink's waypoint loader produces MISSION_ITEM): they must be accepted.
+#![allow(deprecated)]
+
 use cotiming::dialect::cotiming::{
     MISSION_ACK_DATA, MISSION_COUNT_DATA, MISSION_ITEM_DATA, MISSION_ITEM_INT_DATA,
     MISSION_REQUEST_INT_DATA, MavCmd, MavFrame, MavMessage, MavMissionResult, MavMissionType,
