@@ -25,6 +25,8 @@ pub struct Frame {
     /// The payload, zero-extended to 255 bytes (MAVLink 2 truncates trailing zeros).
     payload: [u8; 255],
     pub len: u8,
+    /// The frame as received, for forwarding unchanged.
+    pub bytes: Vec<u8>,
 }
 
 /// Why bytes were not a frame.
@@ -96,6 +98,16 @@ impl Frame {
         }
     }
 
+    /// Target (system, component) of a message whose typed form did not parse, where the raw
+    /// layout is known (commands, mission items); `None` otherwise.
+    pub fn raw_target(&self) -> Option<(u8, u8)> {
+        match self.msgid {
+            75 | 76 => Some((self.payload[30], self.payload[31])),
+            39 | 73 => Some((self.payload[32], self.payload[33])),
+            _ => None,
+        }
+    }
+
     /// MISSION_ITEM or MISSION_ITEM_INT read raw: (seq, command, mission type).
     pub fn raw_mission_item(&self) -> Option<(u16, u16, u8)> {
         match self.msgid {
@@ -139,6 +151,7 @@ pub fn frames(buf: &[u8]) -> Vec<Result<Frame, FrameError>> {
                             msgid,
                             payload,
                             len: len as u8,
+                            bytes: buf[i..i + total].to_vec(),
                         }));
                         i += total;
                     }
@@ -174,6 +187,7 @@ pub fn frames(buf: &[u8]) -> Vec<Result<Frame, FrameError>> {
                             msgid,
                             payload,
                             len: len as u8,
+                            bytes: buf[i..i + total].to_vec(),
                         }));
                         i += total;
                     }
@@ -213,6 +227,34 @@ pub fn encode(sysid: u8, compid: u8, seq: u8, msg: &MavMessage) -> Vec<u8> {
         msg,
     );
     raw.raw_bytes().to_vec()
+}
+
+/// COMMAND_ACK for a command id the dialect has no name for (the typed message cannot hold
+/// it): built from the wire layout (command u16, result u8, then the extensions progress u8,
+/// result_param2 i32, target_system u8, target_component u8).
+pub fn encode_unknown_command_ack(
+    sysid: u8,
+    compid: u8,
+    seq: u8,
+    command: u16,
+    result: u8,
+    target: (u8, u8),
+) -> Vec<u8> {
+    let mut payload = [0u8; 10];
+    payload[0..2].copy_from_slice(&command.to_le_bytes());
+    payload[2] = result;
+    payload[8] = target.0;
+    payload[9] = target.1;
+    let mut n = payload.len();
+    while n > 1 && payload[n - 1] == 0 {
+        n -= 1; // MAVLink 2 drops trailing zero bytes
+    }
+    let msgid = 77u32;
+    let mut out = vec![STX_V2, n as u8, 0, 0, seq, sysid, compid, msgid as u8, 0, 0];
+    out.extend_from_slice(&payload[..n]);
+    let crc = mavlink_core::calculate_crc(&out[1..10 + n], MavMessage::extra_crc(msgid));
+    out.extend_from_slice(&crc.to_le_bytes());
+    out
 }
 
 #[cfg(test)]
@@ -291,6 +333,22 @@ mod tests {
                 .collect();
             let _ = frames(&junk);
         }
+    }
+
+    #[test]
+    fn unknown_command_ack_is_a_valid_frame() {
+        let b = encode_unknown_command_ack(1, 1, 5, 43999, 3, (255, 190));
+        let f = frames(&b).remove(0).unwrap();
+        assert_eq!((f.msgid, f.sysid, f.compid, f.seq), (77, 1, 1, 5));
+        assert_eq!(&f.payload()[..3], &[0xDF, 0xAB, 3]);
+        assert_eq!((f.payload()[8], f.payload()[9]), (255, 190));
+        // A known command id encoded the same way parses as the typed ACK.
+        let b = encode_unknown_command_ack(1, 1, 5, 176, 0, (255, 190));
+        let m = frames(&b).remove(0).unwrap().parse().unwrap();
+        assert!(
+            matches!(m, MavMessage::COMMAND_ACK(a) if a.command == MavCmd::MAV_CMD_DO_SET_MODE
+            && a.result == MavResult::MAV_RESULT_ACCEPTED && a.target_system == 255)
+        );
     }
 
     #[test]

@@ -260,6 +260,7 @@ fn wrap(a: f64) -> f64 {
 pub struct Autopilot {
     pub gains: Gains,
     roll_max: f64,
+    roll_limit_airframe: f64,
     pitch_max: f64,
     aileron_max: f64,
     elevator_max: f64,
@@ -278,6 +279,7 @@ impl Autopilot {
         Autopilot {
             gains,
             roll_max: l.roll_cmd_max_deg.to_radians(),
+            roll_limit_airframe: l.roll_cmd_max_deg.to_radians(),
             pitch_max: l.pitch_cmd_max_deg.to_radians(),
             aileron_max: l.aileron_max_deg.to_radians(),
             elevator_max: l.elevator_max_deg.to_radians(),
@@ -289,6 +291,15 @@ impl Autopilot {
             airspeed_int: 0.0,
             washout_state: 0.0,
         }
+    }
+
+    /// Limits the commanded bank to `limit` (rad), within the airframe's roll command limit.
+    pub fn set_roll_limit(&mut self, limit: f64) {
+        self.roll_max = limit.clamp(0.0, self.roll_limit_airframe);
+    }
+
+    pub fn roll_limit(&self) -> f64 {
+        self.roll_max
     }
 
     /// One update of all loops over `dt` seconds.

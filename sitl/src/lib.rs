@@ -7,4 +7,5 @@ pub mod mission;
 pub mod model;
 pub mod sim;
 pub mod trim;
+pub mod vehicle;
 pub mod wind;

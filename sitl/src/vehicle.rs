@@ -1,0 +1,1280 @@
+//! One simulated autopilot as a MAVLink node: the aircraft, its modes, commands, parameters,
+//! mission store and telemetry streams, behaving as ArduPlane does where a ground station
+//! would notice (mode numbers, HEARTBEAT, COMMAND_ACK rules, seq 0 as home).
+//!
+//! Pure: frames in, messages out. Flight and streams run on simulated time; the mission
+//! protocol's timers on the wall clock the caller passes (so uploads work at any speedup).
+
+// The legacy messages and *_INT frames marked deprecated are still what ground stations send.
+#![allow(deprecated)]
+
+use cotiming::dialect::cotiming::*;
+use cotiming::geodesy::{Geodetic, LocalFrame};
+use cotiming::mavframe::Frame;
+
+use crate::airframe::Airframe;
+use crate::autopilot::Design;
+use crate::mission::{Home, Kind, MissionServer, Peer};
+use crate::model::{State, V3};
+use crate::sim::{Aircraft, DT};
+use crate::trim::TrimError;
+use crate::wind::Wind;
+
+/// Our component id: the autopilot.
+pub const COMPID: u8 = 1;
+
+/// ArduPlane mode numbers.
+pub mod mode {
+    pub const MANUAL: u32 = 0;
+    pub const CRUISE: u32 = 7;
+    pub const AUTO: u32 = 10;
+    pub const RTL: u32 = 11;
+    pub const LOITER: u32 = 12;
+    pub const GUIDED: u32 = 15;
+}
+
+/// Where a vehicle starts.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Start {
+    pub north: f64,
+    pub east: f64,
+    /// Above the origin (m).
+    pub altitude: f64,
+    pub heading: f64,
+    pub airspeed: f64,
+}
+
+/// A message to one peer, or to every peer of the link.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Dest {
+    To(Peer),
+    All,
+}
+
+type Msgs = Vec<(Dest, MavMessage)>;
+
+/// What the autopilot sends: a message, or the COMMAND_ACK for a command id the dialect has no
+/// name for (which the typed message cannot carry; `mavframe::encode_unknown_command_ack`).
+// Replies live for an instant between handling and sending; boxing the message would only add
+// an allocation per message.
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug, Clone, PartialEq)]
+pub enum Reply {
+    Msg(MavMessage),
+    UnknownCommand { command: u16, to: Peer },
+}
+
+pub type Out = Vec<(Dest, Reply)>;
+
+fn wrap(v: Msgs) -> Out {
+    v.into_iter().map(|(d, m)| (d, Reply::Msg(m))).collect()
+}
+
+/// Parameters a ground station may read and set.
+#[derive(Debug, Clone, PartialEq)]
+struct Params {
+    values: Vec<(&'static str, f32)>,
+}
+
+const PARAMS: [(&str, f32); 8] = [
+    ("SYSID_THISMAV", 1.0),
+    ("ARSPD_FBW_MIN", 15.0),
+    ("ARSPD_FBW_MAX", 35.0),
+    ("TRIM_ARSPD_CM", 2500.0),
+    ("ROLL_LIMIT_DEG", 30.0),
+    ("PTCH_LIM_MAX_DEG", 30.0),
+    ("WP_LOITER_RAD", 60.0),
+    ("SIM_SPEEDUP", 1.0),
+];
+
+impl Params {
+    fn get(&self, name: &str) -> Option<f32> {
+        self.values.iter().find(|(n, _)| *n == name).map(|p| p.1)
+    }
+    fn index(&self, name: &str) -> Option<usize> {
+        self.values.iter().position(|(n, _)| *n == name)
+    }
+}
+
+pub struct Vehicle {
+    pub sysid: u8,
+    pub aircraft: Aircraft,
+    frame: LocalFrame,
+    home: Geodetic,
+    mode: u32,
+    pub missions: MissionServer,
+    params: Params,
+    /// UNIX time (us) at simulated time 0.
+    epoch_us: u64,
+    next_slow: f64,
+    next_fast: f64,
+    /// Messages a ground station asked for, sent after the COMMAND_ACK.
+    pending: Vec<MavMessage>,
+    status_id: u16,
+}
+
+fn e7(deg: f64) -> i32 {
+    (deg * 1e7).round() as i32
+}
+
+fn text(severity: MavSeverity, s: &str) -> MavMessage {
+    MavMessage::STATUSTEXT(STATUSTEXT_DATA {
+        severity,
+        text: s.into(),
+        id: 0,
+        chunk_seq: 0,
+    })
+}
+
+impl Vehicle {
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        sysid: u8,
+        airframe: Airframe,
+        origin: Geodetic,
+        start: Start,
+        wind: Wind,
+        design: &Design,
+        epoch_us: u64,
+        speedup: f32,
+    ) -> Result<Vehicle, TrimError> {
+        let state = State::level(
+            start.north,
+            start.east,
+            start.altitude,
+            start.heading,
+            start.airspeed,
+        );
+        let aircraft = Aircraft::new(airframe, state, wind, design)?;
+        let frame = LocalFrame::new(origin);
+        let ground = frame.to_geodetic([start.north, start.east, 0.0]);
+        let home = Geodetic {
+            alt_m: origin.alt_m,
+            ..ground
+        };
+        let mut params = Params {
+            values: PARAMS.to_vec(),
+        };
+        params.values[0].1 = sysid as f32;
+        params.values[7].1 = speedup;
+        let lim = &aircraft.airframe.limits;
+        params.values[1].1 = lim.airspeed_min as f32;
+        params.values[2].1 = lim.airspeed_max as f32;
+        params.values[3].1 = (start.airspeed * 100.0) as f32;
+        params.values[4].1 = lim.roll_cmd_max_deg as f32;
+        params.values[5].1 = lim.pitch_cmd_max_deg as f32;
+        Ok(Vehicle {
+            sysid,
+            aircraft,
+            frame,
+            home,
+            mode: mode::GUIDED,
+            missions: MissionServer::new(sysid, COMPID),
+            params,
+            epoch_us,
+            next_slow: 0.0,
+            next_fast: 0.0,
+            pending: Vec::new(),
+            status_id: 0,
+        })
+    }
+
+    pub fn mode(&self) -> u32 {
+        self.mode
+    }
+
+    /// Simulated time (s).
+    pub fn t(&self) -> f64 {
+        self.aircraft.t
+    }
+
+    fn boot_ms(&self) -> u32 {
+        (self.aircraft.t * 1000.0) as u32
+    }
+
+    fn home_item(&self) -> Home {
+        Home {
+            lat_e7: e7(self.home.lat_deg),
+            lon_e7: e7(self.home.lon_deg),
+            alt_m: self.home.alt_m as f32,
+        }
+    }
+
+    /// Where the aircraft is, geodetic.
+    pub fn position(&self) -> Geodetic {
+        let p = self.aircraft.state.pos;
+        self.frame.to_geodetic([p.x, p.y, p.z])
+    }
+
+    /// One physics step.
+    pub fn step(&mut self) {
+        self.aircraft.step();
+    }
+
+    /// Telemetry due now (1 Hz and 10 Hz streams, simulated time), and replies queued by
+    /// requests.
+    pub fn streams(&mut self) -> Vec<MavMessage> {
+        let mut out = std::mem::take(&mut self.pending);
+        let t = self.aircraft.t + 1e-9;
+        if t >= self.next_slow {
+            self.next_slow += 1.0;
+            out.push(self.heartbeat());
+            out.push(self.sys_status());
+            out.push(self.system_time());
+            out.push(self.mission_current());
+        }
+        if t >= self.next_fast {
+            self.next_fast += 0.1;
+            out.push(self.global_position_int());
+            out.push(self.attitude());
+            out.push(self.vfr_hud());
+            out.push(self.gps_raw_int());
+            out.push(self.local_position_ned());
+        }
+        out
+    }
+
+    /// Wall-clock timers (mission protocol).
+    pub fn tick(&mut self, wall: f64) -> Out {
+        wrap(
+            self.missions
+                .tick(wall)
+                .into_iter()
+                .map(|(p, m)| (Dest::To(p), m))
+                .collect(),
+        )
+    }
+
+    fn heartbeat(&self) -> MavMessage {
+        let mut base = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+            | MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED
+            | MavModeFlag::MAV_MODE_FLAG_STABILIZE_ENABLED;
+        if self.mode == mode::GUIDED || self.mode == mode::AUTO {
+            base |= MavModeFlag::MAV_MODE_FLAG_GUIDED_ENABLED
+                | MavModeFlag::MAV_MODE_FLAG_MANUAL_INPUT_ENABLED;
+        }
+        MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+            custom_mode: self.mode,
+            mavtype: MavType::MAV_TYPE_FIXED_WING,
+            autopilot: MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA,
+            base_mode: base,
+            system_status: MavState::MAV_STATE_ACTIVE,
+            mavlink_version: 3,
+        })
+    }
+
+    fn sys_status(&self) -> MavMessage {
+        use MavSysStatusSensor as S;
+        let sensors = S::MAV_SYS_STATUS_SENSOR_3D_GYRO
+            | S::MAV_SYS_STATUS_SENSOR_3D_ACCEL
+            | S::MAV_SYS_STATUS_SENSOR_3D_MAG
+            | S::MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+            | S::MAV_SYS_STATUS_SENSOR_DIFFERENTIAL_PRESSURE
+            | S::MAV_SYS_STATUS_SENSOR_GPS
+            | S::MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
+            | S::MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
+            | S::MAV_SYS_STATUS_SENSOR_YAW_POSITION
+            | S::MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
+            | S::MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
+            | S::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS;
+        MavMessage::SYS_STATUS(SYS_STATUS_DATA {
+            onboard_control_sensors_present: sensors,
+            onboard_control_sensors_enabled: sensors,
+            onboard_control_sensors_health: sensors,
+            load: 100,
+            voltage_battery: 44_400,
+            current_battery: (self.aircraft.controls.throttle * 2000.0) as i16,
+            battery_remaining: 90,
+            onboard_control_sensors_present_extended: MavSysStatusSensorExtended::empty(),
+            onboard_control_sensors_enabled_extended: MavSysStatusSensorExtended::empty(),
+            onboard_control_sensors_health_extended: MavSysStatusSensorExtended::empty(),
+            ..Default::default()
+        })
+    }
+
+    fn system_time(&self) -> MavMessage {
+        MavMessage::SYSTEM_TIME(SYSTEM_TIME_DATA {
+            time_unix_usec: self.epoch_us + (self.aircraft.t * 1e6) as u64,
+            time_boot_ms: self.boot_ms(),
+        })
+    }
+
+    fn mission_current(&self) -> MavMessage {
+        MavMessage::MISSION_CURRENT(MISSION_CURRENT_DATA {
+            seq: 0,
+            total: self.missions.items(Kind::Mission).len() as u16,
+            mission_state: MissionState::MISSION_STATE_NOT_STARTED,
+            mission_mode: 0,
+            mission_id: self.missions.id(Kind::Mission),
+            fence_id: self.missions.id(Kind::Fence),
+            rally_points_id: self.missions.id(Kind::Rally),
+        })
+    }
+
+    fn ground(&self) -> (V3, f64, f64) {
+        let v = self.aircraft.state.vel_ned();
+        let gs = (v.x * v.x + v.y * v.y).sqrt();
+        let cog = v.y.atan2(v.x).to_degrees().rem_euclid(360.0);
+        (v, gs, cog)
+    }
+
+    fn global_position_int(&self) -> MavMessage {
+        let g = self.position();
+        let (v, _, _) = self.ground();
+        let (_, _, psi) = self.aircraft.state.euler();
+        MavMessage::GLOBAL_POSITION_INT(GLOBAL_POSITION_INT_DATA {
+            time_boot_ms: self.boot_ms(),
+            lat: e7(g.lat_deg),
+            lon: e7(g.lon_deg),
+            alt: (g.alt_m * 1000.0).round() as i32,
+            relative_alt: ((g.alt_m - self.home.alt_m) * 1000.0).round() as i32,
+            vx: (v.x * 100.0).round() as i16,
+            vy: (v.y * 100.0).round() as i16,
+            vz: (v.z * 100.0).round() as i16,
+            hdg: ((psi.to_degrees().rem_euclid(360.0) * 100.0).round() as u16) % 36000,
+        })
+    }
+
+    fn attitude(&self) -> MavMessage {
+        let (phi, theta, psi) = self.aircraft.state.euler();
+        let w = self.aircraft.state.rates;
+        MavMessage::ATTITUDE(ATTITUDE_DATA {
+            time_boot_ms: self.boot_ms(),
+            roll: phi as f32,
+            pitch: theta as f32,
+            yaw: psi as f32,
+            rollspeed: w.x as f32,
+            pitchspeed: w.y as f32,
+            yawspeed: w.z as f32,
+        })
+    }
+
+    fn vfr_hud(&self) -> MavMessage {
+        let g = self.position();
+        let (v, gs, _) = self.ground();
+        let (_, _, psi) = self.aircraft.state.euler();
+        MavMessage::VFR_HUD(VFR_HUD_DATA {
+            airspeed: self.aircraft.loads.air.va as f32,
+            groundspeed: gs as f32,
+            alt: g.alt_m as f32,
+            climb: -v.z as f32,
+            heading: (psi.to_degrees().rem_euclid(360.0).round() as i16) % 360,
+            throttle: (self.aircraft.controls.throttle * 100.0).round() as u16,
+        })
+    }
+
+    fn gps_raw_int(&self) -> MavMessage {
+        let g = self.position();
+        let (_, gs, cog) = self.ground();
+        MavMessage::GPS_RAW_INT(GPS_RAW_INT_DATA {
+            time_usec: self.epoch_us + (self.aircraft.t * 1e6) as u64,
+            lat: e7(g.lat_deg),
+            lon: e7(g.lon_deg),
+            alt: (g.alt_m * 1000.0).round() as i32,
+            eph: 80,
+            epv: 120,
+            vel: (gs * 100.0).round() as u16,
+            cog: ((cog * 100.0).round() as u16) % 36000,
+            fix_type: GpsFixType::GPS_FIX_TYPE_3D_FIX,
+            satellites_visible: 14,
+            alt_ellipsoid: (g.alt_m * 1000.0).round() as i32,
+            h_acc: 500,
+            v_acc: 800,
+            vel_acc: 100,
+            hdg_acc: 0,
+            yaw: 0,
+        })
+    }
+
+    fn local_position_ned(&self) -> MavMessage {
+        let s = &self.aircraft.state;
+        let v = s.vel_ned();
+        MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
+            time_boot_ms: self.boot_ms(),
+            x: s.pos.x as f32,
+            y: s.pos.y as f32,
+            z: s.pos.z as f32,
+            vx: v.x as f32,
+            vy: v.y as f32,
+            vz: v.z as f32,
+        })
+    }
+
+    fn home_position(&self) -> MavMessage {
+        let ned = self.frame.to_ned(&self.home);
+        MavMessage::HOME_POSITION(HOME_POSITION_DATA {
+            latitude: e7(self.home.lat_deg),
+            longitude: e7(self.home.lon_deg),
+            altitude: (self.home.alt_m * 1000.0).round() as i32,
+            x: ned[0] as f32,
+            y: ned[1] as f32,
+            z: ned[2] as f32,
+            q: [1.0, 0.0, 0.0, 0.0],
+            approach_x: 0.0,
+            approach_y: 0.0,
+            approach_z: 0.0,
+            time_usec: self.epoch_us + (self.aircraft.t * 1e6) as u64,
+        })
+    }
+
+    fn autopilot_version(&self) -> MavMessage {
+        use MavProtocolCapability as C;
+        MavMessage::AUTOPILOT_VERSION(AUTOPILOT_VERSION_DATA {
+            capabilities: C::MAV_PROTOCOL_CAPABILITY_MISSION_INT
+                | C::MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+                | C::MAV_PROTOCOL_CAPABILITY_MAVLINK2
+                | C::MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
+                | C::MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
+                | C::MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+                | C::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT,
+            uid: 0xC071_0000 + self.sysid as u64,
+            flight_sw_version: 0x0001_0000,
+            vendor_id: 0,
+            product_id: 0,
+            ..Default::default()
+        })
+    }
+
+    fn protocol_version(&self) -> MavMessage {
+        MavMessage::PROTOCOL_VERSION(PROTOCOL_VERSION_DATA {
+            version: 200,
+            min_version: 100,
+            max_version: 200,
+            spec_version_hash: [0; 8],
+            library_version_hash: [0; 8],
+        })
+    }
+
+    fn param_value(&self, index: usize) -> Option<MavMessage> {
+        let (name, value) = *self.params.values.get(index)?;
+        Some(MavMessage::PARAM_VALUE(PARAM_VALUE_DATA {
+            param_value: value,
+            param_count: self.params.values.len() as u16,
+            param_index: index as u16,
+            param_id: name.into(),
+            param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
+        }))
+    }
+
+    fn airspeed_limits(&self) -> (f64, f64) {
+        let min = self.params.get("ARSPD_FBW_MIN").unwrap_or(15.0) as f64;
+        let max = self.params.get("ARSPD_FBW_MAX").unwrap_or(35.0) as f64;
+        (min, max)
+    }
+
+    /// Altitude above the origin for an altitude in `frame`.
+    fn local_altitude(&self, frame: MavFrame, z: f64) -> Option<f64> {
+        let origin = self.frame.origin().alt_m;
+        match frame {
+            MavFrame::MAV_FRAME_GLOBAL | MavFrame::MAV_FRAME_GLOBAL_INT => Some(z - origin),
+            MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT
+            | MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+            // No terrain model: terrain-relative is relative to home.
+            | MavFrame::MAV_FRAME_GLOBAL_TERRAIN_ALT
+            | MavFrame::MAV_FRAME_GLOBAL_TERRAIN_ALT_INT => Some(z + self.home.alt_m - origin),
+            _ => None,
+        }
+    }
+
+    fn ack(to: Peer, command: MavCmd, result: MavResult) -> (Dest, MavMessage) {
+        (
+            Dest::To(to),
+            MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
+                command,
+                result,
+                progress: 0,
+                result_param2: 0,
+                target_system: to.sysid,
+                target_component: to.compid,
+            }),
+        )
+    }
+
+    /// Handles a frame addressed to this autopilot (or broadcast).
+    pub fn handle(&mut self, from: Peer, frame: &Frame, wall: f64) -> Out {
+        match frame.parse() {
+            Ok(m) => wrap(self.handle_msg(from, &m, wall)),
+            Err(_) => self.handle_raw(from, frame),
+        }
+    }
+
+    fn handle_msg(&mut self, from: Peer, msg: &MavMessage, wall: f64) -> Msgs {
+        match msg {
+            MavMessage::COMMAND_LONG(c) => {
+                // As ArduPilot: a COMMAND_LONG is a COMMAND_INT in the relative-altitude frame.
+                let p = [
+                    c.param1, c.param2, c.param3, c.param4, c.param5, c.param6, c.param7,
+                ];
+                self.command(
+                    from,
+                    c.command,
+                    MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                    p.map(|x| x as f64),
+                )
+            }
+            MavMessage::COMMAND_INT(c) => {
+                let p = [
+                    c.param1 as f64,
+                    c.param2 as f64,
+                    c.param3 as f64,
+                    c.param4 as f64,
+                    c.x as f64,
+                    c.y as f64,
+                    c.z as f64,
+                ];
+                self.command(from, c.command, c.frame, p)
+            }
+            MavMessage::SET_POSITION_TARGET_GLOBAL_INT(s) => self.position_target(s),
+            MavMessage::PARAM_REQUEST_LIST(_) => (0..self.params.values.len())
+                .filter_map(|i| self.param_value(i).map(|m| (Dest::To(from), m)))
+                .collect(),
+            MavMessage::PARAM_REQUEST_READ(r) => {
+                let name = r
+                    .param_id
+                    .to_str()
+                    .unwrap_or("")
+                    .trim_end_matches('\0')
+                    .to_string();
+                let index = if r.param_index >= 0 {
+                    Some(r.param_index as usize)
+                } else {
+                    self.params.index(&name)
+                };
+                index
+                    .and_then(|i| self.param_value(i))
+                    .map(|m| vec![(Dest::To(from), m)])
+                    .unwrap_or_default()
+            }
+            MavMessage::PARAM_SET(p) => self.param_set(from, p),
+            MavMessage::FILE_TRANSFER_PROTOCOL(f) => self.ftp_nak(from, f),
+            MavMessage::MISSION_COUNT(_)
+            | MavMessage::MISSION_ITEM_INT(_)
+            | MavMessage::MISSION_ITEM(_)
+            | MavMessage::MISSION_REQUEST_LIST(_)
+            | MavMessage::MISSION_REQUEST_INT(_)
+            | MavMessage::MISSION_REQUEST(_)
+            | MavMessage::MISSION_CLEAR_ALL(_)
+            | MavMessage::MISSION_ACK(_) => {
+                let home = self.home_item();
+                let before = [Kind::Mission, Kind::Fence, Kind::Rally].map(|k| self.missions.id(k));
+                let mut out: Msgs = self
+                    .missions
+                    .handle(from, msg, wall, home)
+                    .into_iter()
+                    .map(|(p, m)| (Dest::To(p), m))
+                    .collect();
+                for (k, old) in [Kind::Mission, Kind::Fence, Kind::Rally]
+                    .into_iter()
+                    .zip(before)
+                {
+                    if self.missions.id(k) != old {
+                        let what = ["Mission", "Fence", "Rally"][k as usize];
+                        let n = self.missions.items(k).len();
+                        out.push((
+                            Dest::All,
+                            text(
+                                MavSeverity::MAV_SEVERITY_INFO,
+                                &format!("{what} stored: {n} items"),
+                            ),
+                        ));
+                        out.push((Dest::All, self.mission_current()));
+                    }
+                }
+                out
+            }
+            _ => vec![],
+        }
+    }
+
+    /// A frame that did not parse (unknown enum value): commands and mission items still get
+    /// their error answer.
+    fn handle_raw(&mut self, from: Peer, frame: &Frame) -> Out {
+        if let Some((command, _, _)) = frame.raw_command() {
+            return vec![(Dest::To(from), Reply::UnknownCommand { command, to: from })];
+        }
+        if let Some((seq, _, mission_type)) = frame.raw_mission_item() {
+            let out = self.missions.unknown_item(from, mission_type, seq);
+            return wrap(out.into_iter().map(|(p, m)| (Dest::To(p), m)).collect());
+        }
+        vec![]
+    }
+
+    fn command(&mut self, from: Peer, cmd: MavCmd, frame: MavFrame, p: [f64; 7]) -> Msgs {
+        use MavCmd::*;
+        use MavResult::*;
+        let guided = self.mode == mode::GUIDED;
+        let result = match cmd {
+            MAV_CMD_GUIDED_CHANGE_SPEED => {
+                let (lo, hi) = self.airspeed_limits();
+                if !guided {
+                    MAV_RESULT_FAILED
+                } else if p[0] != 0.0 {
+                    MAV_RESULT_DENIED
+                } else if !(p[1] >= lo && p[1] <= hi) {
+                    MAV_RESULT_FAILED
+                } else {
+                    self.aircraft.commands.airspeed = p[1];
+                    MAV_RESULT_ACCEPTED
+                }
+            }
+            MAV_CMD_GUIDED_CHANGE_ALTITUDE => {
+                let z = p[6];
+                if !guided {
+                    MAV_RESULT_FAILED
+                } else if !z.is_finite() || z == -1.0 || z == 0.0 {
+                    MAV_RESULT_DENIED
+                } else {
+                    match self.local_altitude(frame, z) {
+                        Some(alt) => {
+                            self.aircraft.commands.altitude = alt;
+                            MAV_RESULT_ACCEPTED
+                        }
+                        None => MAV_RESULT_DENIED,
+                    }
+                }
+            }
+            MAV_CMD_GUIDED_CHANGE_HEADING => {
+                if !guided {
+                    MAV_RESULT_FAILED
+                } else if !(p[1] >= 0.0 && p[1] < 360.0) {
+                    MAV_RESULT_DENIED
+                } else {
+                    match p[0] as i64 {
+                        // Course over ground and vehicle heading: the autopilot holds course.
+                        0 | 1 if p[0].fract() == 0.0 => {
+                            let accel = if p[2].is_finite() {
+                                p[2].max(0.05)
+                            } else {
+                                0.05
+                            };
+                            let g = self.aircraft.airframe.mass.gravity;
+                            self.aircraft.autopilot.set_roll_limit((accel / g).atan());
+                            self.aircraft.commands.course =
+                                cotiming::geom::wrap_pi(p[1].to_radians());
+                            self.aircraft.commands.course_rate = 0.0;
+                            MAV_RESULT_ACCEPTED
+                        }
+                        2 if p[0].fract() == 0.0 => {
+                            self.hold_current();
+                            MAV_RESULT_ACCEPTED
+                        }
+                        _ => MAV_RESULT_DENIED,
+                    }
+                }
+            }
+            MAV_CMD_DO_SET_MODE => {
+                let custom = (p[0] as u32) & 1 == 1;
+                if !custom {
+                    MAV_RESULT_DENIED
+                } else {
+                    match p[1] as u32 {
+                        m @ (mode::GUIDED | mode::CRUISE) if p[1].fract() == 0.0 => {
+                            if m != self.mode {
+                                self.mode = m;
+                                self.hold_current();
+                                self.pending.push(self.heartbeat());
+                                let name = if m == mode::GUIDED {
+                                    "GUIDED"
+                                } else {
+                                    "CRUISE"
+                                };
+                                self.pending.push(text(
+                                    MavSeverity::MAV_SEVERITY_INFO,
+                                    &format!("Mode {name}"),
+                                ));
+                            }
+                            MAV_RESULT_ACCEPTED
+                        }
+                        _ => MAV_RESULT_FAILED,
+                    }
+                }
+            }
+            MAV_CMD_DO_CHANGE_SPEED => {
+                let (lo, hi) = self.airspeed_limits();
+                if !(guided || self.mode == mode::AUTO) {
+                    MAV_RESULT_FAILED
+                } else if p[0] == 0.0 && p[1] == -2.0 {
+                    let trim = self.params.get("TRIM_ARSPD_CM").unwrap_or(2500.0) as f64 / 100.0;
+                    self.aircraft.commands.airspeed = trim;
+                    MAV_RESULT_ACCEPTED
+                } else if (p[0] == 0.0 || p[0] == 1.0) && p[1] >= lo && p[1] <= hi {
+                    // Groundspeed requests are flown as airspeed (no wind compensation here).
+                    self.aircraft.commands.airspeed = p[1];
+                    MAV_RESULT_ACCEPTED
+                } else if p[2] > 0.0 && p[2] <= 100.0 {
+                    // A throttle request: accepted, the airspeed loop keeps flying the throttle.
+                    MAV_RESULT_ACCEPTED
+                } else {
+                    MAV_RESULT_FAILED
+                }
+            }
+            MAV_CMD_REQUEST_MESSAGE => match self.message_by_id(p[0]) {
+                Some(m) => {
+                    self.pending.push(m);
+                    MAV_RESULT_ACCEPTED
+                }
+                None => MAV_RESULT_FAILED,
+            },
+            MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES => {
+                self.pending.push(self.autopilot_version());
+                MAV_RESULT_ACCEPTED
+            }
+            MAV_CMD_REQUEST_PROTOCOL_VERSION => {
+                self.pending.push(self.protocol_version());
+                MAV_RESULT_ACCEPTED
+            }
+            MAV_CMD_GET_HOME_POSITION => {
+                self.pending.push(self.home_position());
+                MAV_RESULT_ACCEPTED
+            }
+            MAV_CMD_COMPONENT_ARM_DISARM => {
+                // Airborne and armed: arming again is fine, disarming in flight is refused.
+                if p[0] == 1.0 {
+                    MAV_RESULT_ACCEPTED
+                } else {
+                    MAV_RESULT_DENIED
+                }
+            }
+            _ => MAV_RESULT_UNSUPPORTED,
+        };
+        vec![Self::ack(from, cmd, result)]
+    }
+
+    /// Holds the current course and altitude (a mode change, or a heading command to clear).
+    fn hold_current(&mut self) {
+        let m = self.aircraft.measurement();
+        let limit = self.aircraft.airframe.limits.roll_cmd_max_deg.to_radians();
+        self.aircraft.autopilot.set_roll_limit(limit);
+        self.aircraft.commands.course = m.course;
+        self.aircraft.commands.course_rate = 0.0;
+        self.aircraft.commands.altitude = m.altitude;
+    }
+
+    fn message_by_id(&self, id: f64) -> Option<MavMessage> {
+        if !(id.is_finite() && id >= 0.0 && id.fract() == 0.0) {
+            return None;
+        }
+        Some(match id as u32 {
+            0 => self.heartbeat(),
+            1 => self.sys_status(),
+            2 => self.system_time(),
+            24 => self.gps_raw_int(),
+            30 => self.attitude(),
+            32 => self.local_position_ned(),
+            33 => self.global_position_int(),
+            42 => self.mission_current(),
+            74 => self.vfr_hud(),
+            148 => self.autopilot_version(),
+            242 => self.home_position(),
+            300 => self.protocol_version(),
+            _ => return None,
+        })
+    }
+
+    /// A streamed velocity + altitude setpoint (type mask 3555 and the like), in GUIDED.
+    fn position_target(&mut self, s: &SET_POSITION_TARGET_GLOBAL_INT_DATA) -> Msgs {
+        if self.mode != mode::GUIDED {
+            return vec![];
+        }
+        let m = s.type_mask;
+        let mut out = vec![];
+        if !m.contains(PositionTargetTypemask::POSITION_TARGET_TYPEMASK_Z_IGNORE) {
+            match self.local_altitude(s.coordinate_frame, s.alt as f64) {
+                Some(alt) if alt.is_finite() => self.aircraft.commands.altitude = alt,
+                _ => out.push((
+                    Dest::All,
+                    text(
+                        MavSeverity::MAV_SEVERITY_WARNING,
+                        "Invalid coord frame in SET_POSITION_TARGET_GLOBAL_INT",
+                    ),
+                )),
+            }
+        }
+        let vel_used = !m.contains(PositionTargetTypemask::POSITION_TARGET_TYPEMASK_VX_IGNORE)
+            && !m.contains(PositionTargetTypemask::POSITION_TARGET_TYPEMASK_VY_IGNORE);
+        if vel_used {
+            let (vx, vy) = (s.vx as f64, s.vy as f64);
+            let speed = (vx * vx + vy * vy).sqrt();
+            if speed.is_finite() && speed > 0.5 {
+                let (lo, hi) = self.airspeed_limits();
+                self.aircraft.commands.course = vy.atan2(vx);
+                self.aircraft.commands.airspeed = speed.clamp(lo, hi);
+            }
+        }
+        out
+    }
+
+    fn param_set(&mut self, from: Peer, p: &PARAM_SET_DATA) -> Msgs {
+        let name = p
+            .param_id
+            .to_str()
+            .unwrap_or("")
+            .trim_end_matches('\0')
+            .to_string();
+        let Some(i) = self.params.index(&name) else {
+            return vec![(
+                Dest::To(from),
+                text(
+                    MavSeverity::MAV_SEVERITY_WARNING,
+                    &format!("Unknown parameter {name}"),
+                ),
+            )];
+        };
+        let v = p.param_value;
+        let (lo, hi) = self.airspeed_limits();
+        let ok = v.is_finite()
+            && match name.as_str() {
+                "ARSPD_FBW_MIN" => v >= 5.0 && (v as f64) < hi,
+                "ARSPD_FBW_MAX" => (v as f64) > lo && v <= 60.0,
+                "TRIM_ARSPD_CM" => (v as f64) >= lo * 100.0 && (v as f64) <= hi * 100.0,
+                "ROLL_LIMIT_DEG" => v > 0.0 && v <= 60.0,
+                "PTCH_LIM_MAX_DEG" => v > 0.0 && v <= 45.0,
+                "WP_LOITER_RAD" => v > 0.0 && v < 10_000.0,
+                _ => false, // read-only
+            };
+        let mut out = vec![];
+        if ok {
+            self.params.values[i].1 = v;
+        } else {
+            out.push((
+                Dest::To(from),
+                text(
+                    MavSeverity::MAV_SEVERITY_WARNING,
+                    &format!("Parameter {name} not set to {v}"),
+                ),
+            ));
+        }
+        if let Some(m) = self.param_value(i) {
+            out.push((Dest::To(from), m));
+        }
+        out
+    }
+
+    /// MAVFTP is not offered: a NAK makes ground stations fall back to the parameter protocol
+    /// at once instead of waiting out their FTP timeout.
+    fn ftp_nak(&self, from: Peer, f: &FILE_TRANSFER_PROTOCOL_DATA) -> Msgs {
+        let req = &f.payload;
+        let mut payload = [0u8; 251];
+        let seq = u16::from_le_bytes([req[0], req[1]]).wrapping_add(1);
+        payload[0..2].copy_from_slice(&seq.to_le_bytes());
+        payload[2] = req[2]; // session
+        payload[3] = 129; // NAK
+        payload[4] = 1; // size
+        payload[5] = req[3]; // the request's opcode
+        payload[12] = 10; // FileNotFound
+        vec![(
+            Dest::To(from),
+            MavMessage::FILE_TRANSFER_PROTOCOL(FILE_TRANSFER_PROTOCOL_DATA {
+                target_network: 0,
+                target_system: from.sysid,
+                target_component: from.compid,
+                payload,
+            }),
+        )]
+    }
+
+    /// Runs the aircraft for `seconds` of simulated time, discarding telemetry (tests).
+    pub fn run(&mut self, seconds: f64) {
+        let n = (seconds / DT).round() as u64;
+        for _ in 0..n {
+            self.step();
+        }
+    }
+
+    /// A STATUSTEXT from the autopilot.
+    pub fn status(&mut self, severity: MavSeverity, s: &str) -> MavMessage {
+        self.status_id = self.status_id.wrapping_add(1);
+        text(severity, s)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use cotiming::mavframe::{encode, frames};
+
+    const GCS: Peer = Peer {
+        sysid: 255,
+        compid: 190,
+    };
+
+    fn vehicle() -> Vehicle {
+        Vehicle::new(
+            1,
+            Airframe::aerosonde(),
+            Geodetic::new(40.0, -111.0, 1400.0).unwrap(),
+            Start {
+                north: 0.0,
+                east: 0.0,
+                altitude: 100.0,
+                heading: 0.0,
+                airspeed: 25.0,
+            },
+            Wind::calm(),
+            &Design::default(),
+            1_700_000_000_000_000,
+            1.0,
+        )
+        .unwrap()
+    }
+
+    fn frame(m: &MavMessage) -> Frame {
+        frames(&encode(GCS.sysid, GCS.compid, 0, m))
+            .remove(0)
+            .unwrap()
+    }
+
+    fn cmd_int(command: MavCmd, frame_: MavFrame, p: [f32; 4], z: f32) -> MavMessage {
+        MavMessage::COMMAND_INT(COMMAND_INT_DATA {
+            param1: p[0],
+            param2: p[1],
+            param3: p[2],
+            param4: p[3],
+            z,
+            command,
+            target_system: 1,
+            target_component: 1,
+            frame: frame_,
+            ..Default::default()
+        })
+    }
+
+    fn result(out: &Out) -> Option<MavResult> {
+        out.iter().find_map(|(_, r)| match r {
+            Reply::Msg(MavMessage::COMMAND_ACK(a)) => Some(a.result),
+            _ => None,
+        })
+    }
+
+    fn send(v: &mut Vehicle, m: &MavMessage) -> Out {
+        v.handle(GCS, &frame(m), 0.0)
+    }
+
+    #[test]
+    fn streams_run_at_their_rates_in_simulated_time() {
+        let mut v = vehicle();
+        let mut counts = std::collections::BTreeMap::<&str, usize>::new();
+        // Steps 1..999 cover t in (0, 10): streams due at 0, 0.1, ... 9.9 and 0, 1, ... 9.
+        for _ in 0..999 {
+            v.step();
+            for m in v.streams() {
+                *counts
+                    .entry(mavlink_core::Message::message_name(&m))
+                    .or_default() += 1;
+            }
+        }
+        // Ten simulated seconds: 10 of each 1 Hz stream, 100 of each 10 Hz stream.
+        for n in ["HEARTBEAT", "SYS_STATUS", "SYSTEM_TIME", "MISSION_CURRENT"] {
+            assert_eq!(counts[n], 10, "{n}");
+        }
+        for n in [
+            "GLOBAL_POSITION_INT",
+            "ATTITUDE",
+            "VFR_HUD",
+            "GPS_RAW_INT",
+            "LOCAL_POSITION_NED",
+        ] {
+            assert_eq!(counts[n], 100, "{n}");
+        }
+    }
+
+    #[test]
+    fn heading_command_is_flown() {
+        let mut v = vehicle();
+        let out = send(
+            &mut v,
+            &cmd_int(
+                MavCmd::MAV_CMD_GUIDED_CHANGE_HEADING,
+                MavFrame::MAV_FRAME_GLOBAL,
+                [0.0, 90.0, 5.0, 0.0],
+                0.0,
+            ),
+        );
+        assert_eq!(result(&out), Some(MavResult::MAV_RESULT_ACCEPTED));
+        v.run(30.0);
+        let course = v.aircraft.measurement().course.to_degrees();
+        assert!((course - 90.0).abs() < 1.0, "course {course}");
+        // param3 set the bank limit: atan(5 / g) is 27 degrees.
+        assert!((v.aircraft.autopilot.roll_limit().to_degrees() - 27.0).abs() < 0.1);
+    }
+
+    #[test]
+    fn arduplane_accept_and_deny_rules() {
+        let mut v = vehicle();
+        use MavCmd::*;
+        use MavResult::*;
+        let g = MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT;
+        let cases = [
+            (
+                MAV_CMD_GUIDED_CHANGE_HEADING,
+                [0.0, 360.0, 1.0, 0.0],
+                0.0,
+                MAV_RESULT_DENIED,
+            ),
+            (
+                MAV_CMD_GUIDED_CHANGE_HEADING,
+                [0.0, -1.0, 1.0, 0.0],
+                0.0,
+                MAV_RESULT_DENIED,
+            ),
+            (
+                MAV_CMD_GUIDED_CHANGE_HEADING,
+                [5.0, 10.0, 1.0, 0.0],
+                0.0,
+                MAV_RESULT_DENIED,
+            ),
+            (
+                MAV_CMD_GUIDED_CHANGE_HEADING,
+                [0.0, f32::NAN, 1.0, 0.0],
+                0.0,
+                MAV_RESULT_DENIED,
+            ),
+            (
+                MAV_CMD_GUIDED_CHANGE_SPEED,
+                [1.0, 25.0, 0.0, 0.0],
+                0.0,
+                MAV_RESULT_DENIED,
+            ),
+            (
+                MAV_CMD_GUIDED_CHANGE_SPEED,
+                [0.0, 50.0, 0.0, 0.0],
+                0.0,
+                MAV_RESULT_FAILED,
+            ),
+            (
+                MAV_CMD_GUIDED_CHANGE_SPEED,
+                [0.0, 28.0, 0.0, 0.0],
+                0.0,
+                MAV_RESULT_ACCEPTED,
+            ),
+            (
+                MAV_CMD_GUIDED_CHANGE_ALTITUDE,
+                [0.0; 4],
+                0.0,
+                MAV_RESULT_DENIED,
+            ),
+            (
+                MAV_CMD_GUIDED_CHANGE_ALTITUDE,
+                [0.0; 4],
+                -1.0,
+                MAV_RESULT_DENIED,
+            ),
+            (
+                MAV_CMD_GUIDED_CHANGE_ALTITUDE,
+                [0.0; 4],
+                150.0,
+                MAV_RESULT_ACCEPTED,
+            ),
+            (
+                MAV_CMD_DO_SET_MODE,
+                [0.0, 15.0, 0.0, 0.0],
+                0.0,
+                MAV_RESULT_DENIED,
+            ),
+            (
+                MAV_CMD_DO_SET_MODE,
+                [1.0, 10.0, 0.0, 0.0],
+                0.0,
+                MAV_RESULT_FAILED,
+            ),
+            (
+                MAV_CMD_DO_SET_MODE,
+                [1.0, 15.0, 0.0, 0.0],
+                0.0,
+                MAV_RESULT_ACCEPTED,
+            ),
+            (
+                MAV_CMD_DO_CHANGE_SPEED,
+                [0.0, 22.0, -1.0, 0.0],
+                0.0,
+                MAV_RESULT_ACCEPTED,
+            ),
+            (
+                MAV_CMD_DO_CHANGE_SPEED,
+                [0.0, 90.0, -1.0, 0.0],
+                0.0,
+                MAV_RESULT_FAILED,
+            ),
+            (MAV_CMD_NAV_LAND, [0.0; 4], 0.0, MAV_RESULT_UNSUPPORTED),
+        ];
+        for (cmd, p, z, want) in cases {
+            let out = send(&mut v, &cmd_int(cmd, g, p, z));
+            assert_eq!(result(&out), Some(want), "{cmd:?} {p:?} {z}");
+        }
+        assert_eq!(v.aircraft.commands.airspeed, 22.0);
+        // Relative altitude 150 m above home (at the origin's height): 150 m above the origin.
+        assert!((v.aircraft.commands.altitude - 150.0).abs() < 1e-6);
+        // A frame the altitude command does not take.
+        let out = send(
+            &mut v,
+            &cmd_int(
+                MAV_CMD_GUIDED_CHANGE_ALTITUDE,
+                MavFrame::MAV_FRAME_LOCAL_NED,
+                [0.0; 4],
+                50.0,
+            ),
+        );
+        assert_eq!(result(&out), Some(MAV_RESULT_DENIED));
+        // Out of GUIDED, the guided commands fail.
+        send(
+            &mut v,
+            &cmd_int(MAV_CMD_DO_SET_MODE, g, [1.0, 7.0, 0.0, 0.0], 0.0),
+        );
+        assert_eq!(v.mode(), mode::CRUISE);
+        let out = send(
+            &mut v,
+            &cmd_int(MAV_CMD_GUIDED_CHANGE_HEADING, g, [0.0, 10.0, 1.0, 0.0], 0.0),
+        );
+        assert_eq!(result(&out), Some(MAV_RESULT_FAILED));
+        // COMMAND_LONG works too.
+        send(
+            &mut v,
+            &cmd_int(MAV_CMD_DO_SET_MODE, g, [1.0, 15.0, 0.0, 0.0], 0.0),
+        );
+        let long = MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            param1: 0.0,
+            param2: 26.0,
+            command: MAV_CMD_GUIDED_CHANGE_SPEED,
+            target_system: 1,
+            target_component: 1,
+            ..Default::default()
+        });
+        assert_eq!(result(&send(&mut v, &long)), Some(MAV_RESULT_ACCEPTED));
+    }
+
+    #[test]
+    fn unknown_command_ids_get_unsupported() {
+        let mut v = vehicle();
+        let mut bytes = encode(
+            255,
+            190,
+            0,
+            &cmd_int(
+                MavCmd::MAV_CMD_DO_SET_MODE,
+                MavFrame::MAV_FRAME_GLOBAL,
+                [0.0; 4],
+                0.0,
+            ),
+        );
+        let len = bytes[1] as usize;
+        bytes[10 + 28..10 + 30].copy_from_slice(&45999u16.to_le_bytes());
+        let crc = mavlink_core::calculate_crc(
+            &bytes[1..10 + len],
+            <MavMessage as mavlink_core::Message>::extra_crc(75),
+        );
+        bytes[10 + len..12 + len].copy_from_slice(&crc.to_le_bytes());
+        let f = frames(&bytes).remove(0).unwrap();
+        let out = v.handle(GCS, &f, 0.0);
+        assert_eq!(
+            out,
+            vec![(
+                Dest::To(GCS),
+                Reply::UnknownCommand {
+                    command: 45999,
+                    to: GCS
+                }
+            )]
+        );
+    }
+
+    #[test]
+    fn requested_messages_follow_their_ack() {
+        let mut v = vehicle();
+        let out = send(
+            &mut v,
+            &cmd_int(
+                MavCmd::MAV_CMD_REQUEST_MESSAGE,
+                MavFrame::MAV_FRAME_GLOBAL,
+                [148.0, 0.0, 0.0, 0.0],
+                0.0,
+            ),
+        );
+        assert_eq!(result(&out), Some(MavResult::MAV_RESULT_ACCEPTED));
+        let next = v.streams();
+        assert!(matches!(&next[0], MavMessage::AUTOPILOT_VERSION(a)
+            if a.capabilities.contains(MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MISSION_FENCE)));
+        let out = send(
+            &mut v,
+            &cmd_int(
+                MavCmd::MAV_CMD_REQUEST_MESSAGE,
+                MavFrame::MAV_FRAME_GLOBAL,
+                [300.0, 0.0, 0.0, 0.0],
+                0.0,
+            ),
+        );
+        assert_eq!(result(&out), Some(MavResult::MAV_RESULT_ACCEPTED));
+        assert!(matches!(&v.streams()[0], MavMessage::PROTOCOL_VERSION(p) if p.version == 200));
+        let out = send(
+            &mut v,
+            &cmd_int(
+                MavCmd::MAV_CMD_REQUEST_MESSAGE,
+                MavFrame::MAV_FRAME_GLOBAL,
+                [9999.0, 0.0, 0.0, 0.0],
+                0.0,
+            ),
+        );
+        assert_eq!(result(&out), Some(MavResult::MAV_RESULT_FAILED));
+    }
+
+    #[test]
+    fn parameters_refuse_bad_values_and_echo_the_old_one() {
+        let mut v = vehicle();
+        let set = |name: &str, value: f32| {
+            MavMessage::PARAM_SET(PARAM_SET_DATA {
+                param_value: value,
+                target_system: 1,
+                target_component: 1,
+                param_id: name.into(),
+                param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
+            })
+        };
+        let value = |out: &Out| {
+            out.iter().find_map(|(_, r)| match r {
+                Reply::Msg(MavMessage::PARAM_VALUE(p)) => Some(p.param_value),
+                _ => None,
+            })
+        };
+        assert_eq!(
+            value(&send(&mut v, &set("ARSPD_FBW_MAX", 32.0))),
+            Some(32.0)
+        );
+        let out = send(&mut v, &set("ARSPD_FBW_MAX", f32::NAN));
+        assert_eq!(value(&out), Some(32.0));
+        assert!(
+            out.iter()
+                .any(|(_, r)| matches!(r, Reply::Msg(MavMessage::STATUSTEXT(_))))
+        );
+        assert_eq!(value(&send(&mut v, &set("SYSID_THISMAV", 9.0))), Some(1.0));
+        let list = send(
+            &mut v,
+            &MavMessage::PARAM_REQUEST_LIST(PARAM_REQUEST_LIST_DATA {
+                target_system: 1,
+                target_component: 1,
+            }),
+        );
+        assert_eq!(list.len(), PARAMS.len());
+    }
+
+    #[test]
+    fn position_is_geodetic_through_the_origin() {
+        let mut v = vehicle();
+        v.run(10.0);
+        let g = v.position();
+        let frame = LocalFrame::new(Geodetic::new(40.0, -111.0, 1400.0).unwrap());
+        let ned = frame.to_ned(&g);
+        let p = v.aircraft.state.pos;
+        assert!(
+            (ned[0] - p.x).abs() < 1e-6
+                && (ned[1] - p.y).abs() < 1e-6
+                && (ned[2] - p.z).abs() < 1e-6
+        );
+        assert!(p.x > 240.0, "flew north {}", p.x);
+        if let MavMessage::GLOBAL_POSITION_INT(gp) = v.global_position_int() {
+            assert!(
+                (gp.relative_alt - 100_000).abs() < 500,
+                "{}",
+                gp.relative_alt
+            );
+        }
+    }
+}
