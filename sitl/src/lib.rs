@@ -3,8 +3,10 @@
 
 pub mod airframe;
 pub mod autopilot;
+pub mod config;
 pub mod mission;
 pub mod model;
+pub mod server;
 pub mod sim;
 pub mod trim;
 pub mod vehicle;

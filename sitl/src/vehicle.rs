@@ -277,10 +277,18 @@ impl Vehicle {
             | S::MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
             | S::MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
             | S::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS;
+        // A stored fence is reported present; the simulator never acts on it (the companion
+        // does), so it is never breached: healthy, as ground stations expect when all is well.
+        let fence = S::MAV_SYS_STATUS_GEOFENCE;
+        let present = if self.missions.items(Kind::Fence).is_empty() {
+            sensors
+        } else {
+            sensors | fence
+        };
         MavMessage::SYS_STATUS(SYS_STATUS_DATA {
-            onboard_control_sensors_present: sensors,
+            onboard_control_sensors_present: present,
             onboard_control_sensors_enabled: sensors,
-            onboard_control_sensors_health: sensors,
+            onboard_control_sensors_health: sensors | fence,
             load: 100,
             voltage_battery: 44_400,
             current_battery: (self.aircraft.controls.throttle * 2000.0) as i16,

@@ -1,0 +1,182 @@
+"""Shared helpers for the pymavlink scripted tests.
+
+They start the real binaries (built by `cargo build --release`), talk to them over real UDP
+with pymavlink, and use the project's own dialect, generated from src/dialect/cotiming.xml by
+pymavlink's mavgen, so Rust and Python agree on every message.
+"""
+
+import atexit
+import os
+import random
+import shutil
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+
+os.environ["MAVLINK20"] = "1"
+
+from pymavlink import mavutil  # noqa: E402
+from pymavlink.generator import mavgen  # noqa: E402
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+BIN_DIR = os.environ.get("COTIMING_BIN_DIR", os.path.join(ROOT, "target", "release"))
+SITL = os.path.join(BIN_DIR, "cotiming-sitl")
+DIALECT_XML = os.path.join(ROOT, "src", "dialect", "cotiming.xml")
+
+_dialect_dir = None
+
+
+def load_dialect():
+    """Generates the project's dialect with mavgen (once) and makes pymavlink use it."""
+    global _dialect_dir
+    if _dialect_dir is None:
+        _dialect_dir = tempfile.mkdtemp(prefix="cotiming-dialect-")
+        atexit.register(shutil.rmtree, _dialect_dir, True)
+        opts = mavgen.Opts(
+            output=os.path.join(_dialect_dir, "cotiming.py"),
+            wire_protocol="2.0",
+            language="Python3",
+            validate=True,
+        )
+        if not mavgen.mavgen(opts, [DIALECT_XML]):
+            raise RuntimeError("mavgen could not generate the dialect from " + DIALECT_XML)
+        import pymavlink.dialects.v20 as v20
+
+        v20.__path__.append(_dialect_dir)
+    mavutil.set_dialect("cotiming")
+    return mavutil.mavlink
+
+
+def free_base_port(vehicles=1):
+    """A base port with `vehicles` free UDP ports 10 apart."""
+    for _ in range(200):
+        base = random.randrange(20000, 60000, 10)
+        ok = True
+        for i in range(vehicles):
+            s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            try:
+                s.bind(("127.0.0.1", base + 10 * i))
+            except OSError:
+                ok = False
+            finally:
+                s.close()
+        if ok:
+            return base
+    raise RuntimeError("no free UDP ports")
+
+
+class Sitl:
+    """A running cotiming-sitl; use as a context manager."""
+
+    def __init__(self, vehicles=1, speedup="1", extra=(), base_port=None):
+        if not os.path.exists(SITL):
+            raise RuntimeError(SITL + " is missing: run `cargo build --release` first")
+        self.base = base_port or free_base_port(vehicles)
+        self.vehicles = vehicles
+        self.args = [
+            SITL,
+            "--vehicles",
+            str(vehicles),
+            "--base-port",
+            str(self.base),
+            "--speedup",
+            str(speedup),
+            "--log",
+            "warn",
+        ] + list(extra)
+        self.proc = None
+        self.log = None
+
+    def port(self, sysid=1):
+        return self.base + 10 * (sysid - 1)
+
+    def __enter__(self):
+        # Output to a file, not a pipe nobody reads (a full pipe would stall the simulator).
+        self.log = tempfile.TemporaryFile()
+        self.proc = subprocess.Popen(self.args, stdout=self.log, stderr=subprocess.STDOUT)
+        time.sleep(0.2)
+        if self.proc.poll() is not None:
+            self.log.seek(0)
+            raise RuntimeError("cotiming-sitl exited: " + self.log.read().decode(errors="replace"))
+        return self
+
+    def __exit__(self, *exc):
+        if self.proc and self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        if self.log:
+            self.log.close()
+        return False
+
+
+def connect(port, sysid=255, compid=190, wait=True):
+    """A GCS-like pymavlink connection to a vehicle's endpoint, after its first heartbeat."""
+    load_dialect()
+    conn = mavutil.mavlink_connection(
+        "udpout:127.0.0.1:%d" % port, source_system=sysid, source_component=compid, dialect="cotiming"
+    )
+    if wait:
+        deadline = time.time() + 10
+        while time.time() < deadline:
+            conn.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS, mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+            hb = conn.wait_heartbeat(timeout=0.5)
+            if hb is not None and conn.target_system != 0:
+                conn.target_component = 1
+                return conn
+        raise RuntimeError("no heartbeat on port %d" % port)
+    return conn
+
+
+def drain(conn):
+    """Discards every message already received (pymavlink queues them)."""
+    while conn.recv_match(blocking=False) is not None:
+        pass
+
+
+def wait_for(conn, mtype, cond=lambda m: True, timeout=10.0):
+    """The next message of `mtype` (a name or a list) satisfying `cond`, or None."""
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        m = conn.recv_match(type=mtype, blocking=True, timeout=max(0.01, deadline - time.time()))
+        if m is not None and cond(m):
+            return m
+    return None
+
+
+def fresh(conn, mtype, timeout=5.0):
+    """The first `mtype` after discarding everything queued."""
+    drain(conn)
+    return wait_for(conn, mtype, timeout=timeout)
+
+
+def command_int(conn, command, p1=0, p2=0, p3=0, p4=0, x=0, y=0, z=0, frame=None, target=(1, 1)):
+    """Sends COMMAND_INT and returns its COMMAND_ACK (or None)."""
+    if frame is None:
+        frame = mavutil.mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT
+    drain(conn)
+    conn.mav.command_int_send(target[0], target[1], frame, command, 0, 0, p1, p2, p3, p4, x, y, z)
+    return wait_for(conn, "COMMAND_ACK", lambda a: a.command == command, timeout=5)
+
+
+def command_long(conn, command, *params, target=(1, 1)):
+    p = list(params) + [0] * (7 - len(params))
+    drain(conn)
+    conn.mav.command_long_send(target[0], target[1], command, 0, *p)
+    return wait_for(conn, "COMMAND_ACK", lambda a: a.command == command, timeout=5)
+
+
+def sim_seconds(conn):
+    """Simulated time now (s), from SYSTEM_TIME's time_boot_ms."""
+    m = fresh(conn, "SYSTEM_TIME", timeout=5)
+    return None if m is None else m.time_boot_ms / 1000.0
+
+
+def report(name, ok, detail=""):
+    print(("PASS " if ok else "FAIL ") + name + ((": " + detail) if detail else ""))
+    sys.stdout.flush()
