@@ -61,30 +61,32 @@ impl Geodetic {
         ]
     }
 
-    /// From ECEF, by Newton iteration on the latitude (converges to machine precision in a
-    /// few steps everywhere except within metres of the Earth's centre).
+    /// From ECEF: Bowring's parametric-latitude formula as the first guess (good to ~1e-10 rad
+    /// near the surface), refined by the fixed-point update of the latitude until it moves less
+    /// than 1e-12 rad (its contraction factor is ~e^2 h / N, so one or two updates). The height
+    /// comes from the projection onto the normal, which, unlike `r / cos(lat) - N`, stays
+    /// accurate at the poles.
     pub fn from_ecef(p: [f64; 3]) -> Geodetic {
         let [x, y, z] = p;
         let lon = y.atan2(x);
         let r = (x * x + y * y).sqrt();
-        // Start from the geocentric-ish Bowring guess, refine lat with h.
-        let mut lat = z.atan2(r * (1.0 - E2));
-        let mut h = 0.0;
-        for _ in 0..10 {
+        let b = A * (1.0 - F);
+        let ep2 = E2 / (1.0 - E2);
+        let (st, ct) = (z * A).atan2(r * b).sin_cos();
+        let mut lat = (z + ep2 * b * st * st * st).atan2(r - E2 * A * ct * ct * ct);
+        for _ in 0..8 {
             let (sl, cl) = lat.sin_cos();
             let n = A / (1.0 - E2 * sl * sl).sqrt();
-            h = if cl.abs() > 1e-12 {
-                r / cl - n
-            } else {
-                z.abs() - n * (1.0 - E2)
-            };
+            let h = r * cl + z * sl - A * A / n;
             let next = z.atan2(r * (1.0 - E2 * n / (n + h)));
-            if (next - lat).abs() < 1e-15 {
-                lat = next;
+            let moved = (next - lat).abs();
+            lat = next;
+            if moved < 1e-12 {
                 break;
             }
-            lat = next;
         }
+        let (sl, cl) = lat.sin_cos();
+        let h = r * cl + z * sl - A * (1.0 - E2 * sl * sl).sqrt();
         Geodetic {
             lat_deg: lat.to_degrees(),
             lon_deg: lon.to_degrees(),
@@ -193,6 +195,19 @@ mod tests {
     }
 
     proptest! {
+        /// Geodetic -> ECEF (closed form) -> geodetic is the identity to a micrometre and 1e-12 deg,
+        /// from below sea level to low orbit and at the poles.
+        #[test]
+        fn ecef_round_trip(lat in -90.0..=90.0f64, lon in -180.0..180.0f64,
+                           alt in -1e4..1e5f64) {
+            let g = Geodetic::new(lat, lon, alt).unwrap();
+            let back = Geodetic::from_ecef(g.to_ecef());
+            prop_assert!((back.lat_deg - lat).abs() < 1e-12, "{back:?} vs {g:?}");
+            prop_assert!(lat.abs() > 89.999_999 || (back.lon_deg - lon).abs() < 1e-12,
+                "{back:?} vs {g:?}");
+            prop_assert!((back.alt_m - alt).abs() < 1e-6, "{back:?} vs {g:?}");
+        }
+
         /// Round trips are exact to well under a millimetre anywhere within 100 km.
         #[test]
         fn round_trip(lat in -85.0..85.0f64, lon in -180.0..180.0f64, alt in -100.0..5000.0f64,
