@@ -152,6 +152,13 @@ pub struct Airframe {
     pub gamma: Gammas,
     /// Aspect ratio b^2 / S.
     pub aspect_ratio: f64,
+    /// 1 / mass and 1 / Jy: the equations of motion multiply instead of divide.
+    pub inv_mass: f64,
+    pub inv_jy: f64,
+    /// Induced drag factor 1 / (pi e AR).
+    pub induced_drag: f64,
+    /// e^{M alpha0}, the constant half of the lift blend's exponentials.
+    pub exp_m_alpha0: f64,
     /// Motor torque and back-EMF constant (V s / rad).
     pub kq: f64,
     /// Propeller coefficients premultiplied by rho and powers of D (see `model::propeller`).
@@ -167,6 +174,11 @@ pub struct PropConstants {
     pub t0: f64,
     pub t1: f64,
     pub t2: f64,
+    /// Torque balance: kq^2 / R, kq V_max / R (per unit throttle), kq i0, 1 / (2 q0).
+    pub b0: f64,
+    pub c_throttle: f64,
+    pub c0: f64,
+    pub inv_2q0: f64,
 }
 
 /// The Aerosonde airframe, built into the binaries so the simulator runs without files.
@@ -256,6 +268,7 @@ impl Airframe {
             g8: m.Jx / gamma0,
         };
         let pi = std::f64::consts::PI;
+        let kq = 60.0 / (2.0 * pi * p.KV_rpm_per_volt);
         let (rho, d) = (g.rho, p.D_prop);
         let prop_k = PropConstants {
             q0: rho * d.powi(5) * p.C_Q0 / (4.0 * pi * pi),
@@ -264,11 +277,19 @@ impl Airframe {
             t0: rho * d.powi(4) * p.C_T0 / (4.0 * pi * pi),
             t1: rho * d.powi(3) * p.C_T1 / (2.0 * pi),
             t2: rho * d * d * p.C_T2,
+            b0: kq * kq / p.R_motor,
+            c_throttle: kq * p.V_max / p.R_motor,
+            c0: kq * p.i0,
+            inv_2q0: 1.0 / (2.0 * rho * d.powi(5) * p.C_Q0 / (4.0 * pi * pi)),
         };
         Ok(Airframe {
             prop_k,
+            kq,
             aspect_ratio: g.b * g.b / g.S_wing,
-            kq: 60.0 / (2.0 * std::f64::consts::PI * p.KV_rpm_per_volt),
+            inv_mass: 1.0 / raw.mass.mass,
+            inv_jy: 1.0 / raw.mass.Jy,
+            induced_drag: g.S_wing / (pi * g.e * g.b * g.b),
+            exp_m_alpha0: (raw.longitudinal.M * raw.longitudinal.alpha0).exp(),
             mass: raw.mass,
             geometry: raw.geometry,
             lon: raw.longitudinal,

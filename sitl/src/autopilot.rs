@@ -8,7 +8,7 @@
 
 use std::f64::consts::PI;
 
-use nalgebra::DMatrix;
+use nalgebra::{DMatrix, Matrix3};
 
 use crate::airframe::Airframe;
 use crate::model::{self, Controls, V3};
@@ -231,8 +231,14 @@ pub struct Measurement {
 
 impl Measurement {
     pub fn of(s: &model::State, airspeed: f64) -> Measurement {
+        Measurement::with_rotation(&s.rotation(), s, airspeed)
+    }
+
+    /// `of` with the body-to-NED rotation of `s` already known.
+    #[inline]
+    pub fn with_rotation(rot: &Matrix3<f64>, s: &model::State, airspeed: f64) -> Measurement {
         let (phi, theta) = s.roll_pitch();
-        let v = s.vel_ned();
+        let v = rot * s.vel;
         Measurement {
             phi,
             theta,
@@ -248,6 +254,9 @@ impl Measurement {
 }
 
 fn wrap(a: f64) -> f64 {
+    if (-PI..=PI).contains(&a) {
+        return a; // the usual case; rem_euclid is a library call
+    }
     let mut r = a.rem_euclid(2.0 * PI);
     if r > PI {
         r -= 2.0 * PI;
@@ -303,6 +312,7 @@ impl Autopilot {
     }
 
     /// One update of all loops over `dt` seconds.
+    #[inline]
     pub fn update(&mut self, cmd: &Commands, m: &Measurement, dt: f64) -> Controls {
         let g = self.gains;
         // Gains that scale with dynamic pressure follow the measured airspeed.
@@ -312,12 +322,13 @@ impl Autopilot {
 
         // Course -> roll: PI with feed-forward, integrating only while unsaturated.
         let e_chi = wrap(cmd.course - m.course);
-        let kp_chi = 2.0 * g.zeta_course * g.omega_course * vg / self.gravity;
-        let ki_chi = g.omega_course * g.omega_course * vg / self.gravity;
+        let vg_g = vg / self.gravity;
+        let kp_chi = 2.0 * g.zeta_course * g.omega_course * vg_g;
+        let ki_chi = g.omega_course * g.omega_course * vg_g;
         let ff = if cmd.course_rate == 0.0 {
             0.0
         } else {
-            (vg * cmd.course_rate / self.gravity).atan()
+            (vg_g * cmd.course_rate).atan()
         };
         let raw = ff + kp_chi * e_chi + ki_chi * self.course_int;
         let phi_c = raw.clamp(-self.roll_max, self.roll_max);
@@ -338,9 +349,9 @@ impl Autopilot {
         // Altitude -> pitch: PI within a hold zone around the current altitude, so a large step
         // becomes a steady climb at the pitch limit instead of integrator wind-up.
         let e_h = (cmd.altitude - m.altitude).clamp(-self.hold_zone, self.hold_zone);
-        let k_h = g.pitch_dc * va;
-        let kp_h = 2.0 * g.zeta_altitude * g.omega_altitude / k_h;
-        let ki_h = g.omega_altitude * g.omega_altitude / k_h;
+        let inv_k_h = 1.0 / (g.pitch_dc * va);
+        let kp_h = 2.0 * g.zeta_altitude * g.omega_altitude * inv_k_h;
+        let ki_h = g.omega_altitude * g.omega_altitude * inv_k_h;
         let raw = g.trim_theta + kp_h * e_h + ki_h * self.altitude_int;
         let theta_c = raw.clamp(-self.pitch_max, self.pitch_max);
         if (cmd.altitude - m.altitude).abs() < self.hold_zone

@@ -36,6 +36,9 @@ pub struct AirData {
     pub va: f64,
     pub alpha: f64,
     pub beta: f64,
+    /// sin and cos of alpha, from the velocity components (no trigonometry needed).
+    pub sin_alpha: f64,
+    pub cos_alpha: f64,
     /// Air-relative velocity in the body frame.
     pub vel_air: V3,
 }
@@ -140,14 +143,26 @@ pub fn quaternion_to_euler(e: &[f64; 4]) -> (f64, f64, f64) {
 
 /// Air data from the state and the wind: `wind_ned` steady (NED), `gust_body` (body frame).
 pub fn air_data(s: &State, wind_ned: V3, gust_body: V3) -> AirData {
-    let wind_body = s.rotation().transpose() * wind_ned + gust_body;
+    air_data_in(&s.rotation(), s, wind_ned, gust_body)
+}
+
+/// `air_data` with the body-to-NED rotation of `s` already known.
+#[inline]
+pub fn air_data_in(rot: &Matrix3<f64>, s: &State, wind_ned: V3, gust_body: V3) -> AirData {
+    let wind_body = rot.tr_mul(&wind_ned) + gust_body;
     let vr = s.vel - wind_body;
     let va = vr.norm();
     let alpha = vr.z.atan2(vr.x);
     // As in the reference simulator: beta = asin(v_r / sqrt(u_r^2 + w_r^2)), kept in range.
     let uw = (vr.x * vr.x + vr.z * vr.z).sqrt();
+    let inv_uw = 1.0 / uw;
+    let (sin_alpha, cos_alpha) = if uw > 0.0 {
+        (vr.z * inv_uw, vr.x * inv_uw)
+    } else {
+        (0.0, 1.0)
+    };
     let beta = if uw > 0.0 {
-        (vr.y / uw).clamp(-1.0, 1.0).asin()
+        (vr.y * inv_uw).clamp(-1.0, 1.0).asin()
     } else if vr.y == 0.0 {
         0.0
     } else {
@@ -157,6 +172,8 @@ pub fn air_data(s: &State, wind_ned: V3, gust_body: V3) -> AirData {
         va,
         alpha,
         beta,
+        sin_alpha,
+        cos_alpha,
         vel_air: vr,
     }
 }
@@ -164,15 +181,13 @@ pub fn air_data(s: &State, wind_ned: V3, gust_body: V3) -> AirData {
 /// Propeller thrust and torque (N, N m) at airspeed `va` and throttle `dt` (the book's
 /// addendum: motor voltage `V_max dt`, shaft speed from the torque balance).
 pub fn propeller(af: &Airframe, va: f64, dt: f64) -> (f64, f64) {
-    let p = &af.prop;
     let k = &af.prop_k;
-    let kq = af.kq;
-    let v_in = p.V_max * dt;
+    // The torque balance q0 w^2 + b w + c = 0, its coefficients' constant parts precomputed.
     let a = k.q0;
-    let b = k.q1 * va + kq * kq / p.R_motor;
-    let c = k.q2 * va * va - kq * v_in / p.R_motor + kq * p.i0;
+    let b = k.q1 * va + k.b0;
+    let c = k.q2 * va * va - k.c_throttle * dt + k.c0;
     let disc = (b * b - 4.0 * a * c).max(0.0);
-    let omega = (-b + disc.sqrt()) / (2.0 * a);
+    let omega = (-b + disc.sqrt()) * k.inv_2q0;
     let thrust = k.t0 * omega * omega + k.t1 * va * omega + k.t2 * va * va;
     let torque = k.q0 * omega * omega + k.q1 * va * omega + k.q2 * va * va;
     (thrust, torque)
@@ -189,7 +204,7 @@ fn lift_coefficient_sc(af: &Airframe, alpha: f64, sa: f64, ca: f64) -> f64 {
     let l = &af.lon;
     // e^{-M(a - a0)} and e^{M(a + a0)} from one exponential.
     let ea = (l.M * alpha).exp();
-    let e0 = (l.M * l.alpha0).exp();
+    let e0 = af.exp_m_alpha0;
     let (ep, em) = (e0 / ea, ea * e0);
     let sigma = if ep.is_finite() && em.is_finite() {
         (1.0 + ep + em) / ((1.0 + ep) * (1.0 + em))
@@ -205,7 +220,7 @@ fn lift_coefficient_sc(af: &Airframe, alpha: f64, sa: f64, ca: f64) -> f64 {
 pub fn drag_coefficient(af: &Airframe, alpha: f64) -> f64 {
     let l = &af.lon;
     let cl = l.C_L_0 + l.C_L_alpha * alpha;
-    l.C_D_p + cl * cl / (std::f64::consts::PI * af.geometry.e * af.aspect_ratio)
+    l.C_D_p + cl * cl * af.induced_drag
 }
 
 /// Forces and moments on the aircraft in the body frame, gravity included.
@@ -214,6 +229,7 @@ pub fn loads(af: &Airframe, s: &State, u: &Controls, wind_ned: V3, gust_body: V3
 }
 
 /// `loads` with the air data already known.
+#[inline]
 pub fn loads_in(af: &Airframe, s: &State, u: &Controls, air: AirData) -> Loads {
     let g = &af.geometry;
     let (lon, lat) = (&af.lon, &af.lat);
@@ -235,9 +251,10 @@ pub fn loads_in(af: &Airframe, s: &State, u: &Controls, air: AirData) -> Loads {
     if va > 1e-6 {
         let qbar = 0.5 * g.rho * va * va * g.S_wing;
         let (alpha, beta) = (air.alpha, air.beta);
-        let (sa, ca) = alpha.sin_cos();
-        let cq = g.c / (2.0 * va);
-        let bq = g.b / (2.0 * va);
+        let (sa, ca) = (air.sin_alpha, air.cos_alpha);
+        let half_inv_va = 0.5 / va;
+        let cq = g.c * half_inv_va;
+        let bq = g.b * half_inv_va;
         let f_lift = qbar
             * (lift_coefficient_sc(af, alpha, sa, ca)
                 + lon.C_L_q * cq * q
@@ -304,8 +321,8 @@ impl Held {
         let gm = &af.gamma;
         let (l, m, n) = (moment.x, moment.y, moment.z);
         Held {
-            accel: force / af.mass.mass,
-            torque: V3::new(gm.g3 * l + gm.g4 * n, m / af.mass.Jy, gm.g4 * l + gm.g8 * n),
+            accel: force * af.inv_mass,
+            torque: V3::new(gm.g3 * l + gm.g4 * n, m * af.inv_jy, gm.g4 * l + gm.g8 * n),
         }
     }
 }
@@ -334,46 +351,85 @@ fn derivatives_held(af: &Airframe, s: &State, h: &Held) -> StateDot {
     StateDot { pos, vel, e, rates }
 }
 
-fn add(s: &State, d: &StateDot, h: f64) -> State {
-    State {
-        pos: s.pos + d.pos * h,
-        vel: s.vel + d.vel * h,
-        e: [
-            s.e[0] + d.e[0] * h,
-            s.e[1] + d.e[1] * h,
-            s.e[2] + d.e[2] * h,
-            s.e[3] + d.e[3] * h,
-        ],
-        rates: s.rates + d.rates * h,
-    }
+/// The state without the position, flat (u v w, e0 e1 e2 e3, p q r): nothing in the
+/// equations of motion depends on the position, so RK4 needs only these ten numbers per stage,
+/// and as one array the stage updates compile to packed arithmetic.
+type Dynamic = [f64; 10];
+
+fn pack(s: &State) -> Dynamic {
+    [
+        s.vel.x, s.vel.y, s.vel.z, s.e[0], s.e[1], s.e[2], s.e[3], s.rates.x, s.rates.y, s.rates.z,
+    ]
+}
+
+/// d/dt of the dynamic state, and the NED velocity (the position's derivative).
+#[inline(always)]
+fn dynamic_rates(af: &Airframe, x: &Dynamic, h: &Held) -> (Dynamic, V3) {
+    let gm = &af.gamma;
+    let [u, v, w, e0, e1, e2, e3, p, q, r] = *x;
+    // Body to NED: v + e0 t + qv x t with t = 2 qv x v (unit quaternion).
+    let (tx, ty, tz) = (
+        2.0 * (e2 * w - e3 * v),
+        2.0 * (e3 * u - e1 * w),
+        2.0 * (e1 * v - e2 * u),
+    );
+    let ned = V3::new(
+        u + e0 * tx + (e2 * tz - e3 * ty),
+        v + e0 * ty + (e3 * tx - e1 * tz),
+        w + e0 * tz + (e1 * ty - e2 * tx),
+    );
+    let d = [
+        r * v - q * w + h.accel.x,
+        p * w - r * u + h.accel.y,
+        q * u - p * v + h.accel.z,
+        0.5 * (-p * e1 - q * e2 - r * e3),
+        0.5 * (p * e0 + r * e2 - q * e3),
+        0.5 * (q * e0 - r * e1 + p * e3),
+        0.5 * (r * e0 + q * e1 - p * e2),
+        gm.g1 * p * q - gm.g2 * q * r + h.torque.x,
+        gm.g5 * p * r - gm.g6 * (p * p - r * r) + h.torque.y,
+        gm.g7 * p * q - gm.g1 * q * r + h.torque.z,
+    ];
+    (d, ned)
+}
+
+#[inline(always)]
+fn axpy(x: &Dynamic, k: &Dynamic, h: f64) -> Dynamic {
+    std::array::from_fn(|i| x[i] + h * k[i])
 }
 
 /// One RK4 step of `dt` with the forces and moments held constant over it (as the reference
-/// simulator does), the quaternion renormalised afterwards.
+/// simulator does), the quaternion renormalised afterwards. The tests hold the textbook
+/// version on [`State`] as its oracle.
+#[inline]
 pub fn step(af: &Airframe, s: &State, force: V3, moment: V3, dt: f64) -> State {
     let held = Held::new(af, force, moment);
-    let k1 = derivatives_held(af, s, &held);
-    let k2 = derivatives_held(af, &add(s, &k1, 0.5 * dt), &held);
-    let k3 = derivatives_held(af, &add(s, &k2, 0.5 * dt), &held);
-    let k4 = derivatives_held(af, &add(s, &k3, dt), &held);
+    let x0 = pack(s);
+    let (k1, n1) = dynamic_rates(af, &x0, &held);
+    let (k2, n2) = dynamic_rates(af, &axpy(&x0, &k1, 0.5 * dt), &held);
+    let (k3, n3) = dynamic_rates(af, &axpy(&x0, &k2, 0.5 * dt), &held);
+    let (k4, n4) = dynamic_rates(af, &axpy(&x0, &k3, dt), &held);
     let h6 = dt / 6.0;
-    let comb = |a: f64, b: f64, c: f64, d: f64| h6 * (a + 2.0 * b + 2.0 * c + d);
-    let mut out = State {
-        pos: s.pos + (k1.pos + 2.0 * k2.pos + 2.0 * k3.pos + k4.pos) * h6,
-        vel: s.vel + (k1.vel + 2.0 * k2.vel + 2.0 * k3.vel + k4.vel) * h6,
-        e: [
-            s.e[0] + comb(k1.e[0], k2.e[0], k3.e[0], k4.e[0]),
-            s.e[1] + comb(k1.e[1], k2.e[1], k3.e[1], k4.e[1]),
-            s.e[2] + comb(k1.e[2], k2.e[2], k3.e[2], k4.e[2]),
-            s.e[3] + comb(k1.e[3], k2.e[3], k3.e[3], k4.e[3]),
-        ],
-        rates: s.rates + (k1.rates + 2.0 * k2.rates + 2.0 * k3.rates + k4.rates) * h6,
+    let x: Dynamic =
+        std::array::from_fn(|i| x0[i] + h6 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]));
+    let mut e = [x[3], x[4], x[5], x[6]];
+    let norm2 = e[0] * e[0] + e[1] * e[1] + e[2] * e[2] + e[3] * e[3];
+    // A step drifts the norm by far less than 1e-6, where one Newton step for 1/sqrt (error
+    // 3/8 (n^2 - 1)^2) renormalises without a square root and a division on the critical path.
+    let k = if (norm2 - 1.0).abs() < 1e-6 {
+        1.5 - 0.5 * norm2
+    } else if norm2 > 0.0 {
+        1.0 / norm2.sqrt()
+    } else {
+        1.0
     };
-    let n = out.e.iter().map(|x| x * x).sum::<f64>().sqrt();
-    if n > 0.0 {
-        out.e.iter_mut().for_each(|x| *x /= n);
+    e.iter_mut().for_each(|c| *c *= k);
+    State {
+        pos: s.pos + (n1 + 2.0 * n2 + 2.0 * n3 + n4) * h6,
+        vel: V3::new(x[0], x[1], x[2]),
+        e,
+        rates: V3::new(x[7], x[8], x[9]),
     }
-    out
 }
 
 #[cfg(test)]
@@ -477,5 +533,98 @@ mod tests {
         };
         let l = loads(&af, &s, &Controls::default(), V3::zeros(), V3::zeros());
         assert!(l.force.iter().all(|x| x.is_finite()));
+    }
+
+    /// The textbook RK4 on the whole state through the public equations of motion, with the
+    /// quaternion renormalised exactly: the oracle for the flat, position-free `step`.
+    fn reference_step(af: &Airframe, s: &State, force: V3, moment: V3, dt: f64) -> State {
+        let f = |x: &State| derivatives(af, x, force, moment);
+        let add = |x: &State, d: &StateDot, h: f64| State {
+            pos: x.pos + d.pos * h,
+            vel: x.vel + d.vel * h,
+            e: std::array::from_fn(|i| x.e[i] + d.e[i] * h),
+            rates: x.rates + d.rates * h,
+        };
+        let k1 = f(s);
+        let k2 = f(&add(s, &k1, 0.5 * dt));
+        let k3 = f(&add(s, &k2, 0.5 * dt));
+        let k4 = f(&add(s, &k3, dt));
+        let sum = StateDot {
+            pos: k1.pos + 2.0 * k2.pos + 2.0 * k3.pos + k4.pos,
+            vel: k1.vel + 2.0 * k2.vel + 2.0 * k3.vel + k4.vel,
+            e: std::array::from_fn(|i| k1.e[i] + 2.0 * k2.e[i] + 2.0 * k3.e[i] + k4.e[i]),
+            rates: k1.rates + 2.0 * k2.rates + 2.0 * k3.rates + k4.rates,
+        };
+        let mut out = add(s, &sum, dt / 6.0);
+        let n = out.e.iter().map(|x| x * x).sum::<f64>().sqrt();
+        out.e.iter_mut().for_each(|x| *x /= n);
+        out
+    }
+
+    proptest::proptest! {
+        /// The fast step agrees with the textbook one on random states, loads and steps,
+        /// including attitudes far from level and fast rotation.
+        #[test]
+        fn step_matches_the_textbook_rk4(
+            pos in proptest::array::uniform3(-1e4..1e4f64),
+            vel in proptest::array::uniform3(-40.0..40.0f64),
+            euler in proptest::array::uniform3(-3.0..3.0f64),
+            rates in proptest::array::uniform3(-3.0..3.0f64),
+            force in proptest::array::uniform3(-500.0..500.0f64),
+            moment in proptest::array::uniform3(-50.0..50.0f64),
+            dt in 1e-4..0.05f64,
+        ) {
+            let af = Airframe::aerosonde();
+            let s = State {
+                pos: V3::from(pos),
+                vel: V3::from(vel),
+                e: euler_to_quaternion(euler[0], euler[1].clamp(-1.5, 1.5), euler[2]),
+                rates: V3::from(rates),
+            };
+            let (f, m) = (V3::from(force), V3::from(moment));
+            let got = step(&af, &s, f, m, dt);
+            let want = reference_step(&af, &s, f, m, dt);
+            let scale = |a: V3| 1e-12 * (1.0 + a.norm());
+            proptest::prop_assert!((got.pos - want.pos).norm() <= scale(want.pos));
+            proptest::prop_assert!((got.vel - want.vel).norm() <= scale(want.vel));
+            proptest::prop_assert!((got.rates - want.rates).norm() <= scale(want.rates));
+            for i in 0..4 {
+                proptest::prop_assert!((got.e[i] - want.e[i]).abs() <= 1e-12, "{got:?} vs {want:?}");
+            }
+        }
+    }
+
+    /// Exact-arc flight: with the loads that hold body velocity and yaw rate constant (side
+    /// force m r V, pitch moment cancelling the gyroscopic term), the aircraft flies a circle
+    /// of radius V / r. Ten seconds of 10 ms steps stay on it to a micrometre.
+    #[test]
+    fn held_turn_flies_the_exact_circle() {
+        let af = Airframe::aerosonde();
+        let (va, r, psi0) = (25.0, 0.2, 0.7);
+        let mut s = State::level(100.0, -50.0, 200.0, psi0, va);
+        s.rates = V3::new(0.0, 0.0, r);
+        let force = V3::new(0.0, af.mass.mass * r * va, 0.0);
+        let moment = V3::new(0.0, -af.gamma.g6 * r * r * af.mass.Jy, 0.0);
+        for _ in 0..1000 {
+            s = step(&af, &s, force, moment, 0.01);
+        }
+        let t: f64 = 10.0;
+        let rad = va / r;
+        let (sp, cp) = psi0.sin_cos();
+        let (a, b) = (rad * (r * t).sin(), rad * (1.0 - (r * t).cos()));
+        let want = V3::new(100.0 + a * cp - b * sp, -50.0 + a * sp + b * cp, -200.0);
+        assert!(
+            (s.pos - want).norm() < 1e-6,
+            "{} m off the arc",
+            (s.pos - want).norm()
+        );
+        let (phi, theta, psi) = s.euler();
+        let dpsi = (psi - (psi0 + r * t)).rem_euclid(2.0 * std::f64::consts::PI);
+        assert!(phi.abs() < 1e-12 && theta.abs() < 1e-12, "{phi} {theta}");
+        assert!(
+            dpsi.min(2.0 * std::f64::consts::PI - dpsi) < 1e-9,
+            "yaw off by {dpsi}"
+        );
+        assert!((s.vel - V3::new(va, 0.0, 0.0)).norm() < 1e-9);
     }
 }

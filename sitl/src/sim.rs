@@ -73,8 +73,9 @@ impl Aircraft {
     /// One step of `DT`: measure, command, load, integrate, then advance the gusts (the next
     /// step's loads see them; turbulence is low-pass, a 10 ms lag is immaterial).
     pub fn step(&mut self) {
-        let air = model::air_data(&self.state, self.wind.steady_ned, self.gust);
-        let m = Measurement::of(&self.state, air.va);
+        let rot = self.state.rotation();
+        let air = model::air_data_in(&rot, &self.state, self.wind.steady_ned, self.gust);
+        let m = Measurement::with_rotation(&rot, &self.state, air.va);
         self.controls = self.autopilot.update(&self.commands, &m, DT);
         self.loads = model::loads_in(&self.airframe, &self.state, &self.controls, air);
         self.state = model::step(

@@ -113,6 +113,18 @@ pub struct Vehicle {
     status_id: u16,
 }
 
+/// Kinematics shared by the position and attitude telemetry of one stream tick.
+struct Kinematics {
+    geo: Geodetic,
+    /// Inertial velocity, north/east/down (m/s).
+    v: V3,
+    ground_speed: f64,
+    /// Course over ground, degrees in [0, 360).
+    course_deg: f64,
+    /// Roll, pitch, yaw (rad).
+    euler: (f64, f64, f64),
+}
+
 fn e7(deg: f64) -> i32 {
     (deg * 1e7).round() as i32
 }
@@ -225,11 +237,12 @@ impl Vehicle {
         }
         if t >= self.next_fast {
             self.next_fast += 0.1;
-            out.push(self.global_position_int());
-            out.push(self.attitude());
-            out.push(self.vfr_hud());
-            out.push(self.gps_raw_int());
-            out.push(self.local_position_ned());
+            let k = self.kinematics();
+            out.push(self.global_position_int(&k));
+            out.push(self.attitude(&k));
+            out.push(self.vfr_hud(&k));
+            out.push(self.gps_raw_int(&k));
+            out.push(self.local_position_ned(&k));
         }
         out
     }
@@ -319,17 +332,23 @@ impl Vehicle {
         })
     }
 
-    fn ground(&self) -> (V3, f64, f64) {
+    /// The kinematic quantities several telemetry messages share, computed once per
+    /// stream tick: the geodetic conversion and the Euler angles are the expensive part
+    /// of telemetry when a hundred vehicles run faster than real time.
+    fn kinematics(&self) -> Kinematics {
         let v = self.aircraft.state.vel_ned();
-        let gs = (v.x * v.x + v.y * v.y).sqrt();
-        let cog = v.y.atan2(v.x).to_degrees().rem_euclid(360.0);
-        (v, gs, cog)
+        let (phi, theta, psi) = self.aircraft.state.euler();
+        Kinematics {
+            geo: self.position(),
+            v,
+            ground_speed: (v.x * v.x + v.y * v.y).sqrt(),
+            course_deg: v.y.atan2(v.x).to_degrees().rem_euclid(360.0),
+            euler: (phi, theta, psi),
+        }
     }
 
-    fn global_position_int(&self) -> MavMessage {
-        let g = self.position();
-        let (v, _, _) = self.ground();
-        let (_, _, psi) = self.aircraft.state.euler();
+    fn global_position_int(&self, k: &Kinematics) -> MavMessage {
+        let (g, v, psi) = (&k.geo, k.v, k.euler.2);
         MavMessage::GLOBAL_POSITION_INT(GLOBAL_POSITION_INT_DATA {
             time_boot_ms: self.boot_ms(),
             lat: e7(g.lat_deg),
@@ -343,8 +362,8 @@ impl Vehicle {
         })
     }
 
-    fn attitude(&self) -> MavMessage {
-        let (phi, theta, psi) = self.aircraft.state.euler();
+    fn attitude(&self, k: &Kinematics) -> MavMessage {
+        let (phi, theta, psi) = k.euler;
         let w = self.aircraft.state.rates;
         MavMessage::ATTITUDE(ATTITUDE_DATA {
             time_boot_ms: self.boot_ms(),
@@ -357,10 +376,8 @@ impl Vehicle {
         })
     }
 
-    fn vfr_hud(&self) -> MavMessage {
-        let g = self.position();
-        let (v, gs, _) = self.ground();
-        let (_, _, psi) = self.aircraft.state.euler();
+    fn vfr_hud(&self, k: &Kinematics) -> MavMessage {
+        let (g, v, gs, psi) = (&k.geo, k.v, k.ground_speed, k.euler.2);
         MavMessage::VFR_HUD(VFR_HUD_DATA {
             airspeed: self.aircraft.loads.air.va as f32,
             groundspeed: gs as f32,
@@ -371,9 +388,8 @@ impl Vehicle {
         })
     }
 
-    fn gps_raw_int(&self) -> MavMessage {
-        let g = self.position();
-        let (_, gs, cog) = self.ground();
+    fn gps_raw_int(&self, k: &Kinematics) -> MavMessage {
+        let (g, gs, cog) = (&k.geo, k.ground_speed, k.course_deg);
         MavMessage::GPS_RAW_INT(GPS_RAW_INT_DATA {
             time_usec: self.epoch_us + (self.aircraft.t * 1e6) as u64,
             lat: e7(g.lat_deg),
@@ -394,9 +410,8 @@ impl Vehicle {
         })
     }
 
-    fn local_position_ned(&self) -> MavMessage {
-        let s = &self.aircraft.state;
-        let v = s.vel_ned();
+    fn local_position_ned(&self, k: &Kinematics) -> MavMessage {
+        let (s, v) = (&self.aircraft.state, k.v);
         MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
             time_boot_ms: self.boot_ms(),
             x: s.pos.x as f32,
@@ -766,12 +781,12 @@ impl Vehicle {
             0 => self.heartbeat(),
             1 => self.sys_status(),
             2 => self.system_time(),
-            24 => self.gps_raw_int(),
-            30 => self.attitude(),
-            32 => self.local_position_ned(),
-            33 => self.global_position_int(),
+            24 => self.gps_raw_int(&self.kinematics()),
+            30 => self.attitude(&self.kinematics()),
+            32 => self.local_position_ned(&self.kinematics()),
+            33 => self.global_position_int(&self.kinematics()),
             42 => self.mission_current(),
-            74 => self.vfr_hud(),
+            74 => self.vfr_hud(&self.kinematics()),
             148 => self.autopilot_version(),
             242 => self.home_position(),
             300 => self.protocol_version(),
@@ -1277,7 +1292,7 @@ mod tests {
                 && (ned[2] - p.z).abs() < 1e-6
         );
         assert!(p.x > 240.0, "flew north {}", p.x);
-        if let MavMessage::GLOBAL_POSITION_INT(gp) = v.global_position_int() {
+        if let MavMessage::GLOBAL_POSITION_INT(gp) = v.global_position_int(&v.kinematics()) {
             assert!(
                 (gp.relative_alt - 100_000).abs() < 500,
                 "{}",
