@@ -134,6 +134,32 @@ class Streams(unittest.TestCase):
                 rate = (len(ts) - 1) / (ts[-1] - ts[0])
                 self.assertAlmostEqual(rate, hz, delta=0.1 * hz, msg=name)
 
+    def test_message_interval_changes_a_stream(self):
+        with Sitl(speedup=10) as s:
+            c = connect(s.port())
+            ack = command_long(c, mav.MAV_CMD_SET_MESSAGE_INTERVAL, 33, 40000)  # 25 Hz
+            self.assertEqual(ack.result, mav.MAV_RESULT_ACCEPTED)
+            self.assertEqual(command_long(c, mav.MAV_CMD_SET_MESSAGE_INTERVAL, 30, -1).result,
+                             mav.MAV_RESULT_ACCEPTED)
+            self.assertEqual(command_long(c, mav.MAV_CMD_SET_MESSAGE_INTERVAL, 0, -1).result,
+                             mav.MAV_RESULT_DENIED)
+            self.assertEqual(command_long(c, mav.MAV_CMD_GET_MESSAGE_INTERVAL, 33).result,
+                             mav.MAV_RESULT_ACCEPTED)
+            self.assertEqual(wait_for(c, "MESSAGE_INTERVAL", timeout=3).interval_us, 40000)
+            drain(c)
+            stamps, attitudes = [], 0
+            deadline = time.time() + 2.0
+            while time.time() < deadline:
+                m = c.recv_match(blocking=True, timeout=0.5)
+                if m is None:
+                    continue
+                if m.get_type() == "GLOBAL_POSITION_INT":
+                    stamps.append(m.time_boot_ms / 1000.0)
+                attitudes += m.get_type() == "ATTITUDE"
+            rate = (len(stamps) - 1) / (stamps[-1] - stamps[0])
+            self.assertAlmostEqual(rate, 25, delta=2.5)
+            self.assertEqual(attitudes, 0)
+
     def test_all_streamed_messages_arrive(self):
         with Sitl(speedup=5) as s:
             c = connect(s.port())

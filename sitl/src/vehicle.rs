@@ -106,12 +106,43 @@ pub struct Vehicle {
     params: Params,
     /// UNIX time (us) at simulated time 0.
     epoch_us: u64,
-    next_slow: f64,
-    next_fast: f64,
+    /// Physics steps taken: the streams' clock, exact in integers.
+    steps: u64,
+    streams: Vec<Stream>,
     /// Messages a ground station asked for, sent after the COMMAND_ACK.
     pending: Vec<MavMessage>,
     status_id: u16,
 }
+
+/// One periodic message. Intervals are in microseconds of simulated time; a message is due
+/// at the first step at or after `next_us`, so any rate averages out exactly while each
+/// message goes out on a 10 ms step boundary.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Stream {
+    id: u32,
+    /// The rate it has without a SET_MESSAGE_INTERVAL (None: not streamed).
+    default_us: Option<i64>,
+    interval_us: Option<i64>,
+    next_us: i64,
+}
+
+/// The streams and their rates at start (ids: HEARTBEAT, SYS_STATUS, SYSTEM_TIME,
+/// MISSION_CURRENT at 1 Hz; GLOBAL_POSITION_INT, ATTITUDE, VFR_HUD, GPS_RAW_INT,
+/// LOCAL_POSITION_NED at 10 Hz), in the order they are sent.
+const DEFAULT_STREAMS: [(u32, i64); 9] = [
+    (0, 1_000_000),
+    (1, 1_000_000),
+    (2, 1_000_000),
+    (42, 1_000_000),
+    (33, 100_000),
+    (30, 100_000),
+    (74, 100_000),
+    (24, 100_000),
+    (32, 100_000),
+];
+
+/// Simulated microseconds per physics step.
+const STEP_US: i64 = 10_000;
 
 /// Kinematics shared by the position and attitude telemetry of one stream tick.
 struct Kinematics {
@@ -184,8 +215,16 @@ impl Vehicle {
             missions: MissionServer::new(sysid, COMPID),
             params,
             epoch_us,
-            next_slow: 0.0,
-            next_fast: 0.0,
+            steps: 0,
+            streams: DEFAULT_STREAMS
+                .iter()
+                .map(|&(id, us)| Stream {
+                    id,
+                    default_us: Some(us),
+                    interval_us: Some(us),
+                    next_us: 0,
+                })
+                .collect(),
             pending: Vec::new(),
             status_id: 0,
         })
@@ -221,30 +260,92 @@ impl Vehicle {
     /// One physics step.
     pub fn step(&mut self) {
         self.aircraft.step();
+        self.steps += 1;
     }
 
-    /// Telemetry due now (1 Hz and 10 Hz streams, simulated time), and replies queued by
-    /// requests.
+    /// Telemetry due now (the streams at their rates in simulated time), after the replies
+    /// queued by requests.
     pub fn streams(&mut self) -> Vec<MavMessage> {
         let mut out = std::mem::take(&mut self.pending);
-        let t = self.aircraft.t + 1e-9;
-        if t >= self.next_slow {
-            self.next_slow += 1.0;
-            out.push(self.heartbeat());
-            out.push(self.sys_status());
-            out.push(self.system_time());
-            out.push(self.mission_current());
-        }
-        if t >= self.next_fast {
-            self.next_fast += 0.1;
-            let k = self.kinematics();
-            out.push(self.global_position_int(&k));
-            out.push(self.attitude(&k));
-            out.push(self.vfr_hud(&k));
-            out.push(self.gps_raw_int(&k));
-            out.push(self.local_position_ned(&k));
+        // The step just taken ended at `now`; what fell due during it goes out now.
+        let now = (self.steps.saturating_sub(1) as i64).saturating_mul(STEP_US);
+        let mut k = None;
+        for i in 0..self.streams.len() {
+            let st = self.streams[i];
+            let Some(every) = st.interval_us else {
+                continue;
+            };
+            if now >= st.next_us {
+                // Late by more than one interval (a rate change): restart from now.
+                let next = st.next_us + every;
+                self.streams[i].next_us = if next <= now { now + every } else { next };
+                if let Some(m) = self.message(st.id, &mut k) {
+                    out.push(m);
+                }
+            }
         }
         out
+    }
+
+    /// MAV_CMD_SET_MESSAGE_INTERVAL: `interval` us, 0 for the default rate, -1 to stop.
+    /// Faster than the 100 Hz physics is flown at 100 Hz. The heartbeat cannot be stopped
+    /// (it is how peers know the vehicle is there).
+    fn set_message_interval(&mut self, id: f64, interval: f64) -> MavResult {
+        use MavResult::*;
+        if !(id.is_finite() && id >= 0.0 && id.fract() == 0.0 && id < 65536.0) {
+            return MAV_RESULT_DENIED;
+        }
+        if !(-1.0..=1e9).contains(&interval) {
+            return MAV_RESULT_DENIED;
+        }
+        let id = id as u32;
+        if self.message(id, &mut None).is_none() {
+            return MAV_RESULT_FAILED;
+        }
+        if id == 0 && interval == -1.0 {
+            return MAV_RESULT_DENIED;
+        }
+        let now = (self.steps.saturating_sub(1) as i64) * STEP_US;
+        let i = match self.streams.iter().position(|st| st.id == id) {
+            Some(i) => i,
+            None => {
+                self.streams.push(Stream {
+                    id,
+                    default_us: None,
+                    interval_us: None,
+                    next_us: now,
+                });
+                self.streams.len() - 1
+            }
+        };
+        let st = &mut self.streams[i];
+        st.interval_us = if interval == 0.0 {
+            st.default_us
+        } else if interval < 0.0 {
+            None
+        } else {
+            Some((interval.round() as i64).max(STEP_US))
+        };
+        st.next_us = now;
+        MAV_RESULT_ACCEPTED
+    }
+
+    /// MESSAGE_INTERVAL for MAV_CMD_GET_MESSAGE_INTERVAL: -1 when not streamed, 0 when the
+    /// vehicle cannot send the message at all.
+    fn message_interval(&self, id: u16) -> MavMessage {
+        let interval_us = if self.message(id as u32, &mut None).is_none() {
+            0
+        } else {
+            self.streams
+                .iter()
+                .find(|st| st.id == id as u32)
+                .and_then(|st| st.interval_us)
+                .map_or(-1, |us| us as i32)
+        };
+        MavMessage::MESSAGE_INTERVAL(MESSAGE_INTERVAL_DATA {
+            interval_us,
+            message_id: id,
+        })
     }
 
     /// Wall-clock timers (mission protocol).
@@ -738,6 +839,15 @@ impl Vehicle {
                 }
                 None => MAV_RESULT_FAILED,
             },
+            MAV_CMD_SET_MESSAGE_INTERVAL => self.set_message_interval(p[0], p[1]),
+            MAV_CMD_GET_MESSAGE_INTERVAL => {
+                if p[0].is_finite() && p[0] >= 0.0 && p[0].fract() == 0.0 && p[0] < 65536.0 {
+                    self.pending.push(self.message_interval(p[0] as u16));
+                    MAV_RESULT_ACCEPTED
+                } else {
+                    MAV_RESULT_DENIED
+                }
+            }
             MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES => {
                 self.pending.push(self.autopilot_version());
                 MAV_RESULT_ACCEPTED
@@ -774,22 +884,32 @@ impl Vehicle {
     }
 
     fn message_by_id(&self, id: f64) -> Option<MavMessage> {
-        if !(id.is_finite() && id >= 0.0 && id.fract() == 0.0) {
+        if !(id.is_finite() && id >= 0.0 && id.fract() == 0.0 && id <= u32::MAX as f64) {
             return None;
         }
-        Some(match id as u32 {
-            0 => self.heartbeat(),
-            1 => self.sys_status(),
-            2 => self.system_time(),
-            24 => self.gps_raw_int(&self.kinematics()),
-            30 => self.attitude(&self.kinematics()),
-            32 => self.local_position_ned(&self.kinematics()),
-            33 => self.global_position_int(&self.kinematics()),
-            42 => self.mission_current(),
-            74 => self.vfr_hud(&self.kinematics()),
-            148 => self.autopilot_version(),
-            242 => self.home_position(),
-            300 => self.protocol_version(),
+        self.message(id as u32, &mut None)
+    }
+
+    /// The message with this id as it would be sent now, the kinematics computed at most once
+    /// for all the messages of a tick.
+    fn message(&self, id: u32, k: &mut Option<Kinematics>) -> Option<MavMessage> {
+        if matches!(id, 24 | 30 | 32 | 33 | 74) && k.is_none() {
+            *k = Some(self.kinematics());
+        }
+        let kin = k.as_ref();
+        Some(match (id, kin) {
+            (0, _) => self.heartbeat(),
+            (1, _) => self.sys_status(),
+            (2, _) => self.system_time(),
+            (24, Some(k)) => self.gps_raw_int(k),
+            (30, Some(k)) => self.attitude(k),
+            (32, Some(k)) => self.local_position_ned(k),
+            (33, Some(k)) => self.global_position_int(k),
+            (42, _) => self.mission_current(),
+            (74, Some(k)) => self.vfr_hud(k),
+            (148, _) => self.autopilot_version(),
+            (242, _) => self.home_position(),
+            (300, _) => self.protocol_version(),
             _ => return None,
         })
     }
@@ -1198,6 +1318,91 @@ mod tests {
                 }
             )]
         );
+    }
+
+    fn interval(v: &mut Vehicle, id: f32, us: f32) -> Option<MavResult> {
+        let m = cmd_int(
+            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+            MavFrame::MAV_FRAME_GLOBAL,
+            [id, us, 0.0, 0.0],
+            0.0,
+        );
+        result(&send(v, &m))
+    }
+
+    fn count(v: &mut Vehicle, steps: usize) -> std::collections::BTreeMap<&'static str, usize> {
+        let mut counts = std::collections::BTreeMap::new();
+        for _ in 0..steps {
+            v.step();
+            for m in v.streams() {
+                *counts
+                    .entry(mavlink_core::Message::message_name(&m))
+                    .or_default() += 1;
+            }
+        }
+        counts
+    }
+
+    #[test]
+    fn message_intervals_can_be_set_reset_and_read() {
+        use MavResult::*;
+        let mut v = vehicle();
+        count(&mut v, 1);
+        // 50 Hz position, attitude off, home position at 2 Hz (not a default stream).
+        assert_eq!(interval(&mut v, 33.0, 20_000.0), Some(MAV_RESULT_ACCEPTED));
+        assert_eq!(interval(&mut v, 30.0, -1.0), Some(MAV_RESULT_ACCEPTED));
+        assert_eq!(
+            interval(&mut v, 242.0, 500_000.0),
+            Some(MAV_RESULT_ACCEPTED)
+        );
+        // 30 Hz does not divide the 100 Hz step: the average rate is still right.
+        assert_eq!(interval(&mut v, 74.0, 33_333.0), Some(MAV_RESULT_ACCEPTED));
+        // A new rate starts with a message at once, so ten seconds hold one extra.
+        let c = count(&mut v, 1000);
+        assert!((500..=501).contains(&c["GLOBAL_POSITION_INT"]), "{c:?}");
+        assert!(!c.contains_key("ATTITUDE"));
+        assert!((20..=21).contains(&c["HOME_POSITION"]), "{c:?}");
+        assert!((299..=301).contains(&c["VFR_HUD"]), "{c:?}");
+        assert_eq!(c["GPS_RAW_INT"], 100);
+        assert_eq!(c["HEARTBEAT"], 10);
+        // Faster than the physics is every step.
+        assert_eq!(interval(&mut v, 32.0, 1.0), Some(MAV_RESULT_ACCEPTED));
+        assert_eq!(count(&mut v, 100)["LOCAL_POSITION_NED"], 100);
+        // 0 restores the default: 10 Hz for a default stream, off for the others.
+        for id in [33.0, 30.0, 242.0, 32.0, 74.0] {
+            assert_eq!(interval(&mut v, id, 0.0), Some(MAV_RESULT_ACCEPTED));
+        }
+        let c = count(&mut v, 1000);
+        assert!((100..=101).contains(&c["GLOBAL_POSITION_INT"]), "{c:?}");
+        assert!((100..=101).contains(&c["ATTITUDE"]), "{c:?}");
+        assert!(!c.contains_key("HOME_POSITION"));
+        // Refusals: the heartbeat cannot be stopped, bad numbers, messages it cannot send.
+        assert_eq!(interval(&mut v, 0.0, -1.0), Some(MAV_RESULT_DENIED));
+        assert_eq!(interval(&mut v, f32::NAN, 1e5), Some(MAV_RESULT_DENIED));
+        assert_eq!(
+            interval(&mut v, 33.0, f32::INFINITY),
+            Some(MAV_RESULT_DENIED)
+        );
+        assert_eq!(interval(&mut v, 33.0, -5.0), Some(MAV_RESULT_DENIED));
+        assert_eq!(interval(&mut v, 33.5, 1e5), Some(MAV_RESULT_DENIED));
+        assert_eq!(interval(&mut v, 9999.0, 1e5), Some(MAV_RESULT_FAILED));
+        // GET answers with MESSAGE_INTERVAL after the ACK.
+        interval(&mut v, 30.0, -1.0);
+        for (id, want) in [(33.0, 100_000), (30.0, -1), (242.0, -1), (9999.0, 0)] {
+            let m = cmd_int(
+                MavCmd::MAV_CMD_GET_MESSAGE_INTERVAL,
+                MavFrame::MAV_FRAME_GLOBAL,
+                [id, 0.0, 0.0, 0.0],
+                0.0,
+            );
+            assert_eq!(result(&send(&mut v, &m)), Some(MAV_RESULT_ACCEPTED));
+            match &v.streams()[0] {
+                MavMessage::MESSAGE_INTERVAL(mi) => {
+                    assert_eq!((mi.message_id as f32, mi.interval_us), (id, want))
+                }
+                other => panic!("{other:?}"),
+            }
+        }
     }
 
     #[test]
