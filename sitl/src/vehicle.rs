@@ -280,6 +280,9 @@ impl Vehicle {
                 let next = st.next_us + every;
                 self.streams[i].next_us = if next <= now { now + every } else { next };
                 if let Some(m) = self.message(st.id, &mut k) {
+                    if out.capacity() == out.len() {
+                        out.reserve(self.streams.len() - i); // one allocation per tick
+                    }
                     out.push(m);
                 }
             }
