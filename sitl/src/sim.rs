@@ -140,6 +140,7 @@ mod tests {
         let tr = record(&mut a, 40.0, |a| a.measurement().course.to_degrees());
         let ts = settling_time(&tr, 90.0, 0.02 * 90.0);
         let overshoot = tr.iter().map(|x| x.1).fold(f64::MIN, f64::max) - 90.0;
+        eprintln!("course 0 -> 90 deg: settles (2%) in {ts:.2} s, overshoot {overshoot:.2} deg");
         assert!(ts < 15.0, "settles (2%) after {ts:.2} s");
         assert!(overshoot < 5.0, "overshoot {overshoot:.2} deg");
         assert!(
@@ -154,6 +155,8 @@ mod tests {
         a.commands.altitude = 120.0;
         let tr = record(&mut a, 40.0, |a| a.measurement().altitude);
         let ts = settling_time(&tr, 120.0, 0.02 * 20.0);
+        let peak = tr.iter().map(|x| x.1).fold(f64::MIN, f64::max) - 120.0;
+        eprintln!("altitude +20 m: settles (2%) in {ts:.2} s, overshoot {peak:.2} m");
         assert!(ts < 10.0, "settles (2%) after {ts:.2} s");
         assert!(
             (tr.last().unwrap().1 - 120.0).abs() < 0.02,
@@ -163,6 +166,8 @@ mod tests {
         let mut b = aircraft(Wind::calm());
         b.commands.altitude = 120.0;
         let va = record(&mut b, 10.0, |a| a.measurement().airspeed);
+        let low = va.iter().map(|x| x.1).fold(f64::MAX, f64::min);
+        eprintln!("altitude +20 m: lowest airspeed in the climb {low:.2} m/s");
         assert!(
             va.iter().all(|x| x.1 > 21.0),
             "airspeed held during the climb"
@@ -175,6 +180,8 @@ mod tests {
         a.commands.airspeed = 30.0;
         let tr = record(&mut a, 40.0, |a| a.measurement().airspeed);
         let ts = settling_time(&tr, 30.0, 0.02 * 5.0);
+        let peak = (tr.iter().map(|x| x.1).fold(f64::MIN, f64::max) - 30.0).max(0.0);
+        eprintln!("airspeed 25 -> 30 m/s: settles (2%) in {ts:.2} s, overshoot {peak:.3} m/s");
         assert!(ts < 8.0, "settles (2%) after {ts:.2} s");
         assert!(
             (tr.last().unwrap().1 - 30.0).abs() < 0.01,
@@ -207,6 +214,8 @@ mod tests {
         let mut b = aircraft(Wind::new(V3::zeros(), Some(Dryden::LIGHT), 42));
         let course = record(&mut b, 300.0, |a| a.measurement().course.to_degrees());
         let rms = (course.iter().map(|x| x.1 * x.1).sum::<f64>() / course.len() as f64).sqrt();
+        let worst = course.iter().map(|x| x.1.abs()).fold(0.0, f64::max);
+        eprintln!("light turbulence, 300 s: course rms {rms:.2} deg, worst {worst:.2} deg");
         assert!(rms < 3.0, "course rms {rms:.2} deg in light turbulence");
         assert!(course.iter().all(|x| x.1.abs() < 12.0));
         let m = b.measurement();
