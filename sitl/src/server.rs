@@ -269,59 +269,40 @@ impl Server {
 
     fn route(&mut self, i: usize, f: &Frame, from: SocketAddr) {
         let sysid = self.vehicles[i].sysid;
-        let target = match f.parse() {
-            Ok(m) => m
+        let parsed = f.parse().ok();
+        let target = match &parsed {
+            Some(m) => m
                 .target_system_id()
                 .map(|s| (s, m.target_component_id().unwrap_or(0))),
-            Err(_) => f.raw_target(),
+            None => f.raw_target(),
         };
         let peer = Peer {
             sysid: f.sysid,
             compid: f.compid,
         };
-        let (local, forward): (bool, Vec<SocketAddr>) = match target {
+        // Where it goes besides this vehicle: `None` is every other peer.
+        let (local, forward): (bool, Option<Vec<SocketAddr>>) = match target {
             // Telemetry, heartbeats, status texts: everyone else hears them.
-            None => (
-                false,
-                self.links[i]
-                    .peers
-                    .iter()
-                    .map(|p| p.addr)
-                    .filter(|&a| a != from)
-                    .collect(),
-            ),
-            Some((0, _)) => (
-                true,
-                self.links[i]
-                    .peers
-                    .iter()
-                    .map(|p| p.addr)
-                    .filter(|&a| a != from)
-                    .collect(),
-            ),
+            None => (false, None),
+            Some((0, _)) => (true, None),
             Some((s, c)) if s == sysid => match c {
-                0 => (
-                    true,
-                    self.links[i]
-                        .peers
-                        .iter()
-                        .map(|p| p.addr)
-                        .filter(|&a| a != from)
-                        .collect(),
-                ),
-                COMPID => (true, vec![]),
-                c => (false, self.links[i].addrs_of(s, Some(c))),
+                0 => (true, None),
+                COMPID => (true, Some(vec![])),
+                c => (false, Some(self.links[i].addrs_of(s, Some(c)))),
             },
-            Some((s, _)) => (false, self.links[i].addrs_of(s, None)),
+            Some((s, _)) => (false, Some(self.links[i].addrs_of(s, None))),
         };
-        for a in forward {
-            if a != from {
-                self.links[i].send(&f.bytes, a);
+        match forward {
+            None => self.links[i].send_all(&f.bytes, Some(from)),
+            Some(addrs) => {
+                for a in addrs.into_iter().filter(|&a| a != from) {
+                    self.links[i].send(&f.bytes, a);
+                }
             }
         }
         if local {
             let wall = self.wall();
-            let out = self.vehicles[i].handle(peer, f, wall);
+            let out = self.vehicles[i].handle_parsed(peer, f, parsed.as_ref(), wall);
             self.deliver(i, out, Some(from));
         }
     }

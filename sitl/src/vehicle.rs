@@ -267,8 +267,7 @@ impl Vehicle {
     /// queued by requests.
     pub fn streams(&mut self) -> Vec<MavMessage> {
         let mut out = std::mem::take(&mut self.pending);
-        // The step just taken ended at `now`; what fell due during it goes out now.
-        let now = (self.steps.saturating_sub(1) as i64).saturating_mul(STEP_US);
+        let now = self.stream_clock_us();
         let mut k = None;
         for i in 0..self.streams.len() {
             let st = self.streams[i];
@@ -290,6 +289,12 @@ impl Vehicle {
         out
     }
 
+    /// The streams' clock (us): the step just taken counts from its start, so what fell due
+    /// during it goes out now.
+    fn stream_clock_us(&self) -> i64 {
+        (self.steps.saturating_sub(1) as i64).saturating_mul(STEP_US)
+    }
+
     /// MAV_CMD_SET_MESSAGE_INTERVAL: `interval` us, 0 for the default rate, -1 to stop.
     /// Faster than the 100 Hz physics is flown at 100 Hz. The heartbeat cannot be stopped
     /// (it is how peers know the vehicle is there).
@@ -308,7 +313,7 @@ impl Vehicle {
         if id == 0 && interval == -1.0 {
             return MAV_RESULT_DENIED;
         }
-        let now = (self.steps.saturating_sub(1) as i64) * STEP_US;
+        let now = self.stream_clock_us();
         let i = match self.streams.iter().position(|st| st.id == id) {
             Some(i) => i,
             None => {
@@ -619,9 +624,21 @@ impl Vehicle {
 
     /// Handles a frame addressed to this autopilot (or broadcast).
     pub fn handle(&mut self, from: Peer, frame: &Frame, wall: f64) -> Out {
-        match frame.parse() {
-            Ok(m) => wrap(self.handle_msg(from, &m, wall)),
-            Err(_) => self.handle_raw(from, frame),
+        self.handle_parsed(from, frame, frame.parse().ok().as_ref(), wall)
+    }
+
+    /// `handle` with the frame already parsed (`None`: it did not parse) by a caller that
+    /// needed the message for routing.
+    pub fn handle_parsed(
+        &mut self,
+        from: Peer,
+        frame: &Frame,
+        parsed: Option<&MavMessage>,
+        wall: f64,
+    ) -> Out {
+        match parsed {
+            Some(m) => wrap(self.handle_msg(from, m, wall)),
+            None => self.handle_raw(from, frame),
         }
     }
 
