@@ -122,82 +122,59 @@ pub fn frames(buf: &[u8]) -> Vec<Result<Frame, FrameError>> {
     let mut out = Vec::new();
     let mut i = 0;
     while i < buf.len() {
-        match buf[i] {
-            STX_V2 => {
-                if buf.len() < i + 12 {
-                    out.push(Err(FrameError::Truncated));
-                    break;
-                }
-                let len = buf[i + 1] as usize;
-                let flags = buf[i + 2];
-                let total = 12 + len + if flags & SIGNED != 0 { 13 } else { 0 };
-                if buf.len() < i + total {
-                    out.push(Err(FrameError::Truncated));
-                    break;
-                }
-                let msgid =
-                    buf[i + 7] as u32 | (buf[i + 8] as u32) << 8 | (buf[i + 9] as u32) << 16;
-                let body = &buf[i + 1..i + 10 + len];
-                let crc = u16::from_le_bytes([buf[i + 10 + len], buf[i + 11 + len]]);
-                match check(body, crc, msgid) {
-                    Ok(()) => {
-                        let mut payload = [0u8; 255];
-                        payload[..len].copy_from_slice(&buf[i + 10..i + 10 + len]);
-                        out.push(Ok(Frame {
-                            version: MavlinkVersion::V2,
-                            seq: buf[i + 4],
-                            sysid: buf[i + 5],
-                            compid: buf[i + 6],
-                            msgid,
-                            payload,
-                            len: len as u8,
-                            bytes: buf[i..i + total].to_vec(),
-                        }));
-                        i += total;
-                    }
-                    Err(e) => {
-                        out.push(Err(e));
-                        i += 1;
-                    }
-                }
+        // Bytes before the payload (start marker included) and the shortest possible frame.
+        let (v2, header, shortest) = match buf[i] {
+            STX_V2 => (true, 10, 12),
+            STX_V1 => (false, 6, 8),
+            _ => {
+                i += 1;
+                continue;
             }
-            STX_V1 => {
-                if buf.len() < i + 8 {
-                    out.push(Err(FrameError::Truncated));
-                    break;
-                }
-                let len = buf[i + 1] as usize;
-                let total = 8 + len;
-                if buf.len() < i + total {
-                    out.push(Err(FrameError::Truncated));
-                    break;
-                }
-                let msgid = buf[i + 5] as u32;
-                let body = &buf[i + 1..i + 6 + len];
-                let crc = u16::from_le_bytes([buf[i + 6 + len], buf[i + 7 + len]]);
-                match check(body, crc, msgid) {
-                    Ok(()) => {
-                        let mut payload = [0u8; 255];
-                        payload[..len].copy_from_slice(&buf[i + 6..i + 6 + len]);
-                        out.push(Ok(Frame {
-                            version: MavlinkVersion::V1,
-                            seq: buf[i + 2],
-                            sysid: buf[i + 3],
-                            compid: buf[i + 4],
-                            msgid,
-                            payload,
-                            len: len as u8,
-                            bytes: buf[i..i + total].to_vec(),
-                        }));
-                        i += total;
-                    }
-                    Err(e) => {
-                        out.push(Err(e));
-                        i += 1;
-                    }
-                }
+        };
+        if buf.len() < i + shortest {
+            out.push(Err(FrameError::Truncated));
+            break;
+        }
+        let len = buf[i + 1] as usize;
+        let signature = if v2 && buf[i + 2] & SIGNED != 0 {
+            13
+        } else {
+            0
+        };
+        let total = header + len + 2 + signature;
+        if buf.len() < i + total {
+            out.push(Err(FrameError::Truncated));
+            break;
+        }
+        let b = &buf[i..i + total];
+        let (version, seq, sysid, compid, msgid) = if v2 {
+            let id = b[7] as u32 | (b[8] as u32) << 8 | (b[9] as u32) << 16;
+            (MavlinkVersion::V2, b[4], b[5], b[6], id)
+        } else {
+            (MavlinkVersion::V1, b[2], b[3], b[4], b[5] as u32)
+        };
+        let end = header + len;
+        let crc = u16::from_le_bytes([b[end], b[end + 1]]);
+        match check(&b[1..end], crc, msgid) {
+            Ok(()) => {
+                let mut payload = [0u8; 255];
+                payload[..len].copy_from_slice(&b[header..end]);
+                out.push(Ok(Frame {
+                    version,
+                    seq,
+                    sysid,
+                    compid,
+                    msgid,
+                    payload,
+                    len: len as u8,
+                    bytes: b.to_vec(),
+                }));
+                i += total;
             }
-            _ => i += 1,
+            Err(e) => {
+                out.push(Err(e));
+                i += 1;
+            }
         }
     }
     out
@@ -299,6 +276,35 @@ mod tests {
         let g = got[1].as_ref().unwrap();
         assert_eq!(g.raw_command(), Some((43002, 7, 191)));
         assert_eq!(g.raw_command_params().unwrap()[1], 270.0);
+    }
+
+    #[test]
+    fn mavlink_1_frames_are_read_too() {
+        let msg = cmd_long(MavCmd::MAV_CMD_DO_SET_MODE);
+        let mut raw = mavlink_core::MAVLinkV1MessageRaw::new();
+        raw.serialize_message(
+            MavHeader {
+                system_id: 255,
+                component_id: 190,
+                sequence: 42,
+            },
+            &msg,
+        );
+        let mut dgram = raw.raw_bytes().to_vec();
+        dgram.extend(encode(3, 1, 7, &msg));
+        let got: Vec<Frame> = frames(&dgram).into_iter().map(|f| f.unwrap()).collect();
+        assert_eq!(got.len(), 2);
+        assert_eq!(
+            (got[0].version, got[0].seq, got[0].sysid, got[0].compid),
+            (MavlinkVersion::V1, 42, 255, 190)
+        );
+        assert_eq!(
+            (got[1].version, got[1].seq, got[1].sysid, got[1].compid),
+            (MavlinkVersion::V2, 7, 3, 1)
+        );
+        for f in &got {
+            assert_eq!(f.parse().unwrap(), msg);
+        }
     }
 
     #[test]
