@@ -150,12 +150,10 @@ pub struct Airframe {
     pub prop: Propulsion,
     pub limits: Limits,
     pub gamma: Gammas,
-    /// Aspect ratio b^2 / S.
-    pub aspect_ratio: f64,
     /// 1 / mass and 1 / Jy: the equations of motion multiply instead of divide.
     pub inv_mass: f64,
     pub inv_jy: f64,
-    /// Induced drag factor 1 / (pi e AR).
+    /// Induced drag factor 1 / (pi e AR), AR = b^2 / S.
     pub induced_drag: f64,
     /// e^{M alpha0}, the constant half of the lift blend's exponentials.
     pub exp_m_alpha0: f64,
@@ -270,8 +268,9 @@ impl Airframe {
         let pi = std::f64::consts::PI;
         let kq = 60.0 / (2.0 * pi * p.KV_rpm_per_volt);
         let (rho, d) = (g.rho, p.D_prop);
+        let q0 = rho * d.powi(5) * p.C_Q0 / (4.0 * pi * pi);
         let prop_k = PropConstants {
-            q0: rho * d.powi(5) * p.C_Q0 / (4.0 * pi * pi),
+            q0,
             q1: rho * d.powi(4) * p.C_Q1 / (2.0 * pi),
             q2: rho * d.powi(3) * p.C_Q2,
             t0: rho * d.powi(4) * p.C_T0 / (4.0 * pi * pi),
@@ -280,12 +279,11 @@ impl Airframe {
             b0: kq * kq / p.R_motor,
             c_throttle: kq * p.V_max / p.R_motor,
             c0: kq * p.i0,
-            inv_2q0: 1.0 / (2.0 * rho * d.powi(5) * p.C_Q0 / (4.0 * pi * pi)),
+            inv_2q0: 1.0 / (2.0 * q0),
         };
         Ok(Airframe {
             prop_k,
             kq,
-            aspect_ratio: g.b * g.b / g.S_wing,
             inv_mass: 1.0 / raw.mass.mass,
             inv_jy: 1.0 / raw.mass.Jy,
             induced_drag: g.S_wing / (pi * g.e * g.b * g.b),

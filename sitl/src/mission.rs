@@ -609,6 +609,7 @@ mod tests {
     use super::*;
     use cotiming::dialect::cotiming::*;
 
+    const MISSION: MavMissionType = MavMissionType::MAV_MISSION_TYPE_MISSION;
     const GCS: Peer = Peer {
         sysid: 255,
         compid: 190,
@@ -658,7 +659,7 @@ mod tests {
             target_system: 1,
             target_component: 1,
             frame: MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
-            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+            mission_type: MISSION,
             autocontinue: 1,
             ..Default::default()
         })
@@ -784,12 +785,7 @@ mod tests {
             Some(MavMissionResult::MAV_MISSION_UNSUPPORTED)
         );
         // An unknown command id (from the raw frame) too.
-        s.handle(
-            GCS,
-            &count(MavMissionType::MAV_MISSION_TYPE_MISSION, 2),
-            3.0,
-            HOME,
-        );
+        s.handle(GCS, &count(MISSION, 2), 3.0, HOME);
         let out = s.unknown_item(GCS, 0, 0);
         assert_eq!(
             ack_of(&out),
@@ -801,12 +797,7 @@ mod tests {
     #[test]
     fn out_of_order_items_are_re_requested_and_timeouts_retried() {
         let mut s = MissionServer::new(1, 1);
-        s.handle(
-            GCS,
-            &count(MavMissionType::MAV_MISSION_TYPE_MISSION, 3),
-            0.0,
-            HOME,
-        );
+        s.handle(GCS, &count(MISSION, 3), 0.0, HOME);
         s.handle(GCS, &waypoint(0), 0.0, HOME);
         assert_eq!(requested(&s.handle(GCS, &waypoint(2), 0.01, HOME)), Some(1));
         assert!(
@@ -830,18 +821,8 @@ mod tests {
     #[test]
     fn another_peer_is_refused_while_one_uploads() {
         let mut s = MissionServer::new(1, 1);
-        s.handle(
-            GCS,
-            &count(MavMissionType::MAV_MISSION_TYPE_MISSION, 2),
-            0.0,
-            HOME,
-        );
-        let out = s.handle(
-            OTHER,
-            &count(MavMissionType::MAV_MISSION_TYPE_MISSION, 2),
-            0.0,
-            HOME,
-        );
+        s.handle(GCS, &count(MISSION, 2), 0.0, HOME);
+        let out = s.handle(OTHER, &count(MISSION, 2), 0.0, HOME);
         assert_eq!(ack_of(&out), Some(MavMissionResult::MAV_MISSION_DENIED));
         // Its items are ignored; the first peer finishes.
         assert!(s.handle(OTHER, &waypoint(0), 0.0, HOME).is_empty());
@@ -853,12 +834,7 @@ mod tests {
     #[test]
     fn item_zero_reads_back_as_home_and_capacity_is_enforced() {
         let mut s = MissionServer::new(1, 1);
-        s.handle(
-            GCS,
-            &count(MavMissionType::MAV_MISSION_TYPE_MISSION, 2),
-            0.0,
-            HOME,
-        );
+        s.handle(GCS, &count(MISSION, 2), 0.0, HOME);
         s.handle(GCS, &waypoint(0), 0.0, HOME);
         s.handle(GCS, &waypoint(1), 0.0, HOME);
         let out = s.handle(
@@ -867,7 +843,7 @@ mod tests {
                 target_system: 1,
                 target_component: 1,
                 seq: 0,
-                mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+                mission_type: MISSION,
             }),
             1.0,
             HOME,
@@ -888,7 +864,7 @@ mod tests {
                 target_system: 1,
                 target_component: 1,
                 seq: 9,
-                mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+                mission_type: MISSION,
             }),
             1.0,
             HOME,
