@@ -255,6 +255,40 @@ impl Route {
         vmax
     }
 
+    /// The highest speed at which the smoothed route provably stays out of every keep-out disc
+    /// `(centre, radius)`: `f64::INFINITY` when no corner depends on speed, below zero when a leg
+    /// or a fixed-radius corner already enters one.
+    ///
+    /// Why this bound holds at every speed up to the one returned: straights lie on the legs,
+    /// and a corner manoeuvre that takes `l` of each leg is as long as the corner it replaces
+    /// (`2 l`, that is what length matching means), so none of it is farther than `2 l` from its
+    /// waypoint; `l` grows with speed.
+    pub fn keep_out_speed(&self, keep_out: &[(V2, f64)], turn_rate: f64) -> f64 {
+        let corners = self.corners();
+        let n = self.waypoints.len();
+        let mut vmax = f64::INFINITY;
+        for &(h, r) in keep_out {
+            for w in self.waypoints.windows(2) {
+                if crate::geom::point_segment_distance(h, w[0], w[1]) < r {
+                    return -1.0;
+                }
+            }
+            for j in 1..n - 1 {
+                let reach = corners[j - 1].1;
+                if reach == 0.0 {
+                    continue;
+                }
+                let room = (h - self.waypoints[j]).norm() - r;
+                match self.fixed_radius[j] {
+                    Some(radius) if 2.0 * radius * reach > room => return -1.0,
+                    Some(_) => {}
+                    None => vmax = vmax.min(room * turn_rate / (2.0 * reach)),
+                }
+            }
+        }
+        vmax
+    }
+
     /// The smoothed trajectory flown at `speed` with turn-rate limit `turn_rate` (rad/s).
     pub fn smooth(&self, speed: f64, turn_rate: f64) -> Result<Path, DtsError> {
         if !(speed.is_finite() && speed > 0.0 && turn_rate.is_finite() && turn_rate > 0.0) {
@@ -778,6 +812,44 @@ mod tests {
             }
             prop_assert!((prev - *rest.last().unwrap()).norm() < 0.1);
             prop_assert!(((flown - l) / l).abs() < 1e-6);
+        }
+
+        /// At any speed up to `keep_out_speed`, no point of the smoothed path (sampled every
+        /// metre along its exact arcs) is inside a keep-out disc; the discs are put next to the
+        /// corners, where the manoeuvres swing out.
+        #[test]
+        fn keep_out_speed_keeps_the_path_out(
+            pts in prop::collection::vec((-3000.0..3000.0f64, -3000.0..3000.0f64), 2..6),
+            heading in -PI..PI, frac in 0.0..1.0f64, c in 0.1..0.6f64,
+            discs in prop::collection::vec((0usize..6, -PI..PI, 0.0..400.0f64,
+                0.0..200.0f64), 1..4),
+        ) {
+            let rest: Vec<V2> = pts.iter().map(|&(x, y)| V2::new(x, y)).collect();
+            let route = match Route::with_entry(V2::zeros(), heading, &rest, 30.0 / c) {
+                Ok(r) => r,
+                Err(_) => return Ok(()),
+            };
+            let wp = route.waypoints();
+            let discs: Vec<(V2, f64)> = discs
+                .iter()
+                .map(|&(j, dir, gap, r)| (wp[j % wp.len()] + crate::geom::unit(dir) * (r + gap), r))
+                .collect();
+            let vk = route.keep_out_speed(&discs, c);
+            let vmax = route.max_speed(c).min(30.0).min(vk);
+            prop_assume!(vmax > 5.0);
+            let v = 5.0 + (vmax - 5.0) * frac;
+            let path = route.smooth(v, c).unwrap();
+            for prim in path.prims() {
+                let n = (prim.length.ceil() as usize).max(1);
+                for k in 0..=n {
+                    let p = prim.at(prim.length * k as f64 / n as f64);
+                    for &(h, r) in &discs {
+                        prop_assert!((p - h).norm() >= r * (1.0 - 1e-12),
+                            "at {v} m/s the path passes {} m from a disc of radius {r}",
+                            (p - h).norm());
+                    }
+                }
+            }
         }
     }
 }

@@ -85,6 +85,17 @@ pub enum WppError {
     OutsideArea { what: &'static str, pos: V2 },
     #[error("threat {index} sits exactly on the {what}: the exposure of every path is infinite")]
     ThreatOnEndpoint { what: &'static str, index: usize },
+    #[error("keep-out zone {index} is not a finite centre with a radius >= 0")]
+    BadKeepOut { index: usize },
+    #[error(
+        "the {what} is inside keep-out zone {index} (radius {radius:.1} m, {distance:.1} m from its centre)"
+    )]
+    InsideKeepOut {
+        what: &'static str,
+        index: usize,
+        radius: f64,
+        distance: f64,
+    },
     #[error("no walk joins start and target")]
     NoPath,
     #[error("none of the {tried} walks examined can be flown at v_min = {v_min} m/s or faster: {}",
@@ -133,6 +144,9 @@ pub struct Planner {
     /// Exact exposure per base edge, NaN until needed.
     exact: Vec<f64>,
     exact_count: usize,
+    /// Hard keep-out discs `(centre, radius)` no smoothed path may enter (a fence's exclusion
+    /// circles); they do not change costs, only which walks, at which speeds, are offered.
+    keep_out: Vec<(V2, f64)>,
 }
 
 /// Most walks looked at in one search before giving up on finding k flyable ones.
@@ -158,7 +172,20 @@ impl Planner {
             lower,
             exact,
             exact_count: 0,
+            keep_out: Vec::new(),
         })
+    }
+
+    /// Sets the keep-out discs `(centre, radius)` for the searches that follow.
+    pub fn set_keep_out(&mut self, discs: Vec<(V2, f64)>) -> Result<(), WppError> {
+        if let Some(index) = discs
+            .iter()
+            .position(|(c, r)| !(c.x.is_finite() && c.y.is_finite() && r.is_finite() && *r >= 0.0))
+        {
+            return Err(WppError::BadKeepOut { index });
+        }
+        self.keep_out = discs;
+        Ok(())
     }
 
     pub fn graph(&self) -> &VoronoiGraph {
@@ -234,6 +261,17 @@ impl Planner {
             if let Some(index) = self.field.threats().iter().position(|&h| h == pos) {
                 return Err(WppError::ThreatOnEndpoint { what, index });
             }
+            for (index, &(c, radius)) in self.keep_out.iter().enumerate() {
+                let distance = (pos - c).norm();
+                if distance <= radius {
+                    return Err(WppError::InsideKeepOut {
+                        what,
+                        index,
+                        radius,
+                        distance,
+                    });
+                }
+            }
         }
         Ok(())
     }
@@ -250,7 +288,7 @@ impl Planner {
         self.search(
             veh,
             params,
-            |_, aug, walk| {
+            |me, aug, walk| {
                 let first = walk.vertices[1];
                 let entry = *entries.entry(first).or_insert_with(|| {
                     let next = if walk.vertices.len() == 2 {
@@ -260,7 +298,7 @@ impl Planner {
                     };
                     crate::dts::entry_point(veh.start, veh.heading, next, veh.entry_radius()).ok()
                 });
-                flyable_route(veh, aug, &walk.vertices, entry)
+                flyable_route(veh, aug, &walk.vertices, entry, &me.keep_out)
             },
             |me, _, walk, exposures, cost, (route, v_hi)| {
                 me.candidate(
@@ -493,6 +531,7 @@ fn flyable_route(
     aug: &Augmented,
     vertices: &[u32],
     entry: Option<Option<V2>>,
+    keep_out: &[(V2, f64)],
 ) -> Result<(Route, f64), f64> {
     // The walk's points, with the exact start and target (they may have merged into a vertex
     // within the tolerance).
@@ -504,7 +543,10 @@ fn flyable_route(
     let route =
         Route::with_entry_point(veh.start, entry.map(|p| (p, veh.entry_radius())), &pts[1..])
             .map_err(|_| -1.0)?;
-    let v_hi = route.max_speed(veh.turn_rate).min(veh.v_max);
+    let v_hi = route
+        .max_speed(veh.turn_rate)
+        .min(route.keep_out_speed(keep_out, veh.turn_rate))
+        .min(veh.v_max);
     if v_hi < veh.v_min {
         return Err(v_hi);
     }
@@ -589,6 +631,45 @@ mod tests {
             let direct: f64 = wp.windows(2).map(|s| p.field().exposure(s[0], s[1])).sum();
             assert!((direct - cand.exposure).abs() <= 1e-12 * direct);
         }
+    }
+
+    /// Keep-out discs round a few threats: every candidate, flown at either end of its speed
+    /// range, stays out of them; the best path changes; a target inside one is an error.
+    #[test]
+    fn keep_out_discs_are_never_entered() {
+        let threats = lattice(33, 7);
+        let mut p = Planner::new(&threats, area()).unwrap();
+        let params = SearchParams {
+            k: 10,
+            weights: weights(),
+            search_speed: None,
+        };
+        let veh = vehicle(V2::new(100.0, 200.0), V2::new(4600.0, 4500.0));
+        let (free, _) = p.plan(&veh, &params).unwrap();
+        // Discs on two corners of the free best path: it must go another way.
+        let wp = free[0].route.waypoints();
+        let discs = vec![(wp[3], 150.0), (wp[wp.len() - 3], 150.0)];
+        p.set_keep_out(discs.clone()).unwrap();
+        let (kept, _) = p.plan(&veh, &params).unwrap();
+        assert_ne!(kept[0].route.waypoints(), free[0].route.waypoints());
+        for cand in &kept {
+            for v in [cand.v_lo, cand.v_hi] {
+                let path = cand.route.smooth(v, veh.turn_rate).unwrap();
+                for prim in path.prims() {
+                    for k in 0..=100 {
+                        let q = prim.at(prim.length * k as f64 / 100.0);
+                        assert!(discs.iter().all(|&(h, r)| (q - h).norm() >= r));
+                    }
+                }
+            }
+        }
+        let inside = vec![(veh.target + V2::new(30.0, 0.0), 50.0)];
+        p.set_keep_out(inside).unwrap();
+        assert!(matches!(
+            p.plan(&veh, &params),
+            Err(WppError::InsideKeepOut { what: "target", .. })
+        ));
+        assert!(p.set_keep_out(vec![(V2::zeros(), f64::NAN)]).is_err());
     }
 
     proptest::proptest! {
