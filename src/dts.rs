@@ -43,6 +43,8 @@ pub enum DtsError {
         available: f64,
         speed: f64,
     },
+    #[error("stored path: {0}")]
+    BadStoredPath(&'static str),
 }
 
 /// `sin x - x cos x` without cancellation.
@@ -255,16 +257,23 @@ impl Route {
         vmax
     }
 
-    /// The highest speed at which the smoothed route provably stays out of every keep-out disc
+    /// The highest speed at which the smoothed route stays out of every keep-out disc
     /// `(centre, radius)`: `f64::INFINITY` when no corner depends on speed, below zero when a leg
     /// or a fixed-radius corner already enters one.
     ///
-    /// Why this bound holds at every speed up to the one returned: straights lie on the legs,
-    /// and a corner manoeuvre that takes `l` of each leg is as long as the corner it replaces
-    /// (`2 l`, that is what length matching means), so none of it is farther than `2 l` from its
-    /// waypoint; `l` grows with speed.
+    /// Straights lie on the legs, so a leg that enters a disc rules the route out. A corner
+    /// manoeuvre is as long as the corner it replaces (`2 l`, that is length matching), so none
+    /// of it is farther than `2 l` from its waypoint: far discs are dismissed by that bound.
+    /// Near ones are checked on the manoeuvre itself. Its shape scales with the radius about the
+    /// waypoint, so every manoeuvre up to radius `R` lies in the fan of segments from the
+    /// waypoint to the manoeuvre at `R`; the fan is checked on samples (with the sampling
+    /// distance added to the clearance), and the largest clear `R` found by bisection.
     pub fn keep_out_speed(&self, keep_out: &[(V2, f64)], turn_rate: f64) -> f64 {
+        if keep_out.is_empty() {
+            return f64::INFINITY;
+        }
         let corners = self.corners();
+        let legs: Vec<(V2, f64)> = self.legs().collect();
         let n = self.waypoints.len();
         let mut vmax = f64::INFINITY;
         for &(h, r) in keep_out {
@@ -273,16 +282,45 @@ impl Route {
                     return -1.0;
                 }
             }
-            for j in 1..n - 1 {
-                let reach = corners[j - 1].1;
-                if reach == 0.0 {
-                    continue;
+        }
+        for j in 1..n - 1 {
+            let (alpha, reach) = corners[j - 1];
+            if reach == 0.0 {
+                continue;
+            }
+            let w = self.waypoints[j];
+            let u_in = legs[j - 1].0;
+            // The radius at which the corner would no longer fit its legs anyway.
+            let r_fit = legs[j - 1].1.min(legs[j].1) / reach;
+            let near: Vec<(V2, f64)> = keep_out
+                .iter()
+                .copied()
+                .filter(|&(h, r)| (h - w).norm() - r < 2.0 * reach * r_fit)
+                .collect();
+            if near.is_empty() {
+                continue;
+            }
+            let clear = |radius: f64| fan_clear(w, u_in, alpha, reach, radius, &near);
+            match self.fixed_radius[j] {
+                Some(radius) => {
+                    if !clear(radius) {
+                        return -1.0;
+                    }
                 }
-                let room = (h - self.waypoints[j]).norm() - r;
-                match self.fixed_radius[j] {
-                    Some(radius) if 2.0 * radius * reach > room => return -1.0,
-                    Some(_) => {}
-                    None => vmax = vmax.min(room * turn_rate / (2.0 * reach)),
+                None => {
+                    if clear(r_fit) {
+                        continue;
+                    }
+                    let (mut lo, mut hi) = (0.0, r_fit);
+                    for _ in 0..24 {
+                        let mid = 0.5 * (lo + hi);
+                        if clear(mid) {
+                            lo = mid;
+                        } else {
+                            hi = mid;
+                        }
+                    }
+                    vmax = vmax.min(lo * turn_rate);
                 }
             }
         }
@@ -318,29 +356,13 @@ impl Route {
             let w = self.waypoints[i];
             if i > 0 && take[i] > 0.0 {
                 let (alpha, reach) = corners[i - 1];
-                let radius = take[i] / reach;
-                let u_in = legs[i - 1].0;
-                let beta = corner_beta(alpha);
-                let side = alpha.signum();
-                let mut p = w - u_in * take[i];
-                let mut psi = heading_of(u_in);
-                for (curv, ang) in [
-                    (-side, beta),
-                    (side, alpha.abs() + 2.0 * beta),
-                    (-side, beta),
-                ] {
-                    let prim = Prim {
-                        start: p,
-                        heading: psi,
-                        length: radius * ang,
-                        curvature: curv / radius,
-                    };
-                    p = prim.at(prim.length);
-                    psi += curv * ang;
-                    if prim.length > 0.0 {
-                        prims.push(prim);
-                    }
-                }
+                prims.extend(corner_prims(
+                    w,
+                    legs[i - 1].0,
+                    alpha,
+                    reach,
+                    take[i] / reach,
+                ));
             }
             let straight = (len - take[i] - take[i + 1]).max(0.0);
             if straight > 0.0 {
@@ -354,6 +376,56 @@ impl Route {
         }
         Ok(Path::new(prims, speed, turn_rate))
     }
+}
+
+/// The three arcs of the length-matching manoeuvre of `radius` at waypoint `w`, entered along
+/// `u_in` with signed heading change `alpha` (`reach` = `corner_reach(alpha)`).
+fn corner_prims(w: V2, u_in: V2, alpha: f64, reach: f64, radius: f64) -> Vec<Prim> {
+    let beta = corner_beta(alpha);
+    let side = alpha.signum();
+    let mut p = w - u_in * (reach * radius);
+    let mut psi = heading_of(u_in);
+    let mut out = Vec::with_capacity(3);
+    for (curv, ang) in [
+        (-side, beta),
+        (side, alpha.abs() + 2.0 * beta),
+        (-side, beta),
+    ] {
+        let prim = Prim {
+            start: p,
+            heading: psi,
+            length: radius * ang,
+            curvature: curv / radius,
+        };
+        p = prim.at(prim.length);
+        psi += curv * ang;
+        if prim.length > 0.0 {
+            out.push(prim);
+        }
+    }
+    out
+}
+
+/// Whether every manoeuvre of radius up to `radius` at this corner stays out of the discs:
+/// the fan of segments from `w` to samples of the manoeuvre at `radius`, each sample at most
+/// `ds` metres of arc from the next, must clear every disc by `ds` more than its radius.
+fn fan_clear(w: V2, u_in: V2, alpha: f64, reach: f64, radius: f64, discs: &[(V2, f64)]) -> bool {
+    if radius <= 0.0 {
+        return true;
+    }
+    let ds = (0.01 * radius).max(0.05);
+    for prim in corner_prims(w, u_in, alpha, reach, radius) {
+        let k = (prim.length / ds).ceil().max(1.0) as usize;
+        for i in 0..=k {
+            let q = prim.at(prim.length * i as f64 / k as f64);
+            for &(h, r) in discs {
+                if crate::geom::point_segment_distance(h, w, q) < r + ds {
+                    return false;
+                }
+            }
+        }
+    }
+    true
 }
 
 /// Where a UAV at `start` flying `heading` must turn, with a length-matching manoeuvre of
@@ -478,6 +550,38 @@ impl Path {
 
     pub fn prims(&self) -> &[Prim] {
         &self.prims
+    }
+
+    /// A path rebuilt from primitives stored earlier (a plan kept over a restart), checked:
+    /// finite, each primitive starting where the last ended (1 mm), turns within the limit.
+    pub fn from_prims(prims: Vec<Prim>, speed: f64, turn_rate: f64) -> Result<Path, DtsError> {
+        if !(speed.is_finite() && speed > 0.0 && turn_rate.is_finite() && turn_rate > 0.0) {
+            return Err(DtsError::BadLimits { speed, turn_rate });
+        }
+        if prims.is_empty() {
+            return Err(DtsError::BadStoredPath("no primitives"));
+        }
+        for (i, p) in prims.iter().enumerate() {
+            let all = [p.start.x, p.start.y, p.heading, p.length, p.curvature];
+            if !all.iter().all(|x| x.is_finite()) || p.length <= 0.0 {
+                return Err(DtsError::BadStoredPath(
+                    "a primitive is not finite or not positive",
+                ));
+            }
+            if p.curvature.abs() * speed > turn_rate * (1.0 + 1e-9) {
+                return Err(DtsError::BadStoredPath(
+                    "a turn is tighter than the turn-rate limit",
+                ));
+            }
+            if i > 0 && (prims[i - 1].end() - p.start).norm() > 1e-3 {
+                return Err(DtsError::BadStoredPath("primitives do not join"));
+            }
+        }
+        Ok(Path::new(prims, speed, turn_rate))
+    }
+
+    pub fn turn_rate(&self) -> f64 {
+        self.turn_rate
     }
 
     pub fn length(&self) -> f64 {

@@ -113,7 +113,9 @@ pub struct GraphWalk {
 
 fn unflyable_why(best: f64) -> String {
     if best < 0.0 {
-        "the turn from the start heading onto them does not fit".to_string()
+        "the turn from the start heading onto them does not fit, or they pass through a \
+         keep-out zone"
+            .to_string()
     } else {
         format!(
             "the best allows {best:.1} m/s (legs too short for the turns between them; \
