@@ -5,6 +5,7 @@
 
 pub mod cf;
 pub mod cm;
+pub mod daemon;
 pub mod dialect;
 pub mod dts;
 pub mod exposure;

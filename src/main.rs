@@ -32,12 +32,31 @@ enum Command {
         #[arg(long, value_name = "HZ", value_parser = parse_hz)]
         trajectory_hz: Option<f64>,
     },
+    /// Run the onboard daemon of one UAV: a MAVLink companion (component 191) of its autopilot.
+    ///
+    /// Every configuration key is documented in the README ("cotiming daemon"). Exit status 2
+    /// with `file:line:column: message` when the configuration or the parameters file is wrong.
+    #[command(after_help = daemon_help())]
+    Daemon {
+        /// Vehicle configuration (TOML), e.g. configs/vehicles/uav1.toml.
+        #[arg(long)]
+        config: PathBuf,
+    },
     /// Plan the three paper missions (simultaneous, tight, loose) built in, and report.
     Demo {
         /// Print the three plans as a JSON array.
         #[arg(long)]
         json: bool,
     },
+}
+
+fn daemon_help() -> String {
+    format!(
+        "Configuration keys: system_id, autopilot, bind, origin, params_file, state_file, tlog,\n\
+         geojson, log_level, [team] bind/peers, [airframe] airspeed_min/airspeed_max/roll_limit_deg,\n\
+         [params] COOP_* defaults.\n\nCOOP_* parameters (set them from a GCS; kept in params_file):\n{}",
+        cotiming::daemon::params::help()
+    )
 }
 
 fn parse_hz(s: &str) -> Result<f64, String> {
@@ -95,7 +114,45 @@ fn main() -> ExitCode {
                 Err(e) => fail(&e.to_string()),
             }
         }
+        Command::Daemon { config } => daemon(&config),
         Command::Demo { json } => demo(json),
+    }
+}
+
+fn daemon(config: &std::path::Path) -> ExitCode {
+    let cfg = match cotiming::daemon::config::DaemonConfig::load(config) {
+        Ok(c) => c,
+        Err(e) => return fail(&e.to_string()),
+    };
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .or_else(|_| tracing_subscriber::EnvFilter::try_new(&cfg.log_level));
+    let filter = match filter {
+        Ok(f) => f,
+        Err(e) => return fail(&format!("{}: log_level {:?}: {e}", cfg.file, cfg.log_level)),
+    };
+    tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
+        .init();
+    let rt = match tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+    {
+        Ok(rt) => rt,
+        Err(e) => {
+            eprintln!("error: cannot start the runtime: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    match rt.block_on(cotiming::daemon::run(cfg)) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e @ cotiming::daemon::DaemonError::Params(_)) => fail(&e.to_string()),
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
     }
 }
 

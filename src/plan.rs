@@ -67,15 +67,21 @@ pub fn operating_area(sc: &Scenario) -> Rect {
             .iter()
             .flat_map(|u| [u.vehicle.start, u.vehicle.target]),
     );
-    let bb = Rect::bounding(pts).unwrap_or(Rect {
-        min: V2::zeros(),
-        max: V2::zeros(),
-    });
     let radius = sc
         .uavs
         .iter()
         .map(|u| u.vehicle.entry_radius())
         .fold(0.0, f64::max);
+    area_around(pts, radius)
+}
+
+/// The bounding box of `points` grown by a tenth of its size, at least four turn radii
+/// `radius` and 100 m.
+pub fn area_around(points: impl IntoIterator<Item = V2>, radius: f64) -> Rect {
+    let bb = Rect::bounding(points).unwrap_or(Rect {
+        min: V2::zeros(),
+        max: V2::zeros(),
+    });
     let extent = bb.size().x.max(bb.size().y);
     bb.grow((0.1 * extent).max(4.0 * radius).max(100.0))
 }

@@ -23,6 +23,7 @@ from pymavlink.generator import mavgen  # noqa: E402
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 BIN_DIR = os.environ.get("COTIMING_BIN_DIR", os.path.join(ROOT, "target", "release"))
 SITL = os.path.join(BIN_DIR, "cotiming-sitl")
+COTIMING = os.path.join(BIN_DIR, "cotiming")
 DIALECT_XML = os.path.join(ROOT, "src", "dialect", "cotiming.xml")
 
 _dialect_dir = None
@@ -115,12 +116,85 @@ class Sitl:
         return False
 
 
+class Daemon:
+    """A running `cotiming daemon` for vehicle `sysid` of a Sitl, with its files in `workdir`
+    (kept across restarts, as on a companion computer); use as a context manager."""
+
+    def __init__(self, sitl, sysid=1, workdir=None, params=None, extra_config=""):
+        self.workdir = workdir or tempfile.mkdtemp(prefix="cotiming-daemon-")
+        self.config = os.path.join(self.workdir, "uav%d.toml" % sysid)
+        lines = [
+            "system_id = %d" % sysid,
+            'autopilot = "127.0.0.1:%d"' % sitl.port(sysid),
+            'bind = "127.0.0.1:0"',
+            "origin = [40.2338, -111.6585, 1387.0]",
+            'params_file = "uav%d.params"' % sysid,
+            'state_file = "uav%d.state"' % sysid,
+            'tlog = "uav%d.tlog"' % sysid,
+            'geojson = "uav%d.geojson"' % sysid,
+            'log_level = "info"',
+            extra_config,
+        ]
+        if params:
+            lines.append("[params]")
+            lines += ["%s = %r" % kv for kv in params.items()]
+        with open(self.config, "w") as f:
+            f.write("\n".join(lines) + "\n")
+        self.proc = None
+        self.log_path = os.path.join(self.workdir, "daemon.log")
+
+    def start(self):
+        self.log = open(self.log_path, "ab")
+        self.proc = subprocess.Popen([COTIMING, "daemon", "--config", self.config], stdout=self.log, stderr=subprocess.STDOUT)
+        time.sleep(0.2)
+        if self.proc.poll() is not None:
+            raise RuntimeError("cotiming daemon exited: " + self.output())
+        return self
+
+    def kill(self):
+        """SIGKILL: no chance to tidy up, as in a crash."""
+        if self.proc and self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait()
+        self.log.close()
+
+    def stop(self):
+        if self.proc and self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        if not self.log.closed:
+            self.log.close()
+
+    def output(self):
+        with open(self.log_path, "rb") as f:
+            return f.read().decode(errors="replace")
+
+    def __enter__(self):
+        return self.start()
+
+    def __exit__(self, *exc):
+        self.stop()
+        return False
+
+
 def connect(port, sysid=255, compid=190, wait=True):
     """A GCS-like pymavlink connection to a vehicle's endpoint, after its first heartbeat."""
     load_dialect()
     conn = mavutil.mavlink_connection(
         "udpout:127.0.0.1:%d" % port, source_system=sysid, source_component=compid, dialect="cotiming"
     )
+    # A large receive buffer, so a test that falls behind a fast simulator for a moment (two
+    # cores shared with the simulator and a daemon) catches up instead of losing telemetry.
+    for opt in (33, socket.SO_RCVBUF):  # SO_RCVBUFFORCE (needs privilege), then the capped one
+        try:
+            conn.port.setsockopt(socket.SOL_SOCKET, opt, 8 << 20)
+            break
+        except OSError:
+            pass
     if wait:
         deadline = time.time() + 10
         while time.time() < deadline:
@@ -175,6 +249,57 @@ def sim_seconds(conn):
     """Simulated time now (s), from SYSTEM_TIME's time_boot_ms."""
     m = fresh(conn, "SYSTEM_TIME", timeout=5)
     return None if m is None else m.time_boot_ms / 1000.0
+
+
+def write(name, text):
+    d = tempfile.mkdtemp(prefix="cotiming-test-")
+    p = os.path.join(d, name)
+    with open(p, "w") as f:
+        f.write(text)
+    return p
+
+
+def upload(conn, items, mission_type, legacy=False, target=(1, 1)):
+    """Uploads loader items as a GCS would; returns the final MISSION_ACK (or None)."""
+    drain(conn)
+    conn.mav.mission_count_send(target[0], target[1], len(items), mission_type)
+    while True:
+        m = wait_for(conn, ["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"], timeout=5)
+        if m is None or m.get_type() == "MISSION_ACK":
+            return m
+        w = items[m.seq]
+        if legacy:
+            conn.mav.mission_item_send(
+                target[0], target[1], m.seq, w.frame, w.command, w.current, w.autocontinue,
+                w.param1, w.param2, w.param3, w.param4, w.x, w.y, w.z, mission_type,
+            )
+        else:
+            glob = w.frame in (0, 3, 10)
+            conn.mav.mission_item_int_send(
+                target[0], target[1], m.seq, w.frame, w.command, w.current, w.autocontinue,
+                w.param1, w.param2, w.param3, w.param4,
+                int(round(w.x * 1e7)) if glob else int(w.x),
+                int(round(w.y * 1e7)) if glob else int(w.y),
+                w.z, mission_type,
+            )
+
+
+def download(conn, mission_type, target=(1, 1)):
+    """Downloads a list; returns the MISSION_ITEM_INT messages."""
+    drain(conn)
+    conn.mav.mission_request_list_send(target[0], target[1], mission_type)
+    c = wait_for(conn, "MISSION_COUNT", lambda m: m.mission_type == mission_type, timeout=5)
+    if c is None:
+        return None
+    items = []
+    for seq in range(c.count):
+        conn.mav.mission_request_int_send(target[0], target[1], seq, mission_type)
+        it = wait_for(conn, "MISSION_ITEM_INT", lambda m: m.seq == seq, timeout=5)
+        if it is None:
+            return None
+        items.append(it)
+    conn.mav.mission_ack_send(target[0], target[1], mavutil.mavlink.MAV_MISSION_ACCEPTED, mission_type)
+    return items
 
 
 def report(name, ok, detail=""):

@@ -18,11 +18,14 @@ from sitl_harness import (  # noqa: E402
     command_int,
     command_long,
     connect,
+    download,
     drain,
     fresh,
     load_dialect,
     sim_seconds,
+    upload,
     wait_for,
+    write,
 )
 
 mav = load_dialect()
@@ -31,14 +34,6 @@ from pymavlink import mavutil, mavwp  # noqa: E402
 
 GUIDED = 15
 CRUISE = 7
-
-
-def write(name, text):
-    d = tempfile.mkdtemp(prefix="cotiming-test-")
-    p = os.path.join(d, name)
-    with open(p, "w") as f:
-        f.write(text)
-    return p
 
 
 # A mission around the SITL's default origin (Provo): home, takeoff, three waypoints, RTL.
@@ -57,49 +52,6 @@ FENCE = """QGC WPL 110
 1\t0\t0\t5004\t150\t0\t0\t0\t40.2420\t-111.6450\t0\t1
 2\t0\t0\t5004\t200\t0\t0\t0\t40.2480\t-111.6350\t0\t1
 """
-
-
-def upload(conn, items, mission_type, legacy=False, target=(1, 1)):
-    """Uploads loader items as a GCS would; returns the final MISSION_ACK (or None)."""
-    drain(conn)
-    conn.mav.mission_count_send(target[0], target[1], len(items), mission_type)
-    while True:
-        m = wait_for(conn, ["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"], timeout=5)
-        if m is None or m.get_type() == "MISSION_ACK":
-            return m
-        w = items[m.seq]
-        if legacy:
-            conn.mav.mission_item_send(
-                target[0], target[1], m.seq, w.frame, w.command, w.current, w.autocontinue,
-                w.param1, w.param2, w.param3, w.param4, w.x, w.y, w.z, mission_type,
-            )
-        else:
-            glob = w.frame in (0, 3, 10)
-            conn.mav.mission_item_int_send(
-                target[0], target[1], m.seq, w.frame, w.command, w.current, w.autocontinue,
-                w.param1, w.param2, w.param3, w.param4,
-                int(round(w.x * 1e7)) if glob else int(w.x),
-                int(round(w.y * 1e7)) if glob else int(w.y),
-                w.z, mission_type,
-            )
-
-
-def download(conn, mission_type, target=(1, 1)):
-    """Downloads a list; returns the MISSION_ITEM_INT messages."""
-    drain(conn)
-    conn.mav.mission_request_list_send(target[0], target[1], mission_type)
-    c = wait_for(conn, "MISSION_COUNT", lambda m: m.mission_type == mission_type, timeout=5)
-    if c is None:
-        return None
-    items = []
-    for seq in range(c.count):
-        conn.mav.mission_request_int_send(target[0], target[1], seq, mission_type)
-        it = wait_for(conn, "MISSION_ITEM_INT", lambda m: m.seq == seq, timeout=5)
-        if it is None:
-            return None
-        items.append(it)
-    conn.mav.mission_ack_send(target[0], target[1], mav.MAV_MISSION_ACCEPTED, mission_type)
-    return items
 
 
 def load_mission():

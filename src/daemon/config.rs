@@ -1,0 +1,268 @@
+//! The daemon's configuration file (TOML). Every key:
+//!
+//! ```toml
+//! system_id = 1                        # the vehicle's MAVLink system id (1..=255)
+//! autopilot = "127.0.0.1:14560"        # the autopilot's MAVLink 2 UDP endpoint
+//! bind = "0.0.0.0:0"                   # optional: local address of the autopilot link
+//! origin = [40.2338, -111.6585, 1387.0] # local frame origin: latitude, longitude (deg), altitude (m)
+//! params_file = "cotiming-1.params"    # COOP_* values, kept over restarts
+//! state_file = "cotiming-1.state"      # the mission in flight, to resume after a restart
+//! tlog = "cotiming-1.tlog"             # optional: .tlog of both links
+//! geojson = "cotiming-1.geojson"       # optional: the planned trajectory, rewritten per plan
+//! log_level = "info"                   # optional: tracing filter (RUST_LOG overrides)
+//! [team]                               # optional
+//! bind = "0.0.0.0:14600"               # the team link's own UDP socket
+//! peers = ["127.0.0.1:14601"]          # teammates' team sockets
+//! [airframe]                           # optional; these are the defaults
+//! airspeed_min = 15.0                  # m/s, the autopilot's limits (ARSPD_FBW_MIN/MAX)
+//! airspeed_max = 35.0
+//! roll_limit_deg = 30.0
+//! [params]                             # optional: defaults for COOP_* before the params file
+//! COOP_V_MIN = 20.0
+//! ```
+//!
+//! Relative paths are relative to the config file's directory.
+
+use std::collections::BTreeMap;
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+use crate::daemon::params::CoopParams;
+use crate::geodesy::Geodetic;
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{file}:{line}:{col}: {msg}")]
+pub struct ConfigError {
+    pub file: String,
+    pub line: usize,
+    pub col: usize,
+    pub msg: String,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Raw {
+    system_id: toml::Spanned<i64>,
+    autopilot: toml::Spanned<String>,
+    bind: Option<toml::Spanned<String>>,
+    origin: toml::Spanned<[f64; 3]>,
+    params_file: String,
+    state_file: String,
+    tlog: Option<String>,
+    geojson: Option<String>,
+    log_level: Option<String>,
+    team: Option<RawTeam>,
+    airframe: Option<toml::Spanned<RawAirframe>>,
+    #[serde(default)]
+    params: BTreeMap<String, toml::Spanned<f64>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawTeam {
+    bind: toml::Spanned<String>,
+    #[serde(default)]
+    peers: Vec<toml::Spanned<String>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawAirframe {
+    airspeed_min: Option<f64>,
+    airspeed_max: Option<f64>,
+    roll_limit_deg: Option<f64>,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Airframe {
+    pub airspeed_min: f64,
+    pub airspeed_max: f64,
+    pub roll_limit: f64,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Team {
+    pub bind: SocketAddr,
+    pub peers: Vec<SocketAddr>,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct DaemonConfig {
+    pub file: String,
+    pub system_id: u8,
+    pub autopilot: SocketAddr,
+    pub bind: SocketAddr,
+    pub origin: Geodetic,
+    pub params_file: PathBuf,
+    pub state_file: PathBuf,
+    pub tlog: Option<PathBuf>,
+    pub geojson: Option<PathBuf>,
+    pub log_level: String,
+    pub team: Option<Team>,
+    pub airframe: Airframe,
+    /// COOP_* defaults: the built-in ones with the `[params]` table applied.
+    pub params: CoopParams,
+}
+
+impl DaemonConfig {
+    pub fn load(path: &Path) -> Result<DaemonConfig, ConfigError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| ConfigError {
+            file: file.clone(),
+            line: 1,
+            col: 1,
+            msg: format!("cannot read the configuration: {e}"),
+        })?;
+        let dir = path.parent().unwrap_or(Path::new("."));
+        DaemonConfig::parse(&text, &file, dir)
+    }
+
+    pub fn parse(text: &str, file: &str, dir: &Path) -> Result<DaemonConfig, ConfigError> {
+        let err = |offset: usize, msg: String| {
+            let before = text.get(..offset.min(text.len())).unwrap_or(text);
+            ConfigError {
+                file: file.to_string(),
+                line: before.matches('\n').count() + 1,
+                col: before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1,
+                msg,
+            }
+        };
+        let raw: Raw = toml::from_str(text).map_err(|e| {
+            err(
+                e.span().map_or(0, |s| s.start),
+                e.message().trim().to_string(),
+            )
+        })?;
+        let system_id = match u8::try_from(*raw.system_id.get_ref()) {
+            Ok(id) if id >= 1 => id,
+            _ => {
+                return Err(err(
+                    raw.system_id.span().start,
+                    "system_id must be 1..=255".into(),
+                ));
+            }
+        };
+        let addr = |s: &toml::Spanned<String>, what: &str| {
+            s.get_ref().parse::<SocketAddr>().map_err(|e| {
+                err(
+                    s.span().start,
+                    format!("{what} {:?} is not an address:port ({e})", s.get_ref()),
+                )
+            })
+        };
+        let autopilot = addr(&raw.autopilot, "autopilot")?;
+        let bind = match &raw.bind {
+            Some(b) => addr(b, "bind")?,
+            None => SocketAddr::from(([0, 0, 0, 0], 0)),
+        };
+        let [lat, lon, alt] = *raw.origin.get_ref();
+        let origin = Geodetic::new(lat, lon, alt).map_err(|_| {
+            err(
+                raw.origin.span().start,
+                "origin is [latitude, longitude, altitude] in degrees and metres".into(),
+            )
+        })?;
+        let team = match &raw.team {
+            None => None,
+            Some(t) => Some(Team {
+                bind: addr(&t.bind, "team bind")?,
+                peers: t
+                    .peers
+                    .iter()
+                    .map(|p| addr(p, "team peer"))
+                    .collect::<Result<_, _>>()?,
+            }),
+        };
+        let airframe = match &raw.airframe {
+            None => Airframe {
+                airspeed_min: 15.0,
+                airspeed_max: 35.0,
+                roll_limit: 30f64.to_radians(),
+            },
+            Some(a) => {
+                let r = a.get_ref();
+                let af = Airframe {
+                    airspeed_min: r.airspeed_min.unwrap_or(15.0),
+                    airspeed_max: r.airspeed_max.unwrap_or(35.0),
+                    roll_limit: r.roll_limit_deg.unwrap_or(30.0).to_radians(),
+                };
+                if !(af.airspeed_min > 0.0
+                    && af.airspeed_max > af.airspeed_min
+                    && af.airspeed_max < 200.0
+                    && af.roll_limit > 0.0
+                    && af.roll_limit < 80f64.to_radians())
+                {
+                    return Err(err(
+                        a.span().start,
+                        "airframe: need 0 < airspeed_min < airspeed_max < 200 and roll_limit_deg in (0, 80)".into(),
+                    ));
+                }
+                af
+            }
+        };
+        let mut params = CoopParams::default();
+        for (name, v) in &raw.params {
+            params
+                .set(name, *v.get_ref() as f32)
+                .map_err(|e| err(v.span().start, e.to_string()))?;
+        }
+        let rel = |p: &str| {
+            let p = PathBuf::from(p);
+            if p.is_absolute() { p } else { dir.join(p) }
+        };
+        Ok(DaemonConfig {
+            file: file.to_string(),
+            system_id,
+            autopilot,
+            bind,
+            origin,
+            params_file: rel(&raw.params_file),
+            state_file: rel(&raw.state_file),
+            tlog: raw.tlog.as_deref().map(rel),
+            geojson: raw.geojson.as_deref().map(rel),
+            log_level: raw.log_level.unwrap_or_else(|| "info".into()),
+            team,
+            airframe,
+            params,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const GOOD: &str = r#"
+system_id = 1
+autopilot = "127.0.0.1:14560"
+origin = [40.2338, -111.6585, 1387.0]
+params_file = "p.params"
+state_file = "s.state"
+[params]
+COOP_V_MIN = 19.0
+"#;
+
+    #[test]
+    fn reads_the_documented_keys() {
+        let c = DaemonConfig::parse(GOOD, "v.toml", Path::new("/x")).unwrap();
+        assert_eq!(c.system_id, 1);
+        assert_eq!(c.params_file, PathBuf::from("/x/p.params"));
+        assert_eq!(c.params.get(crate::daemon::params::V_MIN), 19.0);
+    }
+
+    #[test]
+    fn errors_point_at_the_line() {
+        for (bad, line) in [
+            (GOOD.replace("system_id = 1", "system_id = 300"), 2),
+            (GOOD.replace("127.0.0.1:14560", "nowhere"), 3),
+            (GOOD.replace("19.0", "nan"), 8),
+            (GOOD.replace("COOP_V_MIN", "COOP_V_MINN"), 8),
+            (format!("{GOOD}\nsurprise = 1\n"), 10),
+        ] {
+            let e = DaemonConfig::parse(&bad, "v.toml", Path::new(".")).unwrap_err();
+            assert_eq!(e.line, line, "{e}");
+        }
+    }
+}

@@ -1,0 +1,351 @@
+//! The daemon's COOP_* parameters: the table a GCS reads and sets through the autopilot's
+//! routing (PARAM_REQUEST_LIST / _READ / PARAM_SET, answered by PARAM_VALUE), its checks, and
+//! the file that keeps the values over a restart.
+//!
+//! Pure: no IO here; the shell reads and writes the file's text.
+
+use std::fmt::Write as _;
+
+/// One parameter: name (at most 16 characters, the MAVLink limit), range, meaning.
+#[derive(Debug, Clone, Copy)]
+pub struct Spec {
+    pub name: &'static str,
+    pub min: f64,
+    pub max: f64,
+    /// Integer-valued (sent as REAL32 like ArduPilot does, but refused when fractional).
+    pub integer: bool,
+    pub help: &'static str,
+}
+
+const fn spec(name: &'static str, min: f64, max: f64, integer: bool, help: &'static str) -> Spec {
+    Spec {
+        name,
+        min,
+        max,
+        integer,
+        help,
+    }
+}
+
+/// Every parameter, in index order (PARAM_VALUE's param_index).
+pub const SPECS: [Spec; 13] = [
+    spec(
+        "COOP_TIMING",
+        0.0,
+        2.0,
+        true,
+        "timing kind: 0 simultaneous, 1 tight, 2 loose (documentation; DELTA/TAU decide)",
+    ),
+    spec(
+        "COOP_DELTA",
+        0.0,
+        86_400.0,
+        false,
+        "this UAV's window opens at Ts + DELTA (s)",
+    ),
+    spec(
+        "COOP_TAU",
+        0.0,
+        86_400.0,
+        false,
+        "this UAV's window width (s); 0 for an exact time",
+    ),
+    spec(
+        "COOP_KAPPA",
+        0.0,
+        1.0,
+        false,
+        "weight of fuel against threat exposure",
+    ),
+    spec(
+        "COOP_K",
+        1.0,
+        100.0,
+        true,
+        "candidate paths in the coordination function",
+    ),
+    spec(
+        "COOP_C_THREAT",
+        0.0,
+        1e15,
+        false,
+        "threat cost constant (c_threat * I / v)",
+    ),
+    spec(
+        "COOP_C_FUEL",
+        0.0,
+        1e3,
+        false,
+        "fuel cost constant (c_fuel * v * L)",
+    ),
+    spec(
+        "COOP_V_MIN",
+        5.0,
+        80.0,
+        false,
+        "slowest ground speed a plan may ask for (m/s)",
+    ),
+    spec(
+        "COOP_V_MAX",
+        5.0,
+        80.0,
+        false,
+        "fastest ground speed a plan may ask for (m/s)",
+    ),
+    spec(
+        "COOP_TURN_RATE",
+        1.0,
+        60.0,
+        false,
+        "turn-rate limit of planned paths (deg/s)",
+    ),
+    spec(
+        "COOP_TEAM",
+        0.0,
+        16_777_215.0,
+        true,
+        "team members: bit i-1 set for system id i (1..24); 0 flies alone",
+    ),
+    spec(
+        "COOP_TS_MIN",
+        0.0,
+        86_400.0,
+        false,
+        "earliest Ts, in seconds after MISSION_START",
+    ),
+    spec(
+        "COOP_ACC_RAD",
+        1.0,
+        1000.0,
+        false,
+        "acceptance radius at the target when the mission item gives none (m)",
+    ),
+];
+
+/// The values, in `SPECS` order.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CoopParams {
+    pub values: [f32; SPECS.len()],
+}
+
+/// Index constants, so code reads `p.get(V_MIN)`.
+pub const TIMING: usize = 0;
+pub const DELTA: usize = 1;
+pub const TAU: usize = 2;
+pub const KAPPA: usize = 3;
+pub const K: usize = 4;
+pub const C_THREAT: usize = 5;
+pub const C_FUEL: usize = 6;
+pub const V_MIN: usize = 7;
+pub const V_MAX: usize = 8;
+pub const TURN_RATE: usize = 9;
+pub const TEAM: usize = 10;
+pub const TS_MIN: usize = 11;
+pub const ACC_RAD: usize = 12;
+
+/// Why a value was refused: said back to the GCS as STATUSTEXT.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ParamError {
+    #[error("unknown parameter {0}")]
+    Unknown(String),
+    #[error("{name}: {value} is not a number")]
+    NotFinite { name: &'static str, value: f32 },
+    #[error("{name}: {value} is outside {min}..{max}")]
+    OutOfRange {
+        name: &'static str,
+        value: f32,
+        min: f64,
+        max: f64,
+    },
+    #[error("{name}: {value} must be a whole number")]
+    NotInteger { name: &'static str, value: f32 },
+    #[error("{name}: {value} would put COOP_V_MIN above COOP_V_MAX")]
+    SpeedOrder { name: &'static str, value: f32 },
+    #[error("{file}:{line}: {msg}")]
+    File {
+        file: String,
+        line: usize,
+        msg: String,
+    },
+}
+
+impl Default for CoopParams {
+    /// Defaults for the Aerosonde on the bundled SITL: speeds with 5 m/s of room each side of
+    /// its 15..35 m/s airspeed limits for wind, and a turn rate its 30 degree bank holds at
+    /// 28 m/s with margin.
+    fn default() -> Self {
+        let mut values = [0.0f32; SPECS.len()];
+        values[TIMING] = 0.0;
+        values[DELTA] = 0.0;
+        values[TAU] = 0.0;
+        values[KAPPA] = 0.5;
+        values[K] = 10.0;
+        values[C_THREAT] = 3.0e9;
+        values[C_FUEL] = 1.0e-4;
+        values[V_MIN] = 20.0;
+        values[V_MAX] = 28.0;
+        values[TURN_RATE] = 8.0;
+        values[TEAM] = 0.0;
+        values[TS_MIN] = 0.0;
+        values[ACC_RAD] = 30.0;
+        CoopParams { values }
+    }
+}
+
+impl CoopParams {
+    pub fn get(&self, i: usize) -> f64 {
+        self.values[i] as f64
+    }
+
+    pub fn index(name: &str) -> Option<usize> {
+        SPECS.iter().position(|s| s.name == name)
+    }
+
+    /// Sets `name` to `value` after the checks; the table is unchanged on error.
+    pub fn set(&mut self, name: &str, value: f32) -> Result<usize, ParamError> {
+        let i = Self::index(name).ok_or_else(|| ParamError::Unknown(name.to_string()))?;
+        let s = SPECS[i];
+        if !value.is_finite() {
+            return Err(ParamError::NotFinite {
+                name: s.name,
+                value,
+            });
+        }
+        let v = value as f64;
+        if v < s.min || v > s.max {
+            return Err(ParamError::OutOfRange {
+                name: s.name,
+                value,
+                min: s.min,
+                max: s.max,
+            });
+        }
+        if s.integer && value.fract() != 0.0 {
+            return Err(ParamError::NotInteger {
+                name: s.name,
+                value,
+            });
+        }
+        let mut next = *self;
+        next.values[i] = value;
+        if next.values[V_MIN] > next.values[V_MAX] {
+            return Err(ParamError::SpeedOrder {
+                name: s.name,
+                value,
+            });
+        }
+        *self = next;
+        Ok(i)
+    }
+
+    /// Team members' system ids (ascending), this UAV's own included when set.
+    pub fn team(&self) -> Vec<u8> {
+        let mask = self.values[TEAM] as u32;
+        (1..=24u8).filter(|i| mask & (1 << (i - 1)) != 0).collect()
+    }
+
+    /// The file form: one `NAME = value` line per parameter, exact (shortest round-trip
+    /// decimal of the f32).
+    pub fn to_file(&self) -> String {
+        let mut s = String::from("# cotiming COOP_* parameters, written by the daemon\n");
+        for (spec, v) in SPECS.iter().zip(self.values) {
+            let _ = writeln!(s, "{} = {:?}", spec.name, v);
+        }
+        s
+    }
+
+    /// Reads the file form over `self` (parameters absent from the file keep their value).
+    /// Every value goes through the same checks as a PARAM_SET.
+    pub fn apply_file(&mut self, text: &str, file: &str) -> Result<(), ParamError> {
+        let mut next = *self;
+        for (n, line) in text.lines().enumerate() {
+            let line = line.trim();
+            if line.is_empty() || line.starts_with('#') {
+                continue;
+            }
+            let err = |msg: String| ParamError::File {
+                file: file.to_string(),
+                line: n + 1,
+                msg,
+            };
+            let (name, value) = line
+                .split_once('=')
+                .ok_or_else(|| err("expected NAME = value".into()))?;
+            let value: f32 = value
+                .trim()
+                .parse()
+                .map_err(|_| err(format!("{} is not a number", value.trim())))?;
+            next.set(name.trim(), value)
+                .map_err(|e| err(e.to_string()))?;
+        }
+        if next.values[V_MIN] > next.values[V_MAX] {
+            return Err(ParamError::File {
+                file: file.to_string(),
+                line: 1,
+                msg: "COOP_V_MIN is above COOP_V_MAX".into(),
+            });
+        }
+        *self = next;
+        Ok(())
+    }
+}
+
+/// `--help` text listing every parameter.
+pub fn help() -> String {
+    let mut s = String::new();
+    for p in SPECS {
+        let _ = writeln!(s, "  {:<15} [{} .. {}] {}", p.name, p.min, p.max, p.help);
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_fit_mavlink_and_defaults_pass_their_own_checks() {
+        let d = CoopParams::default();
+        let mut again = CoopParams::default();
+        for (s, v) in SPECS.iter().zip(d.values) {
+            assert!(s.name.len() <= 16, "{}", s.name);
+            again.set(s.name, v).unwrap();
+        }
+        assert_eq!(again, d);
+    }
+
+    #[test]
+    fn bad_values_are_refused_and_change_nothing() {
+        let mut p = CoopParams::default();
+        let before = p;
+        for (name, v) in [
+            ("COOP_KAPPA", f32::NAN),
+            ("COOP_KAPPA", f32::INFINITY),
+            ("COOP_KAPPA", 1.5),
+            ("COOP_K", 2.5),
+            ("COOP_V_MIN", 29.0),
+            ("COOP_NOPE", 1.0),
+        ] {
+            assert!(p.set(name, v).is_err(), "{name} = {v}");
+            assert_eq!(p, before);
+        }
+        p.set("COOP_V_MAX", 30.0).unwrap();
+        p.set("COOP_V_MIN", 29.0).unwrap();
+    }
+
+    #[test]
+    fn the_file_round_trips_exactly_and_reports_its_line() {
+        let mut p = CoopParams::default();
+        p.set("COOP_C_FUEL", 1.234_567e-4).unwrap();
+        p.set("COOP_TEAM", 7.0).unwrap();
+        let mut q = CoopParams::default();
+        q.apply_file(&p.to_file(), "x").unwrap();
+        assert_eq!(p, q);
+        assert_eq!(q.team(), vec![1, 2, 3]);
+        let e = q
+            .apply_file("# c\nCOOP_KAPPA = 0.2\nCOOP_K = nan\n", "f.params")
+            .unwrap_err();
+        assert!(e.to_string().starts_with("f.params:3:"), "{e}");
+        assert_eq!(q, p, "a bad file changes nothing");
+    }
+}

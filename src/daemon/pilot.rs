@@ -1,0 +1,299 @@
+//! The flight logic of one UAV between plans: follow the flown plan's reference with the
+//! tracker, decide when setpoints go out (at least 5 Hz of vehicle time, and at once on a large
+//! change), and detect the arrival (closest approach inside the acceptance radius).
+//!
+//! Pure: measurements in, actions out.
+
+use crate::daemon::planner::Plan;
+use crate::daemon::tracker::{Measured, Setpoint, Tracker, TrackerConfig};
+use crate::geom::{V2, wrap_pi};
+
+/// Setpoints go out at least this often (vehicle time, s).
+pub const SETPOINT_PERIOD: f64 = 0.2;
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Phase {
+    Idle,
+    Flying,
+    /// Arrived: measured arrival time, miss distance (m), error (s, measured - planned).
+    Arrived {
+        at: f64,
+        miss: f64,
+        error: f64,
+    },
+    /// The reference ended and the target was never within its radius.
+    Missed {
+        closest: f64,
+    },
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum Action {
+    /// Course over ground (rad) and airspeed (m/s) to command.
+    Setpoint(Setpoint),
+    Arrived {
+        at: f64,
+        miss: f64,
+        error: f64,
+    },
+    Missed {
+        closest: f64,
+    },
+}
+
+/// The plan being flown, with what identifies it.
+#[derive(Debug, Clone)]
+pub struct Flown {
+    pub id: u16,
+    pub plan: Plan,
+    pub target: V2,
+    pub radius: f64,
+}
+
+#[derive(Debug, Clone)]
+pub struct Pilot {
+    tracker: Tracker,
+    flown: Option<Flown>,
+    /// A re-plan that starts later on the flown path (its t0), taken over when that time comes.
+    pending: Option<Flown>,
+    last_t: f64,
+    phase: Phase,
+    last_sent: Option<(f64, Setpoint)>,
+    last: Option<Setpoint>,
+    /// Previous measurement and its distance to the target, for the closest approach.
+    prev: Option<(Measured, f64)>,
+    closest: f64,
+}
+
+impl Pilot {
+    pub fn new(cfg: TrackerConfig) -> Pilot {
+        Pilot {
+            tracker: Tracker::new(cfg),
+            flown: None,
+            pending: None,
+            last_t: f64::NEG_INFINITY,
+            phase: Phase::Idle,
+            last_sent: None,
+            last: None,
+            prev: None,
+            closest: f64::INFINITY,
+        }
+    }
+
+    pub fn phase(&self) -> Phase {
+        self.phase
+    }
+
+    pub fn flown(&self) -> Option<&Flown> {
+        self.flown.as_ref()
+    }
+
+    pub fn last_setpoint(&self) -> Option<Setpoint> {
+        self.last
+    }
+
+    /// The plan flown now, or the re-plan waiting to take over if there is one.
+    pub fn latest(&self) -> Option<&Flown> {
+        self.pending.as_ref().or(self.flown.as_ref())
+    }
+
+    /// Flies `f`: at once, or, when it starts later on the flown path (a re-plan spliced onto
+    /// it), from its t0. The wind estimate is kept.
+    pub fn fly(&mut self, f: Flown) {
+        if self.phase == Phase::Flying && self.flown.is_some() && f.plan.t0 > self.last_t {
+            self.pending = Some(f);
+            return;
+        }
+        self.pending = None;
+        self.take(f);
+    }
+
+    fn take(&mut self, f: Flown) {
+        self.flown = Some(f);
+        self.phase = Phase::Flying;
+        self.last_sent = None;
+        self.prev = None;
+        self.closest = f64::INFINITY;
+    }
+
+    /// Stops tracking (the mission was cleared); the autopilot keeps its last setpoints.
+    pub fn stop(&mut self) {
+        self.flown = None;
+        self.pending = None;
+        self.phase = Phase::Idle;
+    }
+
+    /// A measurement: the wind estimate, arrival detection, and the setpoint if one is due.
+    pub fn on_measurement(&mut self, m: &Measured) -> Vec<Action> {
+        self.tracker.observe(m);
+        self.last_t = m.t;
+        if self.pending.as_ref().is_some_and(|p| m.t >= p.plan.t0) {
+            if let Some(p) = self.pending.take() {
+                self.take(p);
+            }
+        }
+        let mut out = Vec::new();
+        let Some(f) = &self.flown else {
+            return out;
+        };
+        if self.phase != Phase::Flying {
+            return out;
+        }
+        // Arrival: the closest approach while inside the radius, refined between the two
+        // samples around it by the relative velocity (straight flight over one sample period).
+        let d = (m.pos - f.target).norm();
+        self.closest = self.closest.min(d);
+        if let Some((pm, pd)) = self.prev {
+            if pd <= f.radius && d > pd {
+                let e = pm.pos - f.target;
+                let v = pm.vel;
+                let vv = v.dot(&v);
+                let dt = if vv > 0.0 {
+                    (-e.dot(&v) / vv).clamp(0.0, m.t - pm.t)
+                } else {
+                    0.0
+                };
+                let at = pm.t + dt;
+                let miss = (e + v * dt).norm();
+                let error = at - f.plan.arrival;
+                self.phase = Phase::Arrived { at, miss, error };
+                out.push(Action::Arrived { at, miss, error });
+                return out;
+            }
+        }
+        self.prev = Some((*m, d));
+        let tau = m.t - f.plan.t0;
+        let end = f.plan.path.duration();
+        if tau > end + 60.0 && d > f.radius {
+            self.phase = Phase::Missed {
+                closest: self.closest,
+            };
+            out.push(Action::Missed {
+                closest: self.closest,
+            });
+            return out;
+        }
+        // Past the end the reference runs on along the last heading, so a late aircraft is
+        // still pulled through the target.
+        let mut r = f.plan.path.sample(tau.clamp(0.0, end));
+        if tau > end {
+            r.pos += crate::geom::unit(r.heading) * r.speed * (tau - end);
+            r.turn_rate = 0.0;
+        }
+        let sp = self.tracker.setpoint(&r, m);
+        self.last = Some(sp);
+        let due = match self.last_sent {
+            None => true,
+            Some((t, s)) => {
+                m.t - t >= SETPOINT_PERIOD - 1e-6
+                    || wrap_pi(sp.course - s.course).abs() > 5f64.to_radians()
+                    || (sp.airspeed - s.airspeed).abs() > 1.0
+            }
+        };
+        if due {
+            self.last_sent = Some((m.t, sp));
+            out.push(Action::Setpoint(sp));
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::daemon::planner::{self, Goal};
+    use crate::daemon::tracker::Measured;
+    use crate::geom::unit;
+
+    fn flown() -> Flown {
+        let w = crate::daemon::world::tests::world();
+        let p = crate::daemon::params::CoopParams::default();
+        let m = Measured {
+            t: 100.0,
+            pos: V2::zeros(),
+            vel: V2::new(25.0, 0.0),
+            yaw: 0.0,
+            airspeed: 25.0,
+        };
+        let plan = planner::plan(&w, &p, 1, &m, Goal::Best { earliest: 0.0 }).unwrap();
+        Flown {
+            id: 1,
+            plan,
+            target: w.target.pos,
+            radius: 30.0,
+        }
+    }
+
+    /// A vehicle that is exactly on the reference at 10 Hz: setpoints at 5 Hz and no faster
+    /// while nothing changes, and the arrival detected at the reference's arrival time to
+    /// within the sampling (the closest approach is refined between samples).
+    #[test]
+    fn setpoint_rate_and_arrival_time() {
+        let f = flown();
+        let (t0, end) = (f.plan.t0, f.plan.path.duration());
+        let arrival = f.plan.arrival;
+        let mut p = Pilot::new(TrackerConfig::default());
+        p.fly(f.clone());
+        let mut sent = 0;
+        let mut arrived = None;
+        let mut k = 0;
+        while arrived.is_none() && k < 100_000 {
+            let tau = k as f64 * 0.1 + 0.037;
+            let r = f.plan.path.sample(tau);
+            let m = Measured {
+                t: t0 + tau,
+                pos: r.pos,
+                vel: unit(r.heading) * r.speed,
+                yaw: r.heading,
+                airspeed: r.speed,
+            };
+            for a in p.on_measurement(&m) {
+                match a {
+                    Action::Setpoint(_) => sent += 1,
+                    Action::Arrived { at, miss, error } => arrived = Some((at, miss, error)),
+                    Action::Missed { .. } => panic!("missed"),
+                }
+            }
+            k += 1;
+        }
+        let (at, miss, error) = arrived.unwrap();
+        assert!(error.abs() < 0.01, "{error}");
+        assert!((at - arrival).abs() < 0.01 && miss < 0.5, "{at} {miss}");
+        // 5 Hz on the straights; turns (course changes above 5 degrees) may add a few.
+        let min = (end * 5.0) as usize;
+        assert!(
+            sent >= min && sent < min + min / 5,
+            "{sent} setpoints over {end} s"
+        );
+        assert_eq!(p.phase(), Phase::Arrived { at, miss, error });
+    }
+
+    /// A re-plan that starts later on the path waits for its time.
+    #[test]
+    fn a_spliced_plan_takes_over_at_its_start() {
+        let f = flown();
+        let mut p = Pilot::new(TrackerConfig::default());
+        p.fly(f.clone());
+        let m = |t: f64| {
+            let r = f.plan.path.sample(t - f.plan.t0);
+            Measured {
+                t,
+                pos: r.pos,
+                vel: unit(r.heading) * r.speed,
+                yaw: r.heading,
+                airspeed: r.speed,
+            }
+        };
+        p.on_measurement(&m(110.0));
+        let mut later = f.clone();
+        later.id = 2;
+        later.plan.t0 = 115.0;
+        p.fly(later);
+        assert_eq!(p.flown().unwrap().id, 1);
+        assert_eq!(p.latest().unwrap().id, 2);
+        p.on_measurement(&m(114.9));
+        assert_eq!(p.flown().unwrap().id, 1);
+        p.on_measurement(&m(115.0));
+        assert_eq!(p.flown().unwrap().id, 2);
+    }
+}

@@ -1,0 +1,333 @@
+"""pymavlink scripted tests of `cotiming daemon` flying one UAV on cotiming-sitl, driven only
+over MAVLink as a GCS would: upload a mission and a fence, set COOP_* parameters on component
+191, start the mission, and judge the arrival from the vehicle's own telemetry.
+
+Run: python3 tests/test_daemon.py (after `cargo build --release`); tests/run does both.
+"""
+
+import json
+import math
+import os
+import sys
+import time
+import unittest
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+from sitl_harness import Daemon, Sitl, connect, drain, load_dialect, upload, wait_for, write  # noqa: E402
+
+mav = load_dialect()
+
+from pymavlink import mavwp  # noqa: E402
+
+ORIGIN = (40.2338, -111.6585)
+COMPANION = (1, 191)
+# The target, about 2 km north and 2 km east of the vehicle's start at the origin.
+TARGET = (40.2518, -111.6350)
+
+R_EARTH = 6378137.0
+
+
+def geo(n, e):
+    """Latitude, longitude of a local north/east point (equirectangular, centimetres here)."""
+    lat = ORIGIN[0] + math.degrees(n / R_EARTH)
+    lon = ORIGIN[1] + math.degrees(e / (R_EARTH * math.cos(math.radians(ORIGIN[0]))))
+    return lat, lon
+
+
+# The target, about 2.1 km north and 2.1 km east of the vehicle's start at the origin.
+TARGET_NE = (2100.0, 2100.0)
+TARGET = geo(*TARGET_NE)
+
+MISSION = """QGC WPL 110
+0\t1\t0\t16\t0\t0\t0\t0\t40.2338\t-111.6585\t1387.0\t1
+1\t0\t3\t16\t0\t0\t0\t0\t%.7f\t%.7f\t100.0\t1
+""" % TARGET
+
+# A field of radar threats (north, east, keep-out radius) between start and target.
+THREATS = [
+    (500, 300, 80), (400, 1200, 80), (900, 700, 80), (1300, 150, 80), (1200, 1500, 80),
+    (700, 2000, 80), (1700, 1000, 80), (1550, 2400, 80), (2200, 500, 80), (2500, 1500, 80),
+]
+
+
+# The operating area: an inclusion polygon (a rectangle round the field).
+AREA = [(-400, -400), (-400, 2800), (2900, 2800), (2900, -400)]
+
+
+def fence_text(threats):
+    lines = ["QGC WPL 110"]
+    for n, e in AREA:
+        lat, lon = geo(n, e)
+        lines.append("%d\t0\t0\t5001\t%d\t0\t0\t0\t%.7f\t%.7f\t0\t1" % (len(lines) - 1, len(AREA), lat, lon))
+    for n, e, r in threats:
+        lat, lon = geo(n, e)
+        lines.append("%d\t0\t0\t5004\t%g\t0\t0\t0\t%.7f\t%.7f\t0\t1" % (len(lines) - 1, r, lat, lon))
+    return "\n".join(lines) + "\n"
+
+
+FENCE = fence_text(THREATS)
+
+
+
+def local(lat, lon):
+    """North, east (m) from the origin; equirectangular is good to centimetres over 3 km."""
+    n = math.radians(lat - ORIGIN[0]) * R_EARTH
+    e = math.radians(lon - ORIGIN[1]) * R_EARTH * math.cos(math.radians(ORIGIN[0]))
+    return n, e
+
+
+def items(text, fence=False):
+    if fence:
+        f = mavwp.MissionItemProtocol_Fence()
+        f.load(write("fence.txt", text))
+        return [f.item(i) for i in range(f.count())]
+    wp = mavwp.MAVWPLoader()
+    wp.load(write("mission.txt", text))
+    return [wp.wp(i) for i in range(wp.count())]
+
+
+def set_param(gcs, name, value):
+    """PARAM_SET to the companion; returns the PARAM_VALUE it answers with."""
+    drain(gcs)
+    gcs.mav.param_set_send(COMPANION[0], COMPANION[1], name.encode(), value, mav.MAV_PARAM_TYPE_REAL32)
+    return wait_for(gcs, "PARAM_VALUE", lambda m: m.param_id == name, timeout=5)
+
+
+def start_mission(gcs, timeout=20.0):
+    """MISSION_START to the companion, repeated while it is still downloading; the final ACK."""
+    deadline = time.time() + timeout
+    ack = None
+    while time.time() < deadline:
+        drain(gcs)
+        gcs.mav.command_long_send(COMPANION[0], COMPANION[1], mav.MAV_CMD_MISSION_START, 0, 0, 0, 0, 0, 0, 0, 0)
+        ack = wait_for(gcs, "COMMAND_ACK", lambda a: a.command == mav.MAV_CMD_MISSION_START, timeout=2)
+        if ack is not None and ack.result != mav.MAV_RESULT_TEMPORARILY_REJECTED:
+            return ack
+        time.sleep(0.3)
+    return ack
+
+
+class Flight:
+    """Watches a flight from the GCS: the daemon's COOP_STATUS and STATUSTEXT, and the closest
+    approach to the target from GLOBAL_POSITION_INT (interpolated between samples)."""
+
+    def __init__(self, gcs, target=TARGET):
+        self.gcs = gcs
+        self.target = local(*target)
+        self.status = None
+        self.texts = []
+        self.prev = None
+        self.closest = (float("inf"), None)
+        self.track = []
+        self.boot = 0.0
+
+    def step(self, timeout=1.0):
+        m = self.gcs.recv_match(type=["GLOBAL_POSITION_INT", "COOP_STATUS", "STATUSTEXT"], blocking=True, timeout=timeout)
+        if m is None:
+            return None
+        t = m.get_type()
+        if t == "COOP_STATUS":
+            self.status = m
+        elif t == "STATUSTEXT":
+            # MAVLink 2 long texts come in 50-byte chunks with a common id.
+            if m.id != 0 and m.chunk_seq > 0 and self.texts:
+                self.texts[-1] += m.text
+            else:
+                self.texts.append(m.text)
+        elif m.get_srcSystem() == 1:
+            self.boot = m.time_boot_ms / 1000.0
+            n, e = local(m.lat * 1e-7, m.lon * 1e-7)
+            vn, ve = m.vx / 100.0, m.vy / 100.0
+            self.track.append((self.boot, n, e))
+            dn, de = n - self.target[0], e - self.target[1]
+            if self.prev is not None:
+                # Closest approach on the straight segment from the previous sample.
+                pt, pn, pe, pvn, pve = self.prev
+                en, ee = pn - self.target[0], pe - self.target[1]
+                vv = pvn * pvn + pve * pve
+                dt = 0.0 if vv == 0 else max(0.0, min(self.boot - pt, -(en * pvn + ee * pve) / vv))
+                d = math.hypot(en + pvn * dt, ee + pve * dt)
+                if d < self.closest[0]:
+                    self.closest = (d, pt + dt)
+            self.prev = (self.boot, n, e, vn, ve)
+        return m
+
+    def until(self, cond, timeout):
+        deadline = time.time() + timeout
+        while time.time() < deadline:
+            self.step(timeout=min(1.0, max(0.01, deadline - time.time())))
+            if cond(self):
+                return True
+        return False
+
+    def state(self):
+        return None if self.status is None else self.status.state
+
+    def planned_arrival(self):
+        return self.status.arrival_boot_ms / 1000.0
+
+
+PARAMS = {"COOP_V_MIN": 20.0, "COOP_V_MAX": 28.0, "COOP_TURN_RATE": 8.0}
+
+
+def fly_mission(testcase, speedup, extra=(), fence=FENCE, during=None):
+    """Uploads, starts and follows the mission to its end; returns (flight, daemon output)."""
+    wall_per_sim = 1.0 / speedup
+    with Sitl(speedup=str(speedup), extra=extra) as sitl:
+        d = Daemon(sitl, params=PARAMS).start()
+        try:
+            gcs = connect(sitl.port(1))
+            testcase.assertEqual(upload(gcs, items(MISSION), mav.MAV_MISSION_TYPE_MISSION).type, mav.MAV_MISSION_ACCEPTED)
+            testcase.assertEqual(upload(gcs, items(fence, True), mav.MAV_MISSION_TYPE_FENCE).type, mav.MAV_MISSION_ACCEPTED)
+            pv = set_param(gcs, "COOP_KAPPA", 0.9)
+            testcase.assertIsNotNone(pv)
+            testcase.assertAlmostEqual(pv.param_value, 0.9, places=6)
+            ack = start_mission(gcs)
+            testcase.assertIsNotNone(ack)
+            testcase.assertEqual(ack.result, mav.MAV_RESULT_ACCEPTED)
+            f = Flight(gcs)
+            testcase.assertTrue(f.until(lambda f: f.state() == mav.COOP_STATE_FLYING, 10), d.output())
+            if during is not None:
+                during(f, sitl, d)
+            done = f.until(lambda f: f.state() in (mav.COOP_STATE_ARRIVED, mav.COOP_STATE_MISSED), 400 * wall_per_sim + 60)
+            testcase.assertTrue(done, "no arrival by %.1f s (last status %s): %s\n%s" % (f.boot, f.status, f.texts[-5:], d.output()[-3000:]))
+            # A little more telemetry so the closest approach is bracketed.
+            f.until(lambda f: False, 2 * wall_per_sim + 0.5)
+            return f, d.output()
+        finally:
+            d.stop()
+
+
+def check_arrival(testcase, f, label):
+    dist, t = f.closest
+    err = t - f.planned_arrival()
+    print("%s: planned arrival %.2f s, closest approach %.1f m at %.2f s: error %+.2f s; daemon says %s"
+          % (label, f.planned_arrival(), dist, t, err, [x for x in f.texts if x.startswith("arrived")]))
+    sys.stdout.flush()
+    testcase.assertEqual(f.state(), mav.COOP_STATE_ARRIVED)
+    testcase.assertLess(dist, 30.0, "outside the acceptance radius")
+    testcase.assertLess(abs(err), 1.0, "arrival %.2f s off the plan" % err)
+    return err
+
+
+class Arrival(unittest.TestCase):
+    def test_calm_speedup_20(self):
+        f, _ = fly_mission(self, 20)
+        check_arrival(self, f, "calm, speedup 20")
+
+    def test_wind_and_turbulence_speedup_20(self):
+        f, _ = fly_mission(self, 20, extra=["--wind", "0,5", "--turbulence", "light", "--seed", "3"])
+        check_arrival(self, f, "wind 5 m/s + light turbulence, speedup 20")
+
+
+
+def geojson_track(d):
+    """The planned trajectory from the daemon's GeoJSON file, as local (north, east) points."""
+    with open(os.path.join(d.workdir, "uav1.geojson")) as fh:
+        doc = json.load(fh)
+    for feat in doc["features"]:
+        if feat["properties"]["kind"] == "trajectory":
+            return [local(lat, lon) for lon, lat in feat["geometry"]["coordinates"]], feat["properties"]
+    return None, None
+
+
+class Replanning(unittest.TestCase):
+    def test_popup_threat_gets_a_new_plan_that_avoids_it(self):
+        popup = {}
+
+        def during(f, sitl, d):
+            # A quarter of the way, a threat appears on the planned path ahead.
+            track, props = geojson_track(d)
+            self.assertIsNotNone(track)
+            f.until(lambda f: f.boot >= f.planned_arrival() - 0.7 * (props["arrival_unix_s"] - props["t0_unix_s"]), 60)
+            n, e = track[int(0.6 * len(track))]
+            popup["centre"] = (n, e)
+            popup["plan"] = f.status.plan_id
+            ack = upload(f.gcs, items(fence_text(THREATS + [(n, e, 120)]), True), mav.MAV_MISSION_TYPE_FENCE)
+            self.assertEqual(ack.type, mav.MAV_MISSION_ACCEPTED)
+            self.assertTrue(f.until(lambda f: f.status.plan_id > popup["plan"], 30), f.texts[-4:])
+            new_track, _ = geojson_track(d)
+            clearance = min(math.hypot(a - n, b - e) for a, b in new_track)
+            popup["planned_clearance"] = clearance
+            self.assertGreater(clearance, 120.0, "the new plan passes %.0f m from the pop-up centre" % clearance)
+
+        f, out = fly_mission(self, 20, during=during)
+        n, e = popup["centre"]
+        flown = min(math.hypot(a - n, b - e) for _, a, b in f.track if _ > 0)
+        print("pop-up threat r=120 m: new plan passes %.0f m from it, the aircraft %.0f m"
+              % (popup["planned_clearance"], flown))
+        self.assertGreater(flown, 120.0)
+        self.assertTrue(any(t.startswith("replanned") for t in f.texts), f.texts)
+        check_arrival(self, f, "pop-up threat, speedup 20")
+
+
+class BadInput(unittest.TestCase):
+    def test_bad_parameters_items_and_fences_keep_the_last_good_plan(self):
+        with Sitl(speedup="10") as sitl:
+            d = Daemon(sitl, params=dict(PARAMS, COOP_KAPPA=0.9)).start()
+            try:
+                gcs = connect(sitl.port(1))
+                # Parameters: NaN, out of range, fractional count, unknown: refused, the old
+                # value echoed, a STATUSTEXT saying why.
+                for name, value, old in [("COOP_V_MIN", float("nan"), 20.0), ("COOP_KAPPA", 1.5, 0.9),
+                                         ("COOP_K", 2.5, 10.0), ("COOP_V_MIN", 29.0, 20.0)]:
+                    pv = set_param(gcs, name, value)
+                    self.assertIsNotNone(pv, name)
+                    self.assertAlmostEqual(pv.param_value, old, places=6, msg=name)
+                    st = wait_for(gcs, "STATUSTEXT", lambda m: "refused" in m.text, timeout=5)
+                    self.assertIsNotNone(st, name)
+                # Starting before there is a mission: refused with a reason.
+                ack = start_mission(gcs, timeout=5)
+                self.assertIn(ack.result, (mav.MAV_RESULT_DENIED, mav.MAV_RESULT_TEMPORARILY_REJECTED))
+                # Unknown commands to the companion: UNSUPPORTED, not silence.
+                drain(gcs)
+                gcs.mav.command_long_send(1, 191, mav.MAV_CMD_DO_SET_SERVO, 0, 1, 1500, 0, 0, 0, 0, 0)
+                ack = wait_for(gcs, "COMMAND_ACK", lambda a: a.command == mav.MAV_CMD_DO_SET_SERVO, timeout=5)
+                self.assertEqual(ack.result, mav.MAV_RESULT_UNSUPPORTED)
+                # A good mission, flown.
+                self.assertEqual(upload(gcs, items(MISSION), mav.MAV_MISSION_TYPE_MISSION).type, mav.MAV_MISSION_ACCEPTED)
+                self.assertEqual(upload(gcs, items(FENCE, True), mav.MAV_MISSION_TYPE_FENCE).type, mav.MAV_MISSION_ACCEPTED)
+                self.assertEqual(start_mission(gcs).result, mav.MAV_RESULT_ACCEPTED)
+                f = Flight(gcs)
+                self.assertTrue(f.until(lambda f: f.state() == mav.COOP_STATE_FLYING, 10))
+                plan = f.status.plan_id
+                # A fence that encloses the target: a clear error, the plan kept.
+                bad = fence_text(THREATS + [(TARGET_NE[0] + 50, TARGET_NE[1], 200)])
+                self.assertEqual(upload(gcs, items(bad, True), mav.MAV_MISSION_TYPE_FENCE).type, mav.MAV_MISSION_ACCEPTED)
+                self.assertTrue(f.until(lambda f: any("encloses the target" in t for t in f.texts), 10), f.texts)
+                # A mission with no waypoint (only a speed change): refused by the daemon.
+                nowp = "QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t40.2338\t-111.6585\t1387.0\t1\n1\t0\t3\t178\t0\t22\t-1\t0\t0\t0\t0\t1\n"
+                self.assertEqual(upload(gcs, items(nowp), mav.MAV_MISSION_TYPE_MISSION).type, mav.MAV_MISSION_ACCEPTED)
+                self.assertTrue(f.until(lambda f: any("no NAV_WAYPOINT" in t for t in f.texts), 10), f.texts)
+                # An item the autopilot does not know: refused at upload, nothing changes.
+                unknown = "QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t40.2338\t-111.6585\t1387.0\t1\n1\t0\t3\t31999\t0\t0\t0\t0\t40.24\t-111.65\t100\t1\n"
+                ack = upload(gcs, items(unknown), mav.MAV_MISSION_TYPE_MISSION)
+                self.assertNotEqual(ack.type, mav.MAV_MISSION_ACCEPTED)
+                f.until(lambda f: False, 2)
+                self.assertEqual(f.state(), mav.COOP_STATE_FLYING)
+                self.assertEqual(f.status.plan_id, plan, "the last good plan is still flown")
+                self.assertTrue(any("keeping the current plan" in t for t in f.texts), f.texts)
+            finally:
+                d.stop()
+            self.assertNotIn("panicked", d.output())
+
+
+class Restart(unittest.TestCase):
+    def test_killed_daemon_resumes_the_mission_on_restart(self):
+        def during(f, sitl, d):
+            f.until(lambda f: f.boot >= f.planned_arrival() - 100, 60)
+            goal = f.planned_arrival()
+            d.kill()
+            f.until(lambda f: False, 0.5)  # 10 s of flight with nobody in charge
+            d.start()
+            self.assertTrue(f.until(lambda f: any(t.startswith("resuming") for t in f.texts), 20), f.texts)
+            self.assertTrue(f.until(lambda f: f.state() == mav.COOP_STATE_FLYING and abs(f.planned_arrival() - goal) < 0.01, 30),
+                            "resumed plan arrives at %.2f, the mission said %.2f" % (f.planned_arrival(), goal))
+
+        f, out = fly_mission(self, 20, during=during)
+        check_arrival(self, f, "daemon killed and restarted mid-flight, speedup 20")
+
+
+if __name__ == "__main__":
+    unittest.main(verbosity=2)
