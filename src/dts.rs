@@ -269,59 +269,66 @@ impl Route {
     /// waypoint to the manoeuvre at `R`; the fan is checked on samples (with the sampling
     /// distance added to the clearance), and the largest clear `R` found by bisection.
     pub fn keep_out_speed(&self, keep_out: &[(V2, f64)], turn_rate: f64) -> f64 {
+        self.keep_out_speed_cached(keep_out, turn_rate, &mut KeepOutCache::default())
+    }
+
+    /// `keep_out_speed` with the verdict on each leg and corner remembered in `cache`, for a
+    /// search that looks at thousands of walks sharing their legs and corners (the cache belongs
+    /// to one keep-out set).
+    pub fn keep_out_speed_cached(
+        &self,
+        keep_out: &[(V2, f64)],
+        turn_rate: f64,
+        cache: &mut KeepOutCache,
+    ) -> f64 {
         if keep_out.is_empty() {
             return f64::INFINITY;
+        }
+        let bits = |p: V2| [p.x.to_bits(), p.y.to_bits()];
+        for w in self.waypoints.windows(2) {
+            let [ax, ay] = bits(w[0]);
+            let [bx, by] = bits(w[1]);
+            let key = [ax, ay, bx, by, u64::MAX, u64::MAX, u64::MAX];
+            let blocked = *cache.entry(key).or_insert_with(|| {
+                let hit = keep_out
+                    .iter()
+                    .any(|&(h, r)| crate::geom::point_segment_distance(h, w[0], w[1]) < r);
+                if hit { 1.0 } else { 0.0 }
+            });
+            if blocked != 0.0 {
+                return -1.0;
+            }
         }
         let corners = self.corners();
         let legs: Vec<(V2, f64)> = self.legs().collect();
         let n = self.waypoints.len();
         let mut vmax = f64::INFINITY;
-        for &(h, r) in keep_out {
-            for w in self.waypoints.windows(2) {
-                if crate::geom::point_segment_distance(h, w[0], w[1]) < r {
-                    return -1.0;
-                }
-            }
-        }
         for j in 1..n - 1 {
             let (alpha, reach) = corners[j - 1];
             if reach == 0.0 {
                 continue;
             }
-            let w = self.waypoints[j];
-            let u_in = legs[j - 1].0;
-            // The radius at which the corner would no longer fit its legs anyway.
-            let r_fit = legs[j - 1].1.min(legs[j].1) / reach;
-            let near: Vec<(V2, f64)> = keep_out
-                .iter()
-                .copied()
-                .filter(|&(h, r)| (h - w).norm() - r < 2.0 * reach * r_fit)
-                .collect();
-            if near.is_empty() {
-                continue;
-            }
-            let clear = |radius: f64| fan_clear(w, u_in, alpha, reach, radius, &near);
-            match self.fixed_radius[j] {
-                Some(radius) => {
-                    if !clear(radius) {
-                        return -1.0;
-                    }
-                }
-                None => {
-                    if clear(r_fit) {
-                        continue;
-                    }
-                    let (mut lo, mut hi) = (0.0, r_fit);
-                    for _ in 0..24 {
-                        let mid = 0.5 * (lo + hi);
-                        if clear(mid) {
-                            lo = mid;
-                        } else {
-                            hi = mid;
-                        }
-                    }
-                    vmax = vmax.min(lo * turn_rate);
-                }
+            let [px, py] = bits(self.waypoints[j - 1]);
+            let [wx, wy] = bits(self.waypoints[j]);
+            let [nx, ny] = bits(self.waypoints[j + 1]);
+            let fixed = self.fixed_radius[j];
+            let key = [px, py, wx, wy, nx, ny, fixed.map_or(u64::MAX, f64::to_bits)];
+            // The largest clear radius of this corner (negative: a fixed radius that is not).
+            let clear_radius = *cache.entry(key).or_insert_with(|| {
+                corner_clear_radius(
+                    self.waypoints[j],
+                    legs[j - 1],
+                    legs[j].1,
+                    alpha,
+                    reach,
+                    fixed,
+                    keep_out,
+                )
+            });
+            match fixed {
+                Some(_) if clear_radius < 0.0 => return -1.0,
+                Some(_) => {}
+                None => vmax = vmax.min(clear_radius * turn_rate),
             }
         }
         vmax
@@ -378,6 +385,58 @@ impl Route {
     }
 }
 
+/// Verdicts on legs and corners against one keep-out set (see `Route::keep_out_speed_cached`).
+pub type KeepOutCache = std::collections::HashMap<[u64; 7], f64>;
+
+/// The largest radius up to which the manoeuvre at waypoint `w` (entered along `leg_in`, left
+/// on a leg of `len_out`) stays clear of the discs: `INFINITY` when clear at any radius the legs
+/// allow; for a fixed radius, that radius or -1.
+fn corner_clear_radius(
+    w: V2,
+    leg_in: (V2, f64),
+    len_out: f64,
+    alpha: f64,
+    reach: f64,
+    fixed: Option<f64>,
+    keep_out: &[(V2, f64)],
+) -> f64 {
+    let u_in = leg_in.0;
+    // The radius at which the corner would no longer fit its legs anyway.
+    let r_fit = leg_in.1.min(len_out) / reach;
+    let top = fixed.unwrap_or(r_fit);
+    let near: Vec<(V2, f64)> = keep_out
+        .iter()
+        .copied()
+        .filter(|&(h, r)| (h - w).norm() - r < 2.0 * reach * top)
+        .collect();
+    if near.is_empty() {
+        return fixed.unwrap_or(f64::INFINITY);
+    }
+    let clear = |radius: f64| fan_clear(w, u_in, alpha, reach, radius, &near);
+    if let Some(radius) = fixed {
+        return if clear(radius) { radius } else { -1.0 };
+    }
+    if clear(r_fit) {
+        return f64::INFINITY;
+    }
+    // The far-disc bound is a clear radius already; bisect above it (to 0.1%).
+    let sure = near
+        .iter()
+        .map(|&(h, r)| ((h - w).norm() - r) / (2.0 * reach))
+        .fold(f64::INFINITY, f64::min)
+        .max(0.0);
+    let (mut lo, mut hi) = (sure.min(r_fit), r_fit);
+    while hi - lo > 1e-3 * r_fit {
+        let mid = 0.5 * (lo + hi);
+        if clear(mid) {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    lo
+}
+
 /// The three arcs of the length-matching manoeuvre of `radius` at waypoint `w`, entered along
 /// `u_in` with signed heading change `alpha` (`reach` = `corner_reach(alpha)`).
 fn corner_prims(w: V2, u_in: V2, alpha: f64, reach: f64, radius: f64) -> Vec<Prim> {
@@ -413,7 +472,7 @@ fn fan_clear(w: V2, u_in: V2, alpha: f64, reach: f64, radius: f64, discs: &[(V2,
     if radius <= 0.0 {
         return true;
     }
-    let ds = (0.01 * radius).max(0.05);
+    let ds = (0.02 * radius).max(0.05);
     for prim in corner_prims(w, u_in, alpha, reach, radius) {
         let k = (prim.length / ds).ceil().max(1.0) as usize;
         for i in 0..=k {

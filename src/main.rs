@@ -135,8 +135,9 @@ fn daemon(config: &std::path::Path) -> ExitCode {
         .with_writer(std::io::stderr)
         .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .init();
-    let rt = match tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
+    // One thread for the IO tasks (they only move messages; a second worker would cost more in
+    // cross-thread wake-ups than it saves); planning runs on tokio's blocking pool.
+    let rt = match tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
     {

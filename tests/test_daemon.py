@@ -9,6 +9,7 @@ import json
 import math
 import os
 import sys
+import threading
 import time
 import unittest
 
@@ -18,7 +19,7 @@ from sitl_harness import Daemon, Sitl, connect, drain, load_dialect, upload, wai
 
 mav = load_dialect()
 
-from pymavlink import mavwp  # noqa: E402
+from pymavlink import mavutil, mavwp  # noqa: E402
 
 ORIGIN = (40.2338, -111.6585)
 COMPANION = (1, 191)
@@ -121,8 +122,13 @@ class Flight:
         self.closest = (float("inf"), None)
         self.track = []
         self.boot = 0.0
+        self.last_heartbeat = 0.0
 
     def step(self, timeout=1.0):
+        # A GCS keeps sending its heartbeat, or the autopilot forgets it as a peer.
+        if time.time() - self.last_heartbeat >= 1.0:
+            self.last_heartbeat = time.time()
+            self.gcs.mav.heartbeat_send(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0)
         m = self.gcs.recv_match(type=["GLOBAL_POSITION_INT", "COOP_STATUS", "STATUSTEXT"], blocking=True, timeout=timeout)
         if m is None:
             return None
@@ -168,11 +174,22 @@ class Flight:
         return self.status.arrival_boot_ms / 1000.0
 
 
+# MISSION_START goes at this simulated time (ms).
+START_MS = 10_000
+
 PARAMS = {"COOP_V_MIN": 20.0, "COOP_V_MAX": 28.0, "COOP_TURN_RATE": 8.0}
 
 
-def fly_mission(testcase, speedup, extra=(), fence=FENCE, during=None):
-    """Uploads, starts and follows the mission to its end; returns (flight, daemon output)."""
+def cpu_seconds(pid):
+    """User + system CPU time of a process (s), from /proc."""
+    with open("/proc/%d/stat" % pid) as fh:
+        fields = fh.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def fly_mission(testcase, speedup, extra=(), fence=FENCE, during=None, result=None):
+    """Uploads, starts and follows the mission to its end; returns (flight, daemon output).
+    `result` (a dict), if given, gets the daemon's CPU use in flight and its tlog path."""
     wall_per_sim = 1.0 / speedup
     with Sitl(speedup=str(speedup), extra=extra) as sitl:
         d = Daemon(sitl, params=PARAMS).start()
@@ -183,14 +200,20 @@ def fly_mission(testcase, speedup, extra=(), fence=FENCE, during=None):
             pv = set_param(gcs, "COOP_KAPPA", 0.9)
             testcase.assertIsNotNone(pv)
             testcase.assertAlmostEqual(pv.param_value, 0.9, places=6)
+            # Start at the same simulated time whatever the speedup, so runs compare.
+            testcase.assertTrue(wait_for(gcs, "SYSTEM_TIME", lambda m: m.time_boot_ms >= START_MS, timeout=30))
             ack = start_mission(gcs)
             testcase.assertIsNotNone(ack)
             testcase.assertEqual(ack.result, mav.MAV_RESULT_ACCEPTED)
             f = Flight(gcs)
             testcase.assertTrue(f.until(lambda f: f.state() == mav.COOP_STATE_FLYING, 10), d.output())
+            cpu0, wall0 = cpu_seconds(d.proc.pid), time.time()
             if during is not None:
                 during(f, sitl, d)
             done = f.until(lambda f: f.state() in (mav.COOP_STATE_ARRIVED, mav.COOP_STATE_MISSED), 400 * wall_per_sim + 60)
+            if result is not None and during is None:
+                result["cpu"] = (cpu_seconds(d.proc.pid) - cpu0) / (time.time() - wall0)
+                result["tlog"] = os.path.join(d.workdir, "uav1.tlog")
             testcase.assertTrue(done, "no arrival by %.1f s (last status %s): %s\n%s" % (f.boot, f.status, f.texts[-5:], d.output()[-3000:]))
             # A little more telemetry so the closest approach is bracketed.
             f.until(lambda f: False, 2 * wall_per_sim + 0.5)
@@ -211,15 +234,64 @@ def check_arrival(testcase, f, label):
     return err
 
 
+WIND = ["--wind", "0,5", "--turbulence", "light", "--seed", "3"]
+
+
 class Arrival(unittest.TestCase):
     def test_calm_speedup_20(self):
-        f, _ = fly_mission(self, 20)
+        r = {}
+        f, _ = fly_mission(self, 20, result=r)
         check_arrival(self, f, "calm, speedup 20")
+        print("daemon CPU in flight at speedup 20: %.1f%% of a core (whole process)" % (100 * r["cpu"]))
+        # The tlog is standard: pymavlink reads it back, both directions of the link in it.
+        log = mavutil.mavlink_connection(r["tlog"], dialect="cotiming")
+        kinds = {}
+        start, first_setpoint = None, None
+        while True:
+            m = log.recv_match()
+            if m is None:
+                break
+            kinds[m.get_type()] = kinds.get(m.get_type(), 0) + 1
+            if m.get_type() == "COMMAND_LONG" and m.command == mav.MAV_CMD_MISSION_START and first_setpoint is None:
+                start = m._timestamp
+            if (m.get_type() == "COMMAND_INT" and m.command == mav.MAV_CMD_GUIDED_CHANGE_HEADING
+                    and first_setpoint is None and start is not None):
+                first_setpoint = m._timestamp
+        latency = (first_setpoint - start) * 1e3
+        print("MISSION_START to first setpoint (daemon tlog): %.1f ms" % latency)
+        self.assertLess(latency, 500.0)  # the target is 50 ms; this guards against gross regressions
+        self.assertGreater(kinds.get("COMMAND_INT", 0), 100)
+        self.assertGreater(kinds.get("GLOBAL_POSITION_INT", 0), 100)
+        self.assertGreater(kinds.get("COOP_STATUS", 0), 10)
 
     def test_wind_and_turbulence_speedup_20(self):
-        f, _ = fly_mission(self, 20, extra=["--wind", "0,5", "--turbulence", "light", "--seed", "3"])
+        f, _ = fly_mission(self, 20, extra=WIND)
         check_arrival(self, f, "wind 5 m/s + light turbulence, speedup 20")
 
+    def test_speedup_1_flies_like_speedup_20(self):
+        """Calm and windy, in real time (run side by side, they are independent), each against
+        the same case at speedup 20."""
+        results = {}
+
+        def run(key, speedup, extra):
+            try:
+                f, _ = fly_mission(self, speedup, extra=extra)
+                results[key] = check_arrival(self, f, "%s, speedup %d" % (key, speedup))
+            except BaseException as e:  # noqa: B902 - re-raised in the test's thread
+                results[key] = e
+
+        threads = [threading.Thread(target=run, args=(k, 1, x)) for k, x in (("calm", ()), ("wind", WIND))]
+        for t in threads:
+            t.start()
+        fast = {k: check_arrival(self, fly_mission(self, 20, extra=x)[0], "%s, speedup 20" % k)
+                for k, x in (("calm", ()), ("wind", WIND))}
+        for t in threads:
+            t.join()
+        for k in ("calm", "wind"):
+            if isinstance(results[k], BaseException):
+                raise results[k]
+            print("%s: arrival error %+.2f s at speedup 1, %+.2f s at speedup 20" % (k, results[k], fast[k]))
+            self.assertLess(abs(results[k] - fast[k]), 0.5)
 
 
 def geojson_track(d):
@@ -244,6 +316,7 @@ class Replanning(unittest.TestCase):
             n, e = track[int(0.6 * len(track))]
             popup["centre"] = (n, e)
             popup["plan"] = f.status.plan_id
+            popup["arrival"] = f.planned_arrival()
             ack = upload(f.gcs, items(fence_text(THREATS + [(n, e, 120)]), True), mav.MAV_MISSION_TYPE_FENCE)
             self.assertEqual(ack.type, mav.MAV_MISSION_ACCEPTED)
             self.assertTrue(f.until(lambda f: f.status.plan_id > popup["plan"], 30), f.texts[-4:])
@@ -257,8 +330,14 @@ class Replanning(unittest.TestCase):
         flown = min(math.hypot(a - n, b - e) for _, a, b in f.track if _ > 0)
         print("pop-up threat r=120 m: new plan passes %.0f m from it, the aircraft %.0f m"
               % (popup["planned_clearance"], flown))
-        self.assertGreater(flown, 120.0)
+        self.assertGreater(flown, 120.0, "%s\n%s" % (f.texts, out[-3000:]))
         self.assertTrue(any(t.startswith("replanned") for t in f.texts), f.texts)
+        print("daemon said: %s" % [t for t in f.texts if t.startswith(("replanned", "cannot"))])
+        late = f.planned_arrival() - popup["arrival"]
+        if abs(late) > 0.5:
+            # The mission's time could not be kept: the daemon must have said so.
+            self.assertTrue(any(t.startswith("cannot arrive") for t in f.texts), f.texts)
+        print("pop-up re-plan arrives %+.2f s from the mission's time" % late)
         check_arrival(self, f, "pop-up threat, speedup 20")
 
 

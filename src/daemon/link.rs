@@ -7,7 +7,7 @@ use std::sync::atomic::{AtomicU8, Ordering};
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use tokio::net::UdpSocket;
-use tokio::sync::{broadcast, mpsc};
+use tokio::sync::mpsc;
 
 use crate::dialect::cotiming::MavMessage;
 use crate::mavframe::{self, Frame};
@@ -29,6 +29,41 @@ pub fn wall_us() -> u64 {
     SystemTime::now()
         .duration_since(UNIX_EPOCH)
         .map_or(0, |d| d.as_micros() as u64)
+}
+
+/// Where received frames go: one channel per concern, chosen by message id, so a task wakes
+/// only for what it handles (at 20x speedup the autopilot sends well over a thousand frames a
+/// second, and most are telemetry for one task).
+#[derive(Default)]
+pub struct Dispatch {
+    routes: Vec<(Vec<u32>, mpsc::Sender<Arc<Inbound>>)>,
+    dropped: u64,
+}
+
+impl Dispatch {
+    /// A channel receiving every frame whose message id is in `ids`.
+    pub fn route(&mut self, ids: &[u32]) -> mpsc::Receiver<Arc<Inbound>> {
+        let (tx, rx) = mpsc::channel(1024);
+        self.routes.push((ids.to_vec(), tx));
+        rx
+    }
+
+    fn deliver(&mut self, f: Inbound) {
+        let f = Arc::new(f);
+        for (ids, tx) in &self.routes {
+            if ids.contains(&f.frame.msgid) && tx.try_send(f.clone()).is_err() {
+                // A full queue means its task is far behind; the frame is dropped, not queued
+                // without bound (a closed one means the task ended).
+                self.dropped += 1;
+                if self.dropped.is_power_of_two() {
+                    tracing::warn!(
+                        "a task is not keeping up: {} frames dropped so far",
+                        self.dropped
+                    );
+                }
+            }
+        }
+    }
 }
 
 /// One UDP link: our socket and where its frames go.
@@ -91,7 +126,7 @@ impl Link {
     /// Receives datagrams for ever, publishing every frame. A receive error (ICMP port
     /// unreachable while the peer is down, say) is logged and followed by a pause, so the loop
     /// never spins.
-    pub async fn receive(self: Arc<Self>, out: broadcast::Sender<Arc<Inbound>>) {
+    pub async fn receive(self: Arc<Self>, mut out: Dispatch) {
         let mut buf = vec![0u8; 65_536];
         let mut bad_frames: u64 = 0;
         loop {
@@ -108,8 +143,7 @@ impl Link {
                     Ok(frame) => {
                         self.record(&frame.bytes);
                         let msg = frame.parse().ok();
-                        // No receivers yet is fine; lagging receivers skip old frames.
-                        let _ = out.send(Arc::new(Inbound { frame, msg }));
+                        out.deliver(Inbound { frame, msg });
                     }
                     Err(e) => {
                         bad_frames += 1;

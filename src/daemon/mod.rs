@@ -22,13 +22,13 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use tokio::net::UdpSocket;
-use tokio::sync::{broadcast, mpsc, watch};
+use tokio::sync::{mpsc, watch};
 
 use crate::dialect::cotiming::*;
 use crate::geodesy::{Geodetic, LocalFrame};
 use crate::geom::V2;
 use config::DaemonConfig;
-use link::{COMPONENT, Inbound, Link};
+use link::{COMPONENT, Dispatch, Inbound, Link};
 use mavlink_core::Message as _;
 use mission_client::{Downloader, Event};
 use params::CoopParams;
@@ -39,9 +39,28 @@ use world::World;
 
 /// ArduPlane's GUIDED custom mode.
 pub const GUIDED: u32 = 15;
+// Message ids the tasks subscribe to.
+const HEARTBEAT: u32 = 0;
+const SYSTEM_TIME: u32 = 2;
+const PARAM_REQUEST_READ: u32 = 20;
+const PARAM_REQUEST_LIST: u32 = 21;
+const PARAM_SET: u32 = 23;
+const ATTITUDE: u32 = 30;
+const GLOBAL_POSITION_INT: u32 = 33;
+const MISSION_CURRENT: u32 = 42;
+const MISSION_COUNT: u32 = 44;
+const MISSION_ACK: u32 = 47;
+const MISSION_ITEM_INT: u32 = 73;
+const VFR_HUD: u32 = 74;
+const COMMAND_INT: u32 = 75;
+const COMMAND_LONG: u32 = 76;
+const COMMAND_ACK: u32 = 77;
+
 /// A re-plan in flight starts this far ahead on the flown path (vehicle s): time to plan and
 /// for the first setpoints to reach the autopilot.
 const REPLAN_LEAD_S: f64 = 3.0;
+/// A re-plan whose start is more than this far in the past when it is ready is dropped.
+const STALE_S: f64 = 1.0;
 /// After a failed re-plan in flight, try again this much later (vehicle s).
 const REPLAN_RETRY_S: f64 = 5.0;
 /// No autopilot heartbeat for this long: the link is lost.
@@ -181,7 +200,24 @@ pub async fn run(cfg: DaemonConfig) -> Result<(), DaemonError> {
         cfg.system_id,
         tlog_tx.clone(),
     ));
-    let (in_tx, _) = broadcast::channel::<Arc<Inbound>>(4096);
+    let mut dispatch = Dispatch::default();
+    let hb_rx = dispatch.route(&[HEARTBEAT]);
+    let params_rx_in = dispatch.route(&[PARAM_REQUEST_READ, PARAM_REQUEST_LIST, PARAM_SET]);
+    let mission_rx = dispatch.route(&[
+        HEARTBEAT,
+        MISSION_CURRENT,
+        MISSION_COUNT,
+        MISSION_ITEM_INT,
+        MISSION_ACK,
+    ]);
+    let tel_rx_in = dispatch.route(&[
+        HEARTBEAT,
+        SYSTEM_TIME,
+        ATTITUDE,
+        GLOBAL_POSITION_INT,
+        VFR_HUD,
+    ]);
+    let flight_rx = dispatch.route(&[COMMAND_INT, COMMAND_LONG, COMMAND_ACK]);
     let (params_tx, params_rx) = watch::channel(params);
     let (stores_tx, stores_rx) = watch::channel::<Option<Arc<Stores>>>(None);
     let (tel_tx, tel_rx) = watch::channel::<Option<Telemetry>>(None);
@@ -189,32 +225,27 @@ pub async fn run(cfg: DaemonConfig) -> Result<(), DaemonError> {
     let (sync_tx, sync_rx) = watch::channel(false);
 
     let mut tasks = vec![
-        tokio::spawn(ap.clone().receive(in_tx.clone())),
-        tokio::spawn(heartbeat_task(
-            cfg.clone(),
-            ap.clone(),
-            in_tx.subscribe(),
-            link_tx,
-        )),
+        tokio::spawn(ap.clone().receive(dispatch)),
+        tokio::spawn(heartbeat_task(cfg.clone(), ap.clone(), hb_rx, link_tx)),
         tokio::spawn(params_task(
             cfg.clone(),
             ap.clone(),
-            in_tx.subscribe(),
+            params_rx_in,
             params_tx,
         )),
         tokio::spawn(mission_task(
             cfg.clone(),
             ap.clone(),
-            in_tx.subscribe(),
+            mission_rx,
             link_rx,
             stores_tx,
             sync_tx,
         )),
-        tokio::spawn(telemetry_task(cfg.clone(), in_tx.subscribe(), tel_tx)),
+        tokio::spawn(telemetry_task(cfg.clone(), tel_rx_in, tel_tx)),
         tokio::spawn(flight_task(
             cfg.clone(),
             ap.clone(),
-            in_tx.subscribe(),
+            flight_rx,
             params_rx,
             stores_rx,
             tel_rx,
@@ -235,8 +266,8 @@ pub async fn run(cfg: DaemonConfig) -> Result<(), DaemonError> {
             cfg.system_id,
             tlog_tx.clone(),
         ));
-        let (team_tx, _) = broadcast::channel::<Arc<Inbound>>(1024);
-        tasks.push(tokio::spawn(team_link.receive(team_tx)));
+        // The team messages come with the team protocol; until then the link is recorded only.
+        tasks.push(tokio::spawn(team_link.receive(Dispatch::default())));
     }
     drop(tlog_tx);
     drop(ap);
@@ -357,7 +388,7 @@ impl Texter {
 async fn heartbeat_task(
     cfg: Arc<DaemonConfig>,
     ap: Arc<Link>,
-    mut rx: broadcast::Receiver<Arc<Inbound>>,
+    mut rx: mpsc::Receiver<Arc<Inbound>>,
     link_up: watch::Sender<bool>,
 ) {
     let to = [cfg.autopilot];
@@ -383,19 +414,16 @@ async fn heartbeat_task(
                     let _ = link_up.send(false);
                 }
             }
-            r = rx.recv() => match r {
-                Ok(f) => {
-                    if is_from_autopilot(&cfg, &f) && matches!(f.msg, Some(MavMessage::HEARTBEAT(_))) {
-                        last_seen = Some(tokio::time::Instant::now());
-                        if !up {
-                            tracing::info!("autopilot link up");
-                            up = true;
-                            let _ = link_up.send(true);
-                        }
+            r = rx.recv() => {
+                let Some(f) = r else { return };
+                if is_from_autopilot(&cfg, &f) && matches!(f.msg, Some(MavMessage::HEARTBEAT(_))) {
+                    last_seen = Some(tokio::time::Instant::now());
+                    if !up {
+                        tracing::info!("autopilot link up");
+                        up = true;
+                        let _ = link_up.send(true);
                     }
                 }
-                Err(broadcast::error::RecvError::Lagged(_)) => {}
-                Err(broadcast::error::RecvError::Closed) => return,
             }
         }
     }
@@ -418,18 +446,14 @@ fn name_of(id: &mavlink_core::types::CharArray<16>) -> String {
 async fn params_task(
     cfg: Arc<DaemonConfig>,
     ap: Arc<Link>,
-    mut rx: broadcast::Receiver<Arc<Inbound>>,
+    mut rx: mpsc::Receiver<Arc<Inbound>>,
     out: watch::Sender<CoopParams>,
 ) {
     let to = [cfg.autopilot];
     let mut p = *out.borrow();
     let mut texter = Texter { next_id: 1000 };
     loop {
-        let f = match rx.recv().await {
-            Ok(f) => f,
-            Err(broadcast::error::RecvError::Lagged(_)) => continue,
-            Err(broadcast::error::RecvError::Closed) => return,
-        };
+        let Some(f) = rx.recv().await else { return };
         let ours = |sys: u8, comp: u8, name: &str| {
             sys == cfg.system_id && (comp == COMPONENT || (comp == 0 && name.starts_with("COOP_")))
         };
@@ -498,7 +522,7 @@ async fn params_task(
 async fn mission_task(
     cfg: Arc<DaemonConfig>,
     ap: Arc<Link>,
-    mut rx: broadcast::Receiver<Arc<Inbound>>,
+    mut rx: mpsc::Receiver<Arc<Inbound>>,
     mut link_up: watch::Receiver<bool>,
     out: watch::Sender<Option<Arc<Stores>>>,
     in_sync: watch::Sender<bool>,
@@ -533,11 +557,7 @@ async fn mission_task(
                 }
             }
             r = rx.recv() => {
-                let f = match r {
-                    Ok(f) => f,
-                    Err(broadcast::error::RecvError::Lagged(_)) => continue,
-                    Err(broadcast::error::RecvError::Closed) => return,
-                };
+                let Some(f) = r else { return };
                 if !is_from_autopilot(&cfg, &f) {
                     continue;
                 }
@@ -643,7 +663,7 @@ async fn mission_task(
 
 async fn telemetry_task(
     cfg: Arc<DaemonConfig>,
-    mut rx: broadcast::Receiver<Arc<Inbound>>,
+    mut rx: mpsc::Receiver<Arc<Inbound>>,
     out: watch::Sender<Option<Telemetry>>,
 ) {
     let frame = LocalFrame::new(cfg.origin);
@@ -652,11 +672,7 @@ async fn telemetry_task(
     let mut airspeed = f64::NAN;
     let mut mode = None;
     loop {
-        let f = match rx.recv().await {
-            Ok(f) => f,
-            Err(broadcast::error::RecvError::Lagged(_)) => continue,
-            Err(broadcast::error::RecvError::Closed) => return,
-        };
+        let Some(f) = rx.recv().await else { return };
         if !is_from_autopilot(&cfg, &f) {
             continue;
         }
@@ -733,6 +749,13 @@ struct Flight {
     last_ack_warning: f64,
     saw_guided: bool,
     retry_at: Option<f64>,
+    /// Re-plans dropped in a row for arriving after their start time.
+    stale: u32,
+    /// Vehicle seconds per wall second (the SITL's speedup; 1 in flight), and the last sample.
+    clock_rate: f64,
+    clock_sample: Option<(f64, std::time::Instant)>,
+    /// Wall time the last plan took (s).
+    plan_wall_s: f64,
     plan_tx: mpsc::Sender<(u64, Result<Plan, planner::PlanError>, std::time::Instant)>,
     /// The downloaded mission and fence are those the autopilot reports now.
     in_sync: watch::Receiver<bool>,
@@ -840,7 +863,8 @@ impl Flight {
         // the new plan takes over smoothly; from the measured state otherwise.
         let start = match (self.pilot.phase(), self.pilot.latest()) {
             (Phase::Flying, Some(f)) => {
-                let lead = tel.m.t + REPLAN_LEAD_S;
+                // Room for planning itself, at the vehicle's clock rate, with a margin.
+                let lead = tel.m.t + REPLAN_LEAD_S + 3.0 * self.plan_wall_s * self.clock_rate;
                 let min_straight = self.params.get(params::V_MAX)
                     / self.params.get(params::TURN_RATE).to_radians();
                 planner::splice(&f.plan, lead, min_straight, &w.keep_out).unwrap_or(tel.m)
@@ -946,9 +970,26 @@ impl Flight {
         asked: std::time::Instant,
     ) {
         self.planning = false;
+        let took = asked.elapsed().as_secs_f64();
+        self.plan_wall_s = 0.5 * self.plan_wall_s + 0.5 * took;
         if generation == self.generation && self.mission != Mission::Idle {
             match r {
-                Ok(plan) => self.fly(plan, asked).await,
+                Ok(plan) => {
+                    let now = self.tel.map_or(plan.t0, |t| t.m.t);
+                    let late = now - plan.t0;
+                    if self.pilot.flown().is_some() && late > STALE_S && self.stale < 3 {
+                        // Spliced onto a point already passed: the aircraft is not where the
+                        // plan starts. Plan again, with more lead (planning took `took`).
+                        self.stale += 1;
+                        let msg =
+                            format!("re-plan came {late:.1} s after its start: planning again");
+                        self.say(MavSeverity::MAV_SEVERITY_WARNING, &msg).await;
+                        self.replan_pending = true;
+                    } else {
+                        self.stale = 0;
+                        self.fly(plan, asked).await;
+                    }
+                }
                 Err(e) => {
                     let keep = match self.pilot.flown() {
                         Some(f) => format!("; keeping plan {}", f.id),
@@ -1056,6 +1097,18 @@ impl Flight {
     }
 
     async fn on_measurement(&mut self, tel: &Telemetry) {
+        let wall = std::time::Instant::now();
+        match self.clock_sample {
+            Some((t, w)) if wall.duration_since(w).as_secs_f64() >= 0.5 => {
+                let rate = (tel.m.t - t) / wall.duration_since(w).as_secs_f64();
+                if rate.is_finite() && rate > 0.0 {
+                    self.clock_rate = 0.5 * self.clock_rate + 0.5 * rate;
+                }
+                self.clock_sample = Some((tel.m.t, wall));
+            }
+            None => self.clock_sample = Some((tel.m.t, wall)),
+            _ => {}
+        }
         let actions = self.pilot.on_measurement(&tel.m);
         if tel.mode == Some(GUIDED) {
             self.saw_guided = true;
@@ -1199,7 +1252,7 @@ async fn read_resume(path: &std::path::Path) -> Option<Resume> {
 async fn flight_task(
     cfg: Arc<DaemonConfig>,
     ap: Arc<Link>,
-    mut rx: broadcast::Receiver<Arc<Inbound>>,
+    mut rx: mpsc::Receiver<Arc<Inbound>>,
     mut params_rx: watch::Receiver<CoopParams>,
     mut stores_rx: watch::Receiver<Option<Arc<Stores>>>,
     mut tel_rx: watch::Receiver<Option<Telemetry>>,
@@ -1239,20 +1292,17 @@ async fn flight_task(
         last_ack_warning: f64::NEG_INFINITY,
         saw_guided: false,
         retry_at: None,
+        stale: 0,
+        clock_rate: 1.0,
+        clock_sample: None,
+        plan_wall_s: 0.01,
         plan_tx,
         in_sync,
     };
     loop {
         tokio::select! {
             r = rx.recv() => {
-                let f = match r {
-                    Ok(f) => f,
-                    Err(broadcast::error::RecvError::Lagged(n)) => {
-                        tracing::warn!("flight task lagged {n} frames behind");
-                        continue;
-                    }
-                    Err(broadcast::error::RecvError::Closed) => return,
-                };
+                let Some(f) = r else { return };
                 match &f.msg {
                     Some(MavMessage::COMMAND_ACK(a))
                         if is_from_autopilot(&fl.cfg, &f) && for_me(&fl.cfg, (a.target_system, a.target_component)) =>
@@ -1345,5 +1395,76 @@ impl Flight {
                 self.request_plan(Goal::Arrive(r.goal));
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn a_plan() -> Plan {
+        let w = world::tests::world();
+        let m = Measured {
+            t: 1.8e9,
+            pos: V2::zeros(),
+            vel: V2::new(25.0, 0.0),
+            yaw: 0.0,
+            airspeed: 25.0,
+        };
+        match planner::plan(
+            &w,
+            &CoopParams::default(),
+            1,
+            &m,
+            Goal::Best { earliest: 0.0 },
+        ) {
+            Ok(p) => p,
+            Err(e) => panic!("{e}"),
+        }
+    }
+
+    /// The state file gives back the very path that was flown (JSON keeps f64 exactly), and a
+    /// damaged one is an error, not a path.
+    #[test]
+    fn the_resume_state_round_trips_and_refuses_damage() {
+        let p = a_plan();
+        let r = Resume::of(p.arrival, 3, None, &p);
+        let text = serde_json::to_string(&r).unwrap();
+        let back: Resume = serde_json::from_str(&text).unwrap();
+        assert_eq!(back, r);
+        let q = back.plan().unwrap();
+        assert_eq!(q.arrival, p.arrival);
+        for k in 0..50 {
+            let t = p.path.duration() * k as f64 / 49.0;
+            assert_eq!(q.path.sample(t).pos, p.path.sample(t).pos);
+        }
+        let mut bad = r.clone();
+        bad.prims[1][0] += 5.0; // no longer joins
+        assert!(bad.plan().is_err());
+        let mut bad = r.clone();
+        bad.prims[0][4] = 1.0; // a 1 m radius turn
+        assert!(bad.plan().is_err());
+        let mut bad = r;
+        bad.speed = f64::NAN;
+        assert!(bad.plan().is_err());
+    }
+
+    #[test]
+    fn long_statustext_is_chunked() {
+        let text = "x".repeat(120);
+        let m = statustext(MavSeverity::MAV_SEVERITY_INFO, &text, 7);
+        assert_eq!(m.len(), 3);
+        for (i, msg) in m.iter().enumerate() {
+            match msg {
+                MavMessage::STATUSTEXT(s) => {
+                    assert_eq!((s.id, s.chunk_seq as usize), (7, i));
+                }
+                _ => panic!(),
+            }
+        }
+        assert_eq!(
+            statustext(MavSeverity::MAV_SEVERITY_INFO, "short", 7).len(),
+            1
+        );
     }
 }

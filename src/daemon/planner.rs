@@ -14,6 +14,9 @@ use crate::geom::V2;
 use crate::plan::area_around;
 use crate::wpp::{Candidate, Planner, SearchParams, Vehicle, WppError};
 
+/// How many paths a re-plan looks at when the usual k cannot make its arrival time.
+const WIDE_K: usize = 30;
+
 /// What the arrival time must be.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Goal {
@@ -96,8 +99,23 @@ pub fn plan(
         weights: weights(p),
         search_speed: None,
     };
-    let (candidates, _) = planner.plan(&veh, &search)?;
+    let mut candidates = planner.plan(&veh, &search)?.0;
     let t0 = at.t;
+    // A fixed arrival time that none of the cheapest k paths can make: look further down the
+    // cost order (a re-plan keeping the team's time matters more than the k-th cheapest).
+    if let Goal::Arrive(t) = goal {
+        let makes = |cs: &[Candidate]| cs.iter().any(|c| c.piece.contains(t - t0));
+        if !makes(&candidates) && search.k < WIDE_K {
+            let wide = SearchParams {
+                k: WIDE_K,
+                ..search
+            };
+            let more = planner.plan(&veh, &wide)?.0;
+            if makes(&more) {
+                candidates = more;
+            }
+        }
+    }
     let pieces: Vec<Piece> = candidates.iter().map(|c| c.piece).collect();
     let (piece, theta, ts, cost, off_goal) = match goal {
         Goal::Best { earliest } => {
@@ -353,6 +371,29 @@ mod tests {
         assert!(again.off_goal.is_none());
         assert!((again.arrival - first.arrival).abs() < 1e-6);
         assert!((again.path.sample(0.0).pos - from.pos).norm() < 1e-9);
+        // Same inputs, same bits: every UAV re-evaluating this one gets the same answer.
+        let twice = plan(&w, &p, 1, &from, Goal::Arrive(first.arrival)).unwrap();
+        assert_eq!(twice.arrival.to_bits(), again.arrival.to_bits());
+        assert_eq!(twice.speed.to_bits(), again.speed.to_bits());
+        assert_eq!(twice.path.prims(), again.path.prims());
+        // A pop-up keep-out on the path ahead: the re-plan avoids it, on time from half-way;
+        // from 30% along, the only ways round it are long, and the plan says how late it is.
+        let mut popped = w.clone();
+        let ahead = first.path.sample(0.6 * first.path.duration()).pos;
+        popped.threats.push(ahead);
+        popped.keep_out.push((ahead, 120.0));
+        for (at_frac, on_time) in [(0.5, true), (0.3, false)] {
+            let t = first.t0 + at_frac * first.path.duration();
+            let s = splice(&first, t, 100.0, &popped.keep_out).unwrap();
+            let around = plan(&popped, &p, 1, &s, Goal::Arrive(first.arrival)).unwrap();
+            assert!(first_entered(&around.path, &popped.keep_out).is_none());
+            assert_eq!(around.off_goal.is_none(), on_time, "{:?}", around.off_goal);
+            eprintln!(
+                "pop-up re-plan from {:.0}% along: {:+.1} s from the mission time",
+                100.0 * at_frac,
+                around.arrival - first.arrival
+            );
+        }
         // An arrival time nobody can make: flown at the nearest, and said.
         let late = plan(&w, &p, 1, &from, Goal::Arrive(first.arrival + 1e4)).unwrap();
         assert!(late.off_goal.unwrap() < -1000.0);

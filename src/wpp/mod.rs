@@ -287,6 +287,7 @@ impl Planner {
         let w = params.weights;
         // The entry turn depends only on a walk's first vertex: work it out once per vertex.
         let mut entries: std::collections::HashMap<u32, Option<Option<V2>>> = Default::default();
+        let mut keep_out_cache = crate::dts::KeepOutCache::default();
         self.search(
             veh,
             params,
@@ -300,7 +301,14 @@ impl Planner {
                     };
                     crate::dts::entry_point(veh.start, veh.heading, next, veh.entry_radius()).ok()
                 });
-                flyable_route(veh, aug, &walk.vertices, entry, &me.keep_out)
+                flyable_route(
+                    veh,
+                    aug,
+                    &walk.vertices,
+                    entry,
+                    &me.keep_out,
+                    &mut keep_out_cache,
+                )
             },
             |me, _, walk, exposures, cost, (route, v_hi)| {
                 me.candidate(
@@ -534,6 +542,7 @@ fn flyable_route(
     vertices: &[u32],
     entry: Option<Option<V2>>,
     keep_out: &[(V2, f64)],
+    keep_out_cache: &mut crate::dts::KeepOutCache,
 ) -> Result<(Route, f64), f64> {
     // The walk's points, with the exact start and target (they may have merged into a vertex
     // within the tolerance).
@@ -547,7 +556,7 @@ fn flyable_route(
             .map_err(|_| -1.0)?;
     let v_hi = route
         .max_speed(veh.turn_rate)
-        .min(route.keep_out_speed(keep_out, veh.turn_rate))
+        .min(route.keep_out_speed_cached(keep_out, veh.turn_rate, keep_out_cache))
         .min(veh.v_max);
     if v_hi < veh.v_min {
         return Err(v_hi);

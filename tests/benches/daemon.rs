@@ -1,0 +1,135 @@
+//! Hot paths of the onboard daemon (issue 4): planning from MISSION_START on the paper
+//! scenario (the time to the first setpoint is this plus a few microseconds of IO), and one
+//! tracker/commander step (reference, tracker, setpoint decision, and encoding the two
+//! GUIDED_CHANGE commands).
+//!
+//! Targets: MISSION_START to first setpoint < 50 ms; tracker/commander < 1% of a core at 20x
+//! speedup, that is under 500 us per 10 Hz measurement (200 measurements per wall second).
+
+use std::hint::black_box;
+use std::time::Duration;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+
+use cotiming::daemon::params::CoopParams;
+use cotiming::daemon::pilot::{Action, Flown, Pilot};
+use cotiming::daemon::planner::{self, Goal};
+use cotiming::daemon::tracker::{Measured, TrackerConfig};
+use cotiming::daemon::world::{Target, World};
+use cotiming::dialect::cotiming::{COMMAND_INT_DATA, MavCmd, MavMessage};
+use cotiming::geom::{V2, unit};
+use cotiming::scenario::Scenario;
+
+/// UAV 1 of the paper's simultaneous mission, its 33 threats with 50 m keep-outs.
+fn paper() -> (World, Measured, CoopParams) {
+    let text = include_str!("../../configs/scenarios/simultaneous.toml");
+    let sc = match Scenario::parse(text, "simultaneous.toml") {
+        Ok(sc) => sc,
+        Err(e) => panic!("{e}"),
+    };
+    let u = sc.uavs[0].vehicle;
+    let world = World {
+        target: Target {
+            seq: 1,
+            pos: u.target,
+            alt: 100.0,
+            alt_frame: cotiming::dialect::cotiming::MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT,
+            radius: 30.0,
+        },
+        threats: sc.threats.clone(),
+        keep_out: sc.threats.iter().map(|&h| (h, 50.0)).collect(),
+        area: sc.area,
+        ignored: Vec::new(),
+    };
+    let m = Measured {
+        t: 1.8e9,
+        pos: u.start,
+        vel: unit(u.heading) * 25.0,
+        yaw: u.heading,
+        airspeed: 25.0,
+    };
+    let mut p = CoopParams::default();
+    for (name, v) in [
+        ("COOP_V_MIN", u.v_min),
+        ("COOP_V_MAX", u.v_max),
+        ("COOP_TURN_RATE", u.turn_rate.to_degrees()),
+    ] {
+        if let Err(e) = p.set(name, v as f32) {
+            panic!("{e}");
+        }
+    }
+    (world, m, p)
+}
+
+fn command(course_deg: f32) -> MavMessage {
+    MavMessage::COMMAND_INT(COMMAND_INT_DATA {
+        param2: course_deg,
+        command: MavCmd::MAV_CMD_GUIDED_CHANGE_HEADING,
+        target_system: 1,
+        target_component: 1,
+        ..Default::default()
+    })
+}
+
+fn daemon(c: &mut Criterion) {
+    let (world, m, p) = paper();
+    let mut g = c.benchmark_group("daemon");
+    g.sample_size(20).measurement_time(Duration::from_secs(4));
+    g.bench_function("plan_from_mission_start_paper_uav1", |b| {
+        b.iter(|| {
+            planner::plan(
+                black_box(&world),
+                &p,
+                1,
+                black_box(&m),
+                Goal::Best { earliest: 0.0 },
+            )
+        })
+    });
+    let plan = match planner::plan(&world, &p, 1, &m, Goal::Best { earliest: 0.0 }) {
+        Ok(pl) => pl,
+        Err(e) => panic!("{e}"),
+    };
+    let duration = plan.path.duration();
+    let t0 = plan.t0;
+    let path = plan.path.clone();
+    let mut pilot = Pilot::new(TrackerConfig::default());
+    pilot.fly(Flown {
+        id: 1,
+        plan,
+        target: world.target.pos,
+        radius: 30.0,
+    });
+    let mut k = 0u64;
+    g.bench_function("tracker_commander_step", |b| {
+        b.iter(|| {
+            // Measurements along the path, a little off it, 10 Hz.
+            k += 1;
+            let tau = (k as f64 * 0.1) % (0.9 * duration);
+            let r = path.sample(tau);
+            let meas = Measured {
+                t: t0 + tau,
+                pos: r.pos + V2::new(1.5, -2.0),
+                vel: unit(r.heading) * r.speed,
+                yaw: r.heading,
+                airspeed: r.speed,
+            };
+            let mut bytes = 0;
+            for a in pilot.on_measurement(&meas) {
+                if let Action::Setpoint(sp) = a {
+                    for msg in [
+                        command(sp.course.to_degrees() as f32),
+                        command(sp.airspeed as f32),
+                    ] {
+                        bytes += cotiming::mavframe::encode(1, 191, 0, &msg).len();
+                    }
+                }
+            }
+            black_box(bytes)
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, daemon);
+criterion_main!(benches);
