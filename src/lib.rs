@@ -11,6 +11,7 @@ pub mod dts;
 pub mod exposure;
 pub mod geodesy;
 pub mod geom;
+pub mod located;
 pub mod mavframe;
 pub mod oracle;
 pub mod plan;

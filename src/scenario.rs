@@ -29,14 +29,7 @@ pub const DEFAULT_C_FUEL: f64 = 1.0e-4;
 const MAX_COORD: f64 = 1.0e7;
 
 /// A problem in a scenario file, located.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{file}:{line}:{col}: {msg}")]
-pub struct ScenarioError {
-    pub file: String,
-    pub line: usize,
-    pub col: usize,
-    pub msg: String,
-}
+pub type ScenarioError = crate::located::Located;
 
 /// The timing constraint's name (documentation; `delta_s` and `tau_s` decide).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -192,14 +185,7 @@ struct RawUav {
     turn_rate_max_deg_s: SNum,
 }
 
-/// Byte offset to 1-based line and column (in characters).
-fn line_col(text: &str, offset: usize) -> (usize, usize) {
-    let offset = offset.min(text.len());
-    let before = text.get(..offset).unwrap_or(text);
-    let line = before.matches('\n').count() + 1;
-    let col = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
-    (line, col)
-}
+use crate::located::line_col;
 
 struct Ctx<'a> {
     file: &'a str,
@@ -208,13 +194,7 @@ struct Ctx<'a> {
 
 impl Ctx<'_> {
     fn err(&self, span: Range<usize>, msg: impl Into<String>) -> ScenarioError {
-        let (line, col) = line_col(self.text, span.start);
-        ScenarioError {
-            file: self.file.to_string(),
-            line,
-            col,
-            msg: msg.into(),
-        }
+        ScenarioError::at(self.text, self.file, span.start, msg)
     }
     fn pos(&self, span: Range<usize>) -> (usize, usize) {
         line_col(self.text, span.start)
@@ -249,22 +229,16 @@ impl Scenario {
     /// Reads and checks a scenario file.
     pub fn load(path: &std::path::Path) -> Result<Scenario, ScenarioError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| ScenarioError {
-            file: file.clone(),
-            line: 1,
-            col: 1,
-            msg: format!("cannot read the scenario: {e}"),
-        })?;
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| ScenarioError::unreadable(&file, "scenario", &e))?;
         Scenario::parse(&text, &file)
     }
 
     /// Parses and checks scenario text; `file` names it in errors.
     pub fn parse(text: &str, file: &str) -> Result<Scenario, ScenarioError> {
         let cx = Ctx { file, text };
-        let raw: RawScenario = toml::from_str(text).map_err(|e| {
-            let span = e.span().unwrap_or(0..0);
-            cx.err(span, e.message().trim().to_string())
-        })?;
+        let raw: RawScenario =
+            toml::from_str(text).map_err(|e| ScenarioError::toml(text, file, &e))?;
         let mut warnings = Vec::new();
 
         let mut planner = PlannerConfig::default();

@@ -4,14 +4,7 @@
 use serde::Deserialize;
 
 /// A problem in an airframe file, located.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{file}:{line}:{col}: {msg}")]
-pub struct AirframeError {
-    pub file: String,
-    pub line: usize,
-    pub col: usize,
-    pub msg: String,
-}
+pub type AirframeError = cotiming::located::Located;
 
 #[allow(non_snake_case)]
 #[derive(Debug, Clone, Deserialize, PartialEq)]
@@ -182,13 +175,6 @@ pub struct PropConstants {
 /// The Aerosonde airframe, built into the binaries so the simulator runs without files.
 pub const AEROSONDE: &str = include_str!("../../configs/airframes/aerosonde.toml");
 
-fn line_col(text: &str, offset: usize) -> (usize, usize) {
-    let before = text.get(..offset.min(text.len())).unwrap_or(text);
-    let line = before.matches('\n').count() + 1;
-    let col = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
-    (line, col)
-}
-
 impl Airframe {
     /// The built-in Aerosonde.
     pub fn aerosonde() -> Airframe {
@@ -199,31 +185,15 @@ impl Airframe {
 
     pub fn load(path: &std::path::Path) -> Result<Airframe, AirframeError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| AirframeError {
-            file: file.clone(),
-            line: 1,
-            col: 1,
-            msg: format!("cannot read the airframe: {e}"),
-        })?;
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| AirframeError::unreadable(&file, "airframe", &e))?;
         Airframe::parse(&text, &file)
     }
 
     pub fn parse(text: &str, file: &str) -> Result<Airframe, AirframeError> {
-        let err = |offset: usize, msg: String| {
-            let (line, col) = line_col(text, offset);
-            AirframeError {
-                file: file.to_string(),
-                line,
-                col,
-                msg,
-            }
-        };
-        let raw: RawAirframe = toml::from_str(text).map_err(|e| {
-            err(
-                e.span().map_or(0, |s| s.start),
-                e.message().trim().to_string(),
-            )
-        })?;
+        let err = |offset: usize, msg: String| AirframeError::at(text, file, offset, msg);
+        let raw: RawAirframe =
+            toml::from_str(text).map_err(|e| AirframeError::toml(text, file, &e))?;
         let m = &raw.mass;
         let g = &raw.geometry;
         let all = [

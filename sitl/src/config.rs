@@ -22,14 +22,8 @@ use serde::Deserialize;
 use crate::vehicle::Start;
 use crate::wind::Dryden;
 
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{file}:{line}:{col}: {msg}")]
-pub struct ConfigError {
-    pub file: String,
-    pub line: usize,
-    pub col: usize,
-    pub msg: String,
-}
+/// A problem in the simulator's configuration, located.
+pub type ConfigError = cotiming::located::Located;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -134,31 +128,14 @@ impl Config {
 
     pub fn load(path: &std::path::Path) -> Result<Config, ConfigError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| ConfigError {
-            file: file.clone(),
-            line: 1,
-            col: 1,
-            msg: format!("cannot read the configuration: {e}"),
-        })?;
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| ConfigError::unreadable(&file, "configuration", &e))?;
         Config::parse(&text, &file)
     }
 
     pub fn parse(text: &str, file: &str) -> Result<Config, ConfigError> {
-        let err = |offset: usize, msg: String| {
-            let before = text.get(..offset.min(text.len())).unwrap_or(text);
-            ConfigError {
-                file: file.to_string(),
-                line: before.matches('\n').count() + 1,
-                col: before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1,
-                msg,
-            }
-        };
-        let raw: RawConfig = toml::from_str(text).map_err(|e| {
-            err(
-                e.span().map_or(0, |s| s.start),
-                e.message().trim().to_string(),
-            )
-        })?;
+        let err = |offset: usize, msg: String| ConfigError::at(text, file, offset, msg);
+        let raw: RawConfig = toml::from_str(text).map_err(|e| ConfigError::toml(text, file, &e))?;
         let origin = match &raw.origin {
             Some(o) => {
                 let [lat, lon, alt] = *o.get_ref();

@@ -32,14 +32,8 @@ use serde::Deserialize;
 use crate::daemon::params::CoopParams;
 use crate::geodesy::Geodetic;
 
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{file}:{line}:{col}: {msg}")]
-pub struct ConfigError {
-    pub file: String,
-    pub line: usize,
-    pub col: usize,
-    pub msg: String,
-}
+/// A problem in the daemon's configuration, located.
+pub type ConfigError = crate::located::Located;
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -109,32 +103,15 @@ pub struct DaemonConfig {
 impl DaemonConfig {
     pub fn load(path: &Path) -> Result<DaemonConfig, ConfigError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| ConfigError {
-            file: file.clone(),
-            line: 1,
-            col: 1,
-            msg: format!("cannot read the configuration: {e}"),
-        })?;
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| ConfigError::unreadable(&file, "configuration", &e))?;
         let dir = path.parent().unwrap_or(Path::new("."));
         DaemonConfig::parse(&text, &file, dir)
     }
 
     pub fn parse(text: &str, file: &str, dir: &Path) -> Result<DaemonConfig, ConfigError> {
-        let err = |offset: usize, msg: String| {
-            let before = text.get(..offset.min(text.len())).unwrap_or(text);
-            ConfigError {
-                file: file.to_string(),
-                line: before.matches('\n').count() + 1,
-                col: before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1,
-                msg,
-            }
-        };
-        let raw: Raw = toml::from_str(text).map_err(|e| {
-            err(
-                e.span().map_or(0, |s| s.start),
-                e.message().trim().to_string(),
-            )
-        })?;
+        let err = |offset: usize, msg: String| ConfigError::at(text, file, offset, msg);
+        let raw: Raw = toml::from_str(text).map_err(|e| ConfigError::toml(text, file, &e))?;
         let system_id = match u8::try_from(*raw.system_id.get_ref()) {
             Ok(id) if id >= 1 => id,
             _ => {
