@@ -68,6 +68,17 @@ def free_base_port(vehicles=1):
     raise RuntimeError("no free UDP ports")
 
 
+def terminate(proc):
+    """SIGTERM, then SIGKILL if the process is still there after 5 s."""
+    if proc and proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
 class Sitl:
     """A running cotiming-sitl; use as a context manager."""
 
@@ -104,13 +115,7 @@ class Sitl:
         return self
 
     def __exit__(self, *exc):
-        if self.proc and self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
+        terminate(self.proc)
         if self.log:
             self.log.close()
         return False
@@ -159,13 +164,7 @@ class Daemon:
         self.log.close()
 
     def stop(self):
-        if self.proc and self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
+        terminate(self.proc)
         if not self.log.closed:
             self.log.close()
 

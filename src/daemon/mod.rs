@@ -187,19 +187,7 @@ pub async fn run(cfg: DaemonConfig) -> Result<(), DaemonError> {
         }
         None => (None, None),
     };
-    let sock = UdpSocket::bind(cfg.bind)
-        .await
-        .map_err(|source| DaemonError::Bind {
-            what: "autopilot link",
-            addr: cfg.bind,
-            source,
-        })?;
-    let ap = Arc::new(Link::new(
-        "autopilot",
-        Arc::new(sock),
-        cfg.system_id,
-        tlog_tx.clone(),
-    ));
+    let ap = Arc::new(bind("autopilot link", cfg.bind, cfg.system_id, tlog_tx.clone()).await?);
     let mut dispatch = Dispatch::default();
     let hb_rx = dispatch.route(&[HEARTBEAT]);
     let params_rx_in = dispatch.route(&[PARAM_REQUEST_READ, PARAM_REQUEST_LIST, PARAM_SET]);
@@ -253,19 +241,8 @@ pub async fn run(cfg: DaemonConfig) -> Result<(), DaemonError> {
         )),
     ];
     if let Some(team) = &cfg.team {
-        let s = UdpSocket::bind(team.bind)
-            .await
-            .map_err(|source| DaemonError::Bind {
-                what: "team link",
-                addr: team.bind,
-                source,
-            })?;
-        let team_link = Arc::new(Link::new(
-            "team",
-            Arc::new(s),
-            cfg.system_id,
-            tlog_tx.clone(),
-        ));
+        let team_link =
+            Arc::new(bind("team link", team.bind, cfg.system_id, tlog_tx.clone()).await?);
         // The team messages come with the team protocol; until then the link is recorded only.
         tasks.push(tokio::spawn(team_link.receive(Dispatch::default())));
     }
@@ -288,6 +265,19 @@ pub async fn run(cfg: DaemonConfig) -> Result<(), DaemonError> {
         let _ = tokio::time::timeout(Duration::from_secs(2), t).await;
     }
     Ok(())
+}
+
+/// A link on a UDP socket of its own, bound to `addr`.
+async fn bind(
+    what: &'static str,
+    addr: SocketAddr,
+    sysid: u8,
+    tlog: Option<link::TlogTx>,
+) -> Result<Link, DaemonError> {
+    let sock = UdpSocket::bind(addr)
+        .await
+        .map_err(|source| DaemonError::Bind { what, addr, source })?;
+    Ok(Link::new(what, Arc::new(sock), sysid, tlog))
 }
 
 async fn shutdown_signal() {
@@ -1148,7 +1138,7 @@ impl Flight {
                     )
                     .await;
                 }
-                Action::Arrived { at, miss, error } => {
+                Action::Arrived(pilot::Arrival { at, miss, error }) => {
                     let msg = format!(
                         "arrived: {error:+.2} s from the plan, {miss:.1} m from the target (boot {:.2} s)",
                         at - tel.clock_offset
@@ -1210,7 +1200,7 @@ impl Flight {
         let state = match (self.mission, self.pilot.phase()) {
             (Mission::Active { .. }, Phase::Idle) => CoopState::COOP_STATE_PLANNING,
             (_, Phase::Flying) if self.mission != Mission::Idle => CoopState::COOP_STATE_FLYING,
-            (_, Phase::Arrived { .. }) => CoopState::COOP_STATE_ARRIVED,
+            (_, Phase::Arrived(_)) => CoopState::COOP_STATE_ARRIVED,
             (_, Phase::Missed { .. }) => CoopState::COOP_STATE_MISSED,
             (Mission::Idle, Phase::Flying) => CoopState::COOP_STATE_PAUSED,
             _ => CoopState::COOP_STATE_IDLE,
@@ -1222,7 +1212,7 @@ impl Flight {
             along_track_error: sp.map_or(f32::NAN, |s| s.along as f32),
             cross_track_error: sp.map_or(f32::NAN, |s| s.cross as f32),
             arrival_error: match self.pilot.phase() {
-                Phase::Arrived { error, .. } => error as f32,
+                Phase::Arrived(a) => a.error as f32,
                 _ => f32::NAN,
             },
             ..Default::default()

@@ -11,16 +11,22 @@ use crate::geom::{V2, wrap_pi};
 /// Setpoints go out at least this often (vehicle time, s).
 pub const SETPOINT_PERIOD: f64 = 0.2;
 
+/// The measured arrival.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Arrival {
+    /// Time of the closest approach (vehicle clock, s).
+    pub at: f64,
+    /// Distance from the target then (m).
+    pub miss: f64,
+    /// Measured minus planned arrival (s).
+    pub error: f64,
+}
+
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Phase {
     Idle,
     Flying,
-    /// Arrived: measured arrival time, miss distance (m), error (s, measured - planned).
-    Arrived {
-        at: f64,
-        miss: f64,
-        error: f64,
-    },
+    Arrived(Arrival),
     /// The reference ended and the target was never within its radius.
     Missed {
         closest: f64,
@@ -31,11 +37,7 @@ pub enum Phase {
 pub enum Action {
     /// Course over ground (rad) and airspeed (m/s) to command.
     Setpoint(Setpoint),
-    Arrived {
-        at: f64,
-        miss: f64,
-        error: f64,
-    },
+    Arrived(Arrival),
     Missed {
         closest: f64,
     },
@@ -156,8 +158,9 @@ impl Pilot {
                 let at = pm.t + dt;
                 let miss = (e + v * dt).norm();
                 let error = at - f.plan.arrival;
-                self.phase = Phase::Arrived { at, miss, error };
-                out.push(Action::Arrived { at, miss, error });
+                let a = Arrival { at, miss, error };
+                self.phase = Phase::Arrived(a);
+                out.push(Action::Arrived(a));
                 return out;
             }
         }
@@ -250,22 +253,22 @@ mod tests {
             for a in p.on_measurement(&m) {
                 match a {
                     Action::Setpoint(_) => sent += 1,
-                    Action::Arrived { at, miss, error } => arrived = Some((at, miss, error)),
+                    Action::Arrived(a) => arrived = Some(a),
                     Action::Missed { .. } => panic!("missed"),
                 }
             }
             k += 1;
         }
-        let (at, miss, error) = arrived.unwrap();
-        assert!(error.abs() < 0.01, "{error}");
-        assert!((at - arrival).abs() < 0.01 && miss < 0.5, "{at} {miss}");
+        let a = arrived.unwrap();
+        assert!(a.error.abs() < 0.01, "{}", a.error);
+        assert!((a.at - arrival).abs() < 0.01 && a.miss < 0.5, "{a:?}");
         // 5 Hz on the straights; turns (course changes above 5 degrees) may add a few.
         let min = (end * 5.0) as usize;
         assert!(
             sent >= min && sent < min + min / 5,
             "{sent} setpoints over {end} s"
         );
-        assert_eq!(p.phase(), Phase::Arrived { at, miss, error });
+        assert_eq!(p.phase(), Phase::Arrived(a));
     }
 
     /// A re-plan that starts later on the path waits for its time.
