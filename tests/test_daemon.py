@@ -408,5 +408,39 @@ class Restart(unittest.TestCase):
         check_arrival(self, f, "daemon killed and restarted mid-flight, speedup 20")
 
 
+class Link(unittest.TestCase):
+    def test_waits_quietly_for_the_autopilot_and_notices_it_go_and_come_back(self):
+        sitl = Sitl(speedup="10")  # ports chosen, not started yet
+        d = Daemon(sitl, params=dict(PARAMS, COOP_KAPPA=0.9)).start()
+        try:
+            # Nobody at the autopilot's port: no busy loop while waiting.
+            cpu0 = cpu_seconds(d.proc.pid)
+            time.sleep(3.0)
+            idle = (cpu_seconds(d.proc.pid) - cpu0) / 3.0
+            print("daemon CPU with no autopilot: %.2f%% of a core" % (100 * idle))
+            self.assertLess(idle, 0.02)
+            with sitl:
+                gcs = connect(sitl.port(1))
+                self.assertEqual(upload(gcs, items(MISSION), mav.MAV_MISSION_TYPE_MISSION).type, mav.MAV_MISSION_ACCEPTED)
+                self.assertEqual(upload(gcs, items(FENCE, True), mav.MAV_MISSION_TYPE_FENCE).type, mav.MAV_MISSION_ACCEPTED)
+                self.assertEqual(start_mission(gcs).result, mav.MAV_RESULT_ACCEPTED)
+            # The autopilot is gone (simulator stopped): the link is reported lost.
+            deadline = time.time() + 10
+            while time.time() < deadline and "autopilot link lost" not in d.output():
+                time.sleep(0.2)
+            self.assertIn("autopilot link lost", d.output())
+            # A new autopilot on the same port: linked again, its stores downloaded again.
+            with Sitl(speedup="10", base_port=sitl.base) as again:
+                gcs = connect(again.port(1))
+                self.assertEqual(upload(gcs, items(MISSION), mav.MAV_MISSION_TYPE_MISSION).type, mav.MAV_MISSION_ACCEPTED)
+                deadline = time.time() + 10
+                while time.time() < deadline and d.output().count("autopilot link up") < 2:
+                    time.sleep(0.2)
+                self.assertEqual(d.output().count("autopilot link up"), 2, d.output()[-2000:])
+        finally:
+            d.stop()
+        self.assertNotIn("panicked", d.output())
+
+
 if __name__ == "__main__":
     unittest.main(verbosity=2)

@@ -534,7 +534,8 @@ async fn mission_task(
     loop {
         let mut events = Vec::new();
         tokio::select! {
-            _ = tick.tick() => {
+            // Timeouts matter only while a download is in progress.
+            _ = tick.tick(), if active.is_some() => {
                 if let Some((d, _)) = &mut active {
                     events = d.on_tick(now());
                 }
@@ -864,7 +865,7 @@ impl Flight {
         self.planning = true;
         self.generation += 1;
         let generation = self.generation;
-        let p = self.params;
+        let p = planning_params(&self.params, &self.cfg.airframe, self.pilot.wind());
         let id = self.cfg.system_id;
         let tx = self.plan_tx.clone();
         let asked = std::time::Instant::now();
@@ -1234,6 +1235,28 @@ impl Flight {
     }
 }
 
+/// Airspeed kept in hand beyond the wind when narrowing the planning speeds (m/s).
+const WIND_MARGIN: f64 = 1.0;
+
+/// The parameters a plan is made with: the ground speeds narrowed, when the wind would need
+/// airspeeds outside the autopilot's limits to fly them, by the wind estimate and a margin (a
+/// plan the aircraft cannot fly in this wind would be a lie). When that leaves no speeds, the
+/// parameters are used as set.
+fn planning_params(p: &CoopParams, af: &config::Airframe, wind: V2) -> CoopParams {
+    let w = wind.norm();
+    if !w.is_finite() {
+        return *p;
+    }
+    let lo = p.get(params::V_MIN).max(af.airspeed_min + w + WIND_MARGIN);
+    let hi = p.get(params::V_MAX).min(af.airspeed_max - w - WIND_MARGIN);
+    let mut q = *p;
+    if lo <= hi {
+        q.values[params::V_MIN] = lo as f32;
+        q.values[params::V_MAX] = hi as f32;
+    }
+    q
+}
+
 async fn read_resume(path: &std::path::Path) -> Option<Resume> {
     let text = tokio::fs::read_to_string(path).await.ok()?;
     serde_json::from_str(&text).ok()
@@ -1456,5 +1479,27 @@ mod tests {
             statustext(MavSeverity::MAV_SEVERITY_INFO, "short", 7).len(),
             1
         );
+    }
+}
+
+#[cfg(test)]
+mod wind_tests {
+    use super::*;
+
+    #[test]
+    fn planning_speeds_leave_room_for_the_wind() {
+        let af = config::Airframe {
+            airspeed_min: 15.0,
+            airspeed_max: 35.0,
+            roll_limit: 0.5,
+        };
+        let p = CoopParams::default(); // 20..28 m/s
+        let calm = planning_params(&p, &af, V2::zeros());
+        assert_eq!(calm, p);
+        let windy = planning_params(&p, &af, V2::new(3.0, 4.0)); // 5 m/s
+        assert_eq!(windy.get(params::V_MIN), 21.0);
+        assert_eq!(windy.get(params::V_MAX), 28.0);
+        let gale = planning_params(&p, &af, V2::new(0.0, 15.0)); // nothing left: as set
+        assert_eq!(gale, p);
     }
 }

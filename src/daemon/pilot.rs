@@ -82,6 +82,11 @@ impl Pilot {
         }
     }
 
+    /// The wind estimate (north, east, m/s), zero before any measurement.
+    pub fn wind(&self) -> V2 {
+        self.tracker.wind()
+    }
+
     pub fn phase(&self) -> Phase {
         self.phase
     }
