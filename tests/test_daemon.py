@@ -356,6 +356,17 @@ class BadInput(unittest.TestCase):
                     self.assertAlmostEqual(pv.param_value, old, places=6, msg=name)
                     st = wait_for(gcs, "STATUSTEXT", lambda m: "refused" in m.text, timeout=5)
                     self.assertIsNotNone(st, name)
+                # The whole table, on request, from the companion.
+                drain(gcs)
+                gcs.mav.param_request_list_send(COMPANION[0], COMPANION[1])
+                names = set()
+                deadline = time.time() + 5
+                while time.time() < deadline and len(names) < 13:
+                    pv = wait_for(gcs, "PARAM_VALUE", lambda m: m.param_id.startswith("COOP_"), timeout=1)
+                    if pv is not None:
+                        self.assertEqual(pv.param_count, 13)
+                        names.add(pv.param_id)
+                self.assertEqual(len(names), 13, names)
                 # Starting before there is a mission: refused with a reason.
                 ack = start_mission(gcs, timeout=5)
                 self.assertIn(ack.result, (mav.MAV_RESULT_DENIED, mav.MAV_RESULT_TEMPORARILY_REJECTED))
@@ -379,6 +390,10 @@ class BadInput(unittest.TestCase):
                 nowp = "QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t40.2338\t-111.6585\t1387.0\t1\n1\t0\t3\t178\t0\t22\t-1\t0\t0\t0\t0\t1\n"
                 self.assertEqual(upload(gcs, items(nowp), mav.MAV_MISSION_TYPE_MISSION).type, mav.MAV_MISSION_ACCEPTED)
                 self.assertTrue(f.until(lambda f: any("no NAV_WAYPOINT" in t for t in f.texts), 10), f.texts)
+                # A waypoint with no position (latitude and longitude 0): refused by the daemon.
+                nopos = "QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t40.2338\t-111.6585\t1387.0\t1\n1\t0\t3\t16\t0\t0\t0\t0\t0\t0\t100\t1\n"
+                self.assertEqual(upload(gcs, items(nopos), mav.MAV_MISSION_TYPE_MISSION).type, mav.MAV_MISSION_ACCEPTED)
+                self.assertTrue(f.until(lambda f: any("has no position" in t for t in f.texts), 10), f.texts)
                 # An item the autopilot does not know: refused at upload, nothing changes.
                 unknown = "QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t40.2338\t-111.6585\t1387.0\t1\n1\t0\t3\t31999\t0\t0\t0\t0\t40.24\t-111.65\t100\t1\n"
                 ack = upload(gcs, items(unknown), mav.MAV_MISSION_TYPE_MISSION)
@@ -403,6 +418,12 @@ class Restart(unittest.TestCase):
             self.assertTrue(f.until(lambda f: any(t.startswith("resuming") for t in f.texts), 20), f.texts)
             self.assertTrue(f.until(lambda f: f.state() == mav.COOP_STATE_FLYING and abs(f.planned_arrival() - goal) < 0.01, 30),
                             "resumed plan arrives at %.2f, the mission said %.2f" % (f.planned_arrival(), goal))
+            # The value set from the GCS before the crash survived it (params_file).
+            drain(f.gcs)
+            f.gcs.mav.param_request_read_send(COMPANION[0], COMPANION[1], b"COOP_KAPPA", -1)
+            pv = wait_for(f.gcs, "PARAM_VALUE", lambda m: m.param_id == "COOP_KAPPA", timeout=5)
+            self.assertIsNotNone(pv)
+            self.assertAlmostEqual(pv.param_value, 0.9, places=6)
 
         f, out = fly_mission(self, 20, during=during)
         check_arrival(self, f, "daemon killed and restarted mid-flight, speedup 20")
@@ -423,7 +444,18 @@ class Link(unittest.TestCase):
                 gcs = connect(sitl.port(1))
                 self.assertEqual(upload(gcs, items(MISSION), mav.MAV_MISSION_TYPE_MISSION).type, mav.MAV_MISSION_ACCEPTED)
                 self.assertEqual(upload(gcs, items(FENCE, True), mav.MAV_MISSION_TYPE_FENCE).type, mav.MAV_MISSION_ACCEPTED)
-                self.assertEqual(start_mission(gcs).result, mav.MAV_RESULT_ACCEPTED)
+                # This time the start comes as COMMAND_INT, as QGroundControl sends commands.
+                ack = None
+                deadline = time.time() + 20
+                while time.time() < deadline:
+                    drain(gcs)
+                    gcs.mav.command_int_send(COMPANION[0], COMPANION[1], 0, mav.MAV_CMD_MISSION_START, 0, 0, 0, 0, 0, 0, 0, 0, 0)
+                    ack = wait_for(gcs, "COMMAND_ACK", lambda a: a.command == mav.MAV_CMD_MISSION_START, timeout=2)
+                    if ack is not None and ack.result != mav.MAV_RESULT_TEMPORARILY_REJECTED:
+                        break
+                    time.sleep(0.3)
+                self.assertEqual(ack.result, mav.MAV_RESULT_ACCEPTED)
+                self.assertTrue(Flight(gcs).until(lambda f: f.state() == mav.COOP_STATE_FLYING, 10))
             # The autopilot is gone (simulator stopped): the link is reported lost.
             deadline = time.time() + 10
             while time.time() < deadline and "autopilot link lost" not in d.output():
