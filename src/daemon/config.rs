@@ -180,11 +180,14 @@ impl DaemonConfig {
             }
         };
         let mut params = CoopParams::default();
-        for (name, v) in &raw.params {
-            params
-                .set(name, *v.get_ref() as f32)
-                .map_err(|e| err(v.span().start, e.to_string()))?;
-        }
+        let table: Vec<(&String, &toml::Spanned<f64>)> = raw.params.iter().collect();
+        params
+            .set_all(
+                table
+                    .iter()
+                    .map(|(name, v)| (name.as_str(), *v.get_ref() as f32)),
+            )
+            .map_err(|(k, e)| err(table[k].1.span().start, e.to_string()))?;
         let rel = |p: &str| {
             let p = PathBuf::from(p);
             if p.is_absolute() { p } else { dir.join(p) }

@@ -10,6 +10,10 @@ use std::fmt::Write as _;
 #[derive(Debug, Clone, Copy)]
 pub struct Spec {
     pub name: &'static str,
+    /// Built-in default (the Aerosonde on the bundled SITL: ground speeds with 5 m/s of room
+    /// each side of its 15..35 m/s airspeed limits for wind, and a turn rate its 30 degree bank
+    /// holds at 28 m/s with margin).
+    pub default: f32,
     pub min: f64,
     pub max: f64,
     /// Integer-valued (sent as REAL32 like ArduPilot does, but refused when fractional).
@@ -17,9 +21,17 @@ pub struct Spec {
     pub help: &'static str,
 }
 
-const fn spec(name: &'static str, min: f64, max: f64, integer: bool, help: &'static str) -> Spec {
+const fn spec(
+    name: &'static str,
+    default: f32,
+    min: f64,
+    max: f64,
+    integer: bool,
+    help: &'static str,
+) -> Spec {
     Spec {
         name,
+        default,
         min,
         max,
         integer,
@@ -32,12 +44,14 @@ pub const SPECS: [Spec; 13] = [
     spec(
         "COOP_TIMING",
         0.0,
+        0.0,
         2.0,
         true,
         "timing kind: 0 simultaneous, 1 tight, 2 loose (documentation; DELTA/TAU decide)",
     ),
     spec(
         "COOP_DELTA",
+        0.0,
         0.0,
         86_400.0,
         false,
@@ -46,12 +60,14 @@ pub const SPECS: [Spec; 13] = [
     spec(
         "COOP_TAU",
         0.0,
+        0.0,
         86_400.0,
         false,
         "this UAV's window width (s); 0 for an exact time",
     ),
     spec(
         "COOP_KAPPA",
+        0.5,
         0.0,
         1.0,
         false,
@@ -59,6 +75,7 @@ pub const SPECS: [Spec; 13] = [
     ),
     spec(
         "COOP_K",
+        10.0,
         1.0,
         100.0,
         true,
@@ -66,6 +83,7 @@ pub const SPECS: [Spec; 13] = [
     ),
     spec(
         "COOP_C_THREAT",
+        3.0e9,
         0.0,
         1e15,
         false,
@@ -73,6 +91,7 @@ pub const SPECS: [Spec; 13] = [
     ),
     spec(
         "COOP_C_FUEL",
+        1.0e-4,
         0.0,
         1e3,
         false,
@@ -80,6 +99,7 @@ pub const SPECS: [Spec; 13] = [
     ),
     spec(
         "COOP_V_MIN",
+        20.0,
         5.0,
         80.0,
         false,
@@ -87,6 +107,7 @@ pub const SPECS: [Spec; 13] = [
     ),
     spec(
         "COOP_V_MAX",
+        28.0,
         5.0,
         80.0,
         false,
@@ -94,6 +115,7 @@ pub const SPECS: [Spec; 13] = [
     ),
     spec(
         "COOP_TURN_RATE",
+        8.0,
         1.0,
         60.0,
         false,
@@ -102,6 +124,7 @@ pub const SPECS: [Spec; 13] = [
     spec(
         "COOP_TEAM",
         0.0,
+        0.0,
         16_777_215.0,
         true,
         "team members: bit i-1 set for system id i (1..24); 0 flies alone",
@@ -109,12 +132,14 @@ pub const SPECS: [Spec; 13] = [
     spec(
         "COOP_TS_MIN",
         0.0,
+        0.0,
         86_400.0,
         false,
         "earliest Ts, in seconds after MISSION_START",
     ),
     spec(
         "COOP_ACC_RAD",
+        30.0,
         1.0,
         1000.0,
         false,
@@ -170,25 +195,10 @@ pub enum ParamError {
 }
 
 impl Default for CoopParams {
-    /// Defaults for the Aerosonde on the bundled SITL: speeds with 5 m/s of room each side of
-    /// its 15..35 m/s airspeed limits for wind, and a turn rate its 30 degree bank holds at
-    /// 28 m/s with margin.
     fn default() -> Self {
-        let mut values = [0.0f32; SPECS.len()];
-        values[TIMING] = 0.0;
-        values[DELTA] = 0.0;
-        values[TAU] = 0.0;
-        values[KAPPA] = 0.5;
-        values[K] = 10.0;
-        values[C_THREAT] = 3.0e9;
-        values[C_FUEL] = 1.0e-4;
-        values[V_MIN] = 20.0;
-        values[V_MAX] = 28.0;
-        values[TURN_RATE] = 8.0;
-        values[TEAM] = 0.0;
-        values[TS_MIN] = 0.0;
-        values[ACC_RAD] = 30.0;
-        CoopParams { values }
+        CoopParams {
+            values: SPECS.map(|s| s.default),
+        }
     }
 }
 
@@ -203,39 +213,43 @@ impl CoopParams {
 
     /// Sets `name` to `value` after the checks; the table is unchanged on error.
     pub fn set(&mut self, name: &str, value: f32) -> Result<usize, ParamError> {
-        let i = Self::index(name).ok_or_else(|| ParamError::Unknown(name.to_string()))?;
-        let s = SPECS[i];
-        if !value.is_finite() {
-            return Err(ParamError::NotFinite {
-                name: s.name,
-                value,
-            });
-        }
-        let v = value as f64;
-        if v < s.min || v > s.max {
-            return Err(ParamError::OutOfRange {
-                name: s.name,
-                value,
-                min: s.min,
-                max: s.max,
-            });
-        }
-        if s.integer && value.fract() != 0.0 {
-            return Err(ParamError::NotInteger {
-                name: s.name,
-                value,
-            });
-        }
+        let i = check(name, value)?;
         let mut next = *self;
         next.values[i] = value;
-        if next.values[V_MIN] > next.values[V_MAX] {
-            return Err(ParamError::SpeedOrder {
-                name: s.name,
-                value,
-            });
-        }
+        next.check_order(SPECS[i].name, value)?;
         *self = next;
         Ok(i)
+    }
+
+    /// The checks between parameters (V_MIN <= V_MAX), blaming `name = value`.
+    fn check_order(&self, name: &'static str, value: f32) -> Result<(), ParamError> {
+        if self.values[V_MIN] > self.values[V_MAX] {
+            return Err(ParamError::SpeedOrder { name, value });
+        }
+        Ok(())
+    }
+
+    /// Sets several values at once (a file, a config table): each is checked on its own, and
+    /// the checks between parameters are made on the result, so the order of the values does
+    /// not matter. On error, the index of the offending value and why; the table is unchanged.
+    pub fn set_all<'a>(
+        &mut self,
+        values: impl IntoIterator<Item = (&'a str, f32)>,
+    ) -> Result<(), (usize, ParamError)> {
+        let mut next = *self;
+        let mut speeds = None;
+        for (k, (name, value)) in values.into_iter().enumerate() {
+            let i = check(name, value).map_err(|e| (k, e))?;
+            next.values[i] = value;
+            if i == V_MIN || i == V_MAX {
+                speeds = Some((k, SPECS[i].name, value));
+            }
+        }
+        if let Some((k, name, value)) = speeds {
+            next.check_order(name, value).map_err(|e| (k, e))?;
+        }
+        *self = next;
+        Ok(())
     }
 
     /// Team members' system ids (ascending), this UAV's own included when set.
@@ -257,37 +271,54 @@ impl CoopParams {
     /// Reads the file form over `self` (parameters absent from the file keep their value).
     /// Every value goes through the same checks as a PARAM_SET.
     pub fn apply_file(&mut self, text: &str, file: &str) -> Result<(), ParamError> {
-        let mut next = *self;
+        let err = |line: usize, msg: String| ParamError::File {
+            file: file.to_string(),
+            line,
+            msg,
+        };
+        let mut values = Vec::new();
+        let mut lines = Vec::new();
         for (n, line) in text.lines().enumerate() {
             let line = line.trim();
             if line.is_empty() || line.starts_with('#') {
                 continue;
             }
-            let err = |msg: String| ParamError::File {
-                file: file.to_string(),
-                line: n + 1,
-                msg,
-            };
             let (name, value) = line
                 .split_once('=')
-                .ok_or_else(|| err("expected NAME = value".into()))?;
+                .ok_or_else(|| err(n + 1, "expected NAME = value".into()))?;
             let value: f32 = value
                 .trim()
                 .parse()
-                .map_err(|_| err(format!("{} is not a number", value.trim())))?;
-            next.set(name.trim(), value)
-                .map_err(|e| err(e.to_string()))?;
+                .map_err(|_| err(n + 1, format!("{} is not a number", value.trim())))?;
+            values.push((name.trim(), value));
+            lines.push(n + 1);
         }
-        if next.values[V_MIN] > next.values[V_MAX] {
-            return Err(ParamError::File {
-                file: file.to_string(),
-                line: 1,
-                msg: "COOP_V_MIN is above COOP_V_MAX".into(),
-            });
-        }
-        *self = next;
-        Ok(())
+        self.set_all(values)
+            .map_err(|(k, e)| err(lines[k], e.to_string()))
     }
+}
+
+/// Checks `value` for parameter `name` on its own; its index.
+fn check(name: &str, value: f32) -> Result<usize, ParamError> {
+    let i = CoopParams::index(name).ok_or_else(|| ParamError::Unknown(name.to_string()))?;
+    let s = SPECS[i];
+    let name = s.name;
+    if !value.is_finite() {
+        return Err(ParamError::NotFinite { name, value });
+    }
+    let v = value as f64;
+    if v < s.min || v > s.max {
+        return Err(ParamError::OutOfRange {
+            name,
+            value,
+            min: s.min,
+            max: s.max,
+        });
+    }
+    if s.integer && value.fract() != 0.0 {
+        return Err(ParamError::NotInteger { name, value });
+    }
+    Ok(i)
 }
 
 /// `--help` text listing every parameter.
@@ -347,5 +378,17 @@ mod tests {
             .unwrap_err();
         assert!(e.to_string().starts_with("f.params:3:"), "{e}");
         assert_eq!(q, p, "a bad file changes nothing");
+        // Values that are only consistent together load whatever their order (the file
+        // writes V_MIN before V_MAX; raising both must still read back).
+        let mut fast = CoopParams::default();
+        fast.set("COOP_V_MAX", 35.0).unwrap();
+        fast.set("COOP_V_MIN", 30.0).unwrap();
+        let mut back = CoopParams::default();
+        back.apply_file(&fast.to_file(), "x").unwrap();
+        assert_eq!(back, fast);
+        let e = back
+            .apply_file("COOP_V_MIN = 40\nCOOP_V_MAX = 30\n", "f.params")
+            .unwrap_err();
+        assert!(e.to_string().starts_with("f.params:2:"), "{e}");
     }
 }
