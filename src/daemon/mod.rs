@@ -1349,9 +1349,8 @@ async fn flight_task(
             r = params_rx.changed() => {
                 if r.is_err() { return; }
                 fl.params = *params_rx.borrow_and_update();
-                let changed = fl.rebuild_world().await;
+                fl.rebuild_world().await;
                 if fl.pilot.flown().is_some() && fl.mission != Mission::Idle {
-                    let _ = changed;
                     if let Some(g) = fl.goal() { fl.request_plan(g); }
                 }
             }

@@ -61,11 +61,8 @@ fn position(frame: &LocalFrame, it: &MISSION_ITEM_INT_DATA) -> Result<V2, String
     if it.x == 0 && it.y == 0 {
         return Err("has no position (latitude and longitude are 0)".into());
     }
-    let g = Geodetic::new(lat, lon, 0.0).map_err(|e| e.to_string())?;
-    let [n, e, _] = frame.to_ned(&Geodetic {
-        alt_m: frame.origin().alt_m,
-        ..g
-    });
+    let g = Geodetic::new(lat, lon, frame.origin().alt_m).map_err(|e| e.to_string())?;
+    let [n, e, _] = frame.to_ned(&g);
     if !(n.abs() < 1e6 && e.abs() < 1e6) {
         return Err(format!(
             "is {:.0} km from the origin",
