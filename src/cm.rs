@@ -83,6 +83,12 @@ pub enum CmError {
     BadMember { id: u32, why: &'static str },
     #[error("timing constraints cannot be met by UAVs {}: {}", ids(.conflict), describe(.conflict))]
     Infeasible { conflict: Vec<Reach> },
+    #[error(
+        "the earliest Ts allowed ({ts_min:.1}) is after the latest the team can make ({latest:.1})"
+    )]
+    TooEarly { ts_min: f64, latest: f64 },
+    #[error("the earliest Ts allowed is not a finite time")]
+    BadBound,
 }
 
 fn ids(c: &[Reach]) -> String {
@@ -410,11 +416,16 @@ struct Cursor {
 
 /// The team-optimal decision for the given members (any order; the result is the same).
 pub fn solve(members: &[Member]) -> Result<Decision, CmError> {
-    solve_with(members, true)
+    solve_with(members, true, None)
+}
+
+/// `solve` with `Ts >= ts_min` (the earliest start a mission allows), when given.
+pub fn solve_bounded(members: &[Member], ts_min: Option<f64>) -> Result<Decision, CmError> {
+    solve_with(members, true, ts_min)
 }
 
 /// `solve` with the block pruning on or off (off: every block is scanned; for tests).
-fn solve_with(members: &[Member], prune: bool) -> Result<Decision, CmError> {
+fn solve_with(members: &[Member], prune: bool, ts_min: Option<f64>) -> Result<Decision, CmError> {
     let sorted = validate(members)?;
     let prep: Vec<Prepared> = sorted
         .iter()
@@ -430,6 +441,16 @@ fn solve_with(members: &[Member], prune: bool) -> Result<Decision, CmError> {
     }
     if feasible.is_empty() {
         return Err(infeasible(&prep, &domains));
+    }
+    if let Some(lo) = ts_min {
+        if !lo.is_finite() {
+            return Err(CmError::BadBound);
+        }
+        let latest = feasible.last().map_or(f64::NEG_INFINITY, |iv| iv.1);
+        feasible = intersect(&feasible, &[(lo, f64::INFINITY)]);
+        if feasible.is_empty() {
+            return Err(CmError::TooEarly { ts_min: lo, latest });
+        }
     }
     // Candidate breakpoints: every segment end inside the feasible set.
     let inside = |x: f64| feasible.iter().any(|&(a, b)| x >= a && x <= b);
@@ -749,6 +770,27 @@ mod tests {
     }
 
     #[test]
+    fn an_earliest_ts_bounds_the_decision() {
+        // Unbounded the optimum is Ts = 20 (fuel); Ts >= 25 moves it to the bound, and a bound
+        // past every window is an error saying so.
+        let team = [
+            member(1, 0.0, 0.0, &[(8.0, 40.0, 1.0, 400.0)]),
+            member(2, 0.0, 0.0, &[(10.0, 40.0, 1.0, 400.0)]),
+        ];
+        assert!((solve_bounded(&team, None).unwrap().ts - 20.0).abs() < 1e-9);
+        assert_eq!(solve_bounded(&team, Some(25.0)).unwrap().ts, 25.0);
+        assert_eq!(
+            solve_bounded(&team, Some(5.0)).unwrap(),
+            solve(&team).unwrap()
+        );
+        assert!(matches!(
+            solve_bounded(&team, Some(41.0)),
+            Err(CmError::TooEarly { latest: 40.0, .. })
+        ));
+        assert_eq!(solve_bounded(&team, Some(f64::NAN)), Err(CmError::BadBound));
+    }
+
+    #[test]
     fn plan_times_are_absolute() {
         // UAV 2 planned 30 s later: its theta counts from t0 = 30.
         let mut m2 = member(2, 0.0, 0.0, &[(50.0, 100.0, 1.0, 0.0)]);
@@ -883,7 +925,7 @@ mod tests {
         /// Pruned and unpruned sweeps agree to the bit on teams spanning many blocks.
         #[test]
         fn pruning_changes_nothing(team in arb_big_team()) {
-            let (a, b) = (solve_with(&team, true), solve_with(&team, false));
+            let (a, b) = (solve_with(&team, true, None), solve_with(&team, false, None));
             match (a, b) {
                 (Ok(a), Ok(b)) => {
                     prop_assert_eq!(a.ts.to_bits(), b.ts.to_bits());

@@ -16,4 +16,5 @@ pub mod mavframe;
 pub mod oracle;
 pub mod plan;
 pub mod scenario;
+pub mod team;
 pub mod wpp;

@@ -38,9 +38,13 @@ enum Command {
     /// with `file:line:column: message` when the configuration or the parameters file is wrong.
     #[command(after_help = daemon_help())]
     Daemon {
-        /// Vehicle configuration (TOML), e.g. configs/vehicles/uav1.toml.
+        /// Vehicle configuration (TOML), e.g. configs/team/uav1.toml.
         #[arg(long)]
         config: PathBuf,
+        /// Where the runtime files go (parameters, state, tlog, GeoJSON); overrides the
+        /// configuration's state_dir; default the current directory. Created if missing.
+        #[arg(long, value_name = "DIR")]
+        state_dir: Option<PathBuf>,
     },
     /// Plan the three paper missions (simultaneous, tight, loose) built in, and report.
     Demo {
@@ -52,7 +56,7 @@ enum Command {
 
 fn daemon_help() -> String {
     format!(
-        "Configuration keys: system_id, autopilot, bind, origin, params_file, state_file, tlog,\n\
+        "Configuration keys: system_id, autopilot, bind, origin, state_dir, params_file, state_file, tlog,\n\
          geojson, log_level, [team] bind/peers, [airframe] airspeed_min/airspeed_max/roll_limit_deg,\n\
          [params] COOP_* defaults.\n\nCOOP_* parameters (set them from a GCS; kept in params_file):\n{}",
         cotiming::daemon::params::help()
@@ -114,13 +118,13 @@ fn main() -> ExitCode {
                 Err(e) => fail(&e.to_string()),
             }
         }
-        Command::Daemon { config } => daemon(&config),
+        Command::Daemon { config, state_dir } => daemon(&config, state_dir.as_deref()),
         Command::Demo { json } => demo(json),
     }
 }
 
-fn daemon(config: &std::path::Path) -> ExitCode {
-    let cfg = match cotiming::daemon::config::DaemonConfig::load(config) {
+fn daemon(config: &std::path::Path, state_dir: Option<&std::path::Path>) -> ExitCode {
+    let cfg = match cotiming::daemon::config::DaemonConfig::load(config, state_dir) {
         Ok(c) => c,
         Err(e) => return fail(&e.to_string()),
     };

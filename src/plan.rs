@@ -1,15 +1,19 @@
 //! Offline team planning: a scenario to each UAV's candidate paths, coordination function,
-//! the team decision, and the smoothed trajectory each UAV would fly.
+//! the team decision, and the smoothed trajectory each UAV would fly, in the same three steps
+//! the daemons take in flight: candidates (WPP) and their coordination function, the team's
+//! agreement on the functions as they would travel on the wire ([`crate::team`]), and the
+//! assigned path smoothed (DTS) for its arrival.
 //!
 //! Times are seconds from the scenario start: every UAV plans at `t0 = 0`.
 
 use serde::Serialize;
 
-use crate::cf::CoordinationFunction;
-use crate::cm::{self, Assignment, CmError, Decision, Member};
+use crate::cf::Piece;
+use crate::cm::{Assignment, CmError, Decision};
 use crate::dts::{DtsError, Path};
 use crate::geom::{Rect, V2};
 use crate::scenario::{Scenario, Timing, UavSpec};
+use crate::team::{self, Offer};
 use crate::wpp::{Candidate, Planner, SearchParams, SearchStats, WppError};
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -86,6 +90,32 @@ pub fn area_around(points: impl IntoIterator<Item = V2>, radius: f64) -> Rect {
     bb.grow((0.1 * extent).max(4.0 * radius).max(100.0))
 }
 
+/// A member's contribution to a round (step 1's output as published): its pieces with their
+/// time zero `t0` (absolute s; microseconds on the wire), its window and the earliest Ts it
+/// accepts.
+pub fn offer(pieces: &[Piece], t0: f64, ts_min: Option<f64>, delta: f32, tau: f32) -> Offer {
+    let us = |t: f64| (t * 1e6).round().max(0.0) as u64;
+    Offer {
+        t0_us: us(t0),
+        ts_min_us: ts_min.map_or(0, |t| us(t).max(1)),
+        delta,
+        tau,
+        flags: 0,
+        pieces: pieces.to_vec(),
+    }
+}
+
+/// Step 3: candidate `c` smoothed for arrival `theta` after its start, at the speed that takes
+/// exactly that long (within the speeds the smoother can fly it at).
+pub fn smooth_assignment(
+    c: &Candidate,
+    theta: f64,
+    turn_rate: f64,
+) -> Result<(f64, Path), DtsError> {
+    let speed = (c.length / theta).clamp(c.v_lo, c.v_hi);
+    Ok((speed, c.route.smooth(speed, turn_rate)?))
+}
+
 /// Plans the whole team.
 pub fn plan_team(sc: &Scenario) -> Result<TeamPlan, PlanError> {
     let area = operating_area(sc);
@@ -99,7 +129,7 @@ pub fn plan_team(sc: &Scenario) -> Result<TeamPlan, PlanError> {
         search_speed: sc.planner.search_speed,
     };
     let mut found = Vec::with_capacity(sc.uavs.len());
-    let mut members = Vec::with_capacity(sc.uavs.len());
+    let mut offers = Vec::with_capacity(sc.uavs.len());
     for (i, u) in sc.uavs.iter().enumerate() {
         let (cands, stats) =
             planner
@@ -109,27 +139,17 @@ pub fn plan_team(sc: &Scenario) -> Result<TeamPlan, PlanError> {
                     id: u.id,
                     source,
                 })?;
-        let cf =
-            CoordinationFunction::new(cands.iter().map(|c| c.piece).collect()).map_err(|_| {
-                PlanError::Uav {
-                    location: sc.uav_location(i),
-                    id: u.id,
-                    source: WppError::NoPath,
-                }
-            })?;
-        members.push(Member {
-            id: u.id as u32,
-            t0: 0.0,
-            delta: sc.timing.delta[i],
-            tau: sc.timing.tau[i],
-            cf,
-        });
+        let pieces: Vec<Piece> = cands.iter().map(|c| c.piece).collect();
+        let delta = sc.timing.delta[i] as f32;
+        let tau = sc.timing.tau[i] as f32;
+        offers.push((u.id, offer(&pieces, 0.0, None, delta, tau)));
         found.push((cands, stats));
     }
-    let decision = cm::solve(&members).map_err(|source| PlanError::Timing {
+    let agreement = team::agree_offline(&offers).map_err(|source| PlanError::Timing {
         location: sc.timing_location(),
         source,
     })?;
+    let decision = agreement.decision;
     let mut uavs = Vec::with_capacity(sc.uavs.len());
     for (i, (u, (cands, stats))) in sc.uavs.iter().zip(found).enumerate() {
         let Some(a) = decision
@@ -141,14 +161,13 @@ pub fn plan_team(sc: &Scenario) -> Result<TeamPlan, PlanError> {
             continue;
         };
         let c = &cands[a.piece];
-        let speed = (c.length / a.theta).clamp(c.v_lo, c.v_hi);
-        let path = c
-            .route
-            .smooth(speed, u.vehicle.turn_rate)
-            .map_err(|source| PlanError::Smooth {
-                location: sc.uav_location(i),
-                id: u.id,
-                source,
+        let (speed, path) =
+            smooth_assignment(c, a.theta, u.vehicle.turn_rate).map_err(|source| {
+                PlanError::Smooth {
+                    location: sc.uav_location(i),
+                    id: u.id,
+                    source,
+                }
             })?;
         uavs.push(UavPlan {
             spec: *u,
@@ -459,11 +478,12 @@ mod tests {
                     .iter()
                     .enumerate()
                     .map(|(i, &(start, heading, target, v_min, dv, rate, d, t))| {
+                        // Whole 64ths of a second: the wire carries windows as f32.
                         if i > 0 && kind != TimingKind::Simultaneous {
-                            delta[i] = d;
+                            delta[i] = (d * 64.0).round() / 64.0;
                         }
                         if kind == TimingKind::Loose {
-                            tau[i] = t;
+                            tau[i] = (t * 64.0).round() / 64.0;
                         }
                         UavSpec {
                             id: i as u8 + 1,

@@ -126,6 +126,7 @@ class Daemon:
     (kept across restarts, as on a companion computer); use as a context manager."""
 
     def __init__(self, sitl, sysid=1, workdir=None, params=None, extra_config=""):
+        self.sysid = sysid
         self.workdir = workdir or tempfile.mkdtemp(prefix="cotiming-daemon-")
         self.config = os.path.join(self.workdir, "uav%d.toml" % sysid)
         lines = [
@@ -150,7 +151,11 @@ class Daemon:
 
     def start(self):
         self.log = open(self.log_path, "ab")
-        self.proc = subprocess.Popen([COTIMING, "daemon", "--config", self.config], stdout=self.log, stderr=subprocess.STDOUT)
+        self.proc = subprocess.Popen(
+            [COTIMING, "daemon", "--config", self.config, "--state-dir", self.workdir],
+            stdout=self.log,
+            stderr=subprocess.STDOUT,
+        )
         time.sleep(0.2)
         if self.proc.poll() is not None:
             raise RuntimeError("cotiming daemon exited: " + self.output())

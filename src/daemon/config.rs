@@ -5,10 +5,12 @@
 //! autopilot = "127.0.0.1:14560"        # the autopilot's MAVLink 2 UDP endpoint
 //! bind = "0.0.0.0:0"                   # optional: local address of the autopilot link
 //! origin = [40.2338, -111.6585, 1387.0] # local frame origin: latitude, longitude (deg), altitude (m)
-//! params_file = "cotiming-1.params"    # COOP_* values, kept over restarts
-//! state_file = "cotiming-1.state"      # the mission in flight, to resume after a restart
-//! tlog = "cotiming-1.tlog"             # optional: .tlog of both links
-//! geojson = "cotiming-1.geojson"       # optional: the planned trajectory, rewritten per plan
+//! state_dir = "run"                    # optional: where the runtime files go (default: the
+//!                                      # current directory; `--state-dir` overrides)
+//! params_file = "uav1.params"          # optional: COOP_* values, kept over restarts
+//! state_file = "uav1.state"            # optional: the mission in flight, to resume after a restart
+//! tlog = "uav1.tlog"                   # optional: .tlog of both links
+//! geojson = "uav1.geojson"             # optional: the planned trajectory, rewritten per plan
 //! log_level = "info"                   # optional: tracing filter (RUST_LOG overrides)
 //! [team]                               # optional
 //! bind = "0.0.0.0:14600"               # the team link's own UDP socket
@@ -21,7 +23,9 @@
 //! COOP_V_MIN = 20.0
 //! ```
 //!
-//! Relative paths are relative to the config file's directory.
+//! The runtime files (`params_file`, `state_file`, `tlog`, `geojson`) are relative to the state
+//! directory; `state_dir` itself is relative to the current directory. Without them the files
+//! are `uav<system_id>.params` and `uav<system_id>.state`, and no tlog or GeoJSON is written.
 
 use std::collections::BTreeMap;
 use std::net::SocketAddr;
@@ -42,8 +46,9 @@ struct Raw {
     autopilot: toml::Spanned<String>,
     bind: Option<toml::Spanned<String>>,
     origin: toml::Spanned<[f64; 3]>,
-    params_file: String,
-    state_file: String,
+    state_dir: Option<String>,
+    params_file: Option<String>,
+    state_file: Option<String>,
     tlog: Option<String>,
     geojson: Option<String>,
     log_level: Option<String>,
@@ -89,6 +94,8 @@ pub struct DaemonConfig {
     pub autopilot: SocketAddr,
     pub bind: SocketAddr,
     pub origin: Geodetic,
+    /// Where the runtime files go.
+    pub state_dir: PathBuf,
     pub params_file: PathBuf,
     pub state_file: PathBuf,
     pub tlog: Option<PathBuf>,
@@ -101,15 +108,19 @@ pub struct DaemonConfig {
 }
 
 impl DaemonConfig {
-    pub fn load(path: &Path) -> Result<DaemonConfig, ConfigError> {
+    /// Reads `path`; `state_dir` (the `--state-dir` option) overrides the file's.
+    pub fn load(path: &Path, state_dir: Option<&Path>) -> Result<DaemonConfig, ConfigError> {
         let file = path.display().to_string();
         let text = std::fs::read_to_string(path)
             .map_err(|e| ConfigError::unreadable(&file, "configuration", &e))?;
-        let dir = path.parent().unwrap_or(Path::new("."));
-        DaemonConfig::parse(&text, &file, dir)
+        DaemonConfig::parse(&text, &file, state_dir)
     }
 
-    pub fn parse(text: &str, file: &str, dir: &Path) -> Result<DaemonConfig, ConfigError> {
+    pub fn parse(
+        text: &str,
+        file: &str,
+        state_dir: Option<&Path>,
+    ) -> Result<DaemonConfig, ConfigError> {
         let err = |offset: usize, msg: String| ConfigError::at(text, file, offset, msg);
         let raw: Raw = toml::from_str(text).map_err(|e| ConfigError::toml(text, file, &e))?;
         let system_id = match u8::try_from(*raw.system_id.get_ref()) {
@@ -188,21 +199,35 @@ impl DaemonConfig {
                     .map(|(name, v)| (name.as_str(), *v.get_ref() as f32)),
             )
             .map_err(|(k, e)| err(table[k].1.span().start, e.to_string()))?;
+        let dir = match (state_dir, &raw.state_dir) {
+            (Some(d), _) => d.to_path_buf(),
+            (None, Some(d)) => PathBuf::from(d),
+            (None, None) => PathBuf::from("."),
+        };
         let rel = |p: &str| {
             let p = PathBuf::from(p);
             if p.is_absolute() { p } else { dir.join(p) }
         };
+        let params_file = raw
+            .params_file
+            .clone()
+            .unwrap_or_else(|| format!("uav{system_id}.params"));
+        let state_file = raw
+            .state_file
+            .clone()
+            .unwrap_or_else(|| format!("uav{system_id}.state"));
         Ok(DaemonConfig {
             file: file.to_string(),
             system_id,
             autopilot,
             bind,
             origin,
-            params_file: rel(&raw.params_file),
-            state_file: rel(&raw.state_file),
+            params_file: rel(&params_file),
+            state_file: rel(&state_file),
             tlog: raw.tlog.as_deref().map(rel),
             geojson: raw.geojson.as_deref().map(rel),
             log_level: raw.log_level.unwrap_or_else(|| "info".into()),
+            state_dir: dir.clone(),
             team,
             airframe,
             params,
@@ -226,9 +251,15 @@ COOP_V_MIN = 19.0
 
     #[test]
     fn reads_the_documented_keys() {
-        let c = DaemonConfig::parse(GOOD, "v.toml", Path::new("/x")).unwrap();
+        let c = DaemonConfig::parse(GOOD, "v.toml", Some(Path::new("/x"))).unwrap();
         assert_eq!(c.system_id, 1);
         assert_eq!(c.params_file, PathBuf::from("/x/p.params"));
+        // Without a state directory the runtime files go to the current one, named after
+        // the system id when the file does not name them.
+        let bare = GOOD.replace("params_file = \"p.params\"\n", "");
+        let c = DaemonConfig::parse(&bare, "configs/v.toml", None).unwrap();
+        assert_eq!(c.params_file, PathBuf::from("./uav1.params"));
+        assert_eq!(c.state_file, PathBuf::from("./s.state"));
         assert_eq!(c.params.get(crate::daemon::params::V_MIN), 19.0);
     }
 
@@ -241,7 +272,7 @@ COOP_V_MIN = 19.0
             (GOOD.replace("COOP_V_MIN", "COOP_V_MINN"), 8),
             (format!("{GOOD}\nsurprise = 1\n"), 10),
         ] {
-            let e = DaemonConfig::parse(&bad, "v.toml", Path::new(".")).unwrap_err();
+            let e = DaemonConfig::parse(&bad, "v.toml", None).unwrap_err();
             assert_eq!(e.line, line, "{e}");
         }
     }

@@ -50,6 +50,8 @@ pub struct Flown {
     pub plan: Plan,
     pub target: V2,
     pub radius: f64,
+    /// A straight held while the team agrees (no arrival to detect on it).
+    pub hold: bool,
 }
 
 #[derive(Debug, Clone)]
@@ -146,6 +148,13 @@ impl Pilot {
         if self.phase != Phase::Flying {
             return out;
         }
+        let tau = m.t - f.plan.t0;
+        let end = f.plan.path.duration();
+        if f.hold {
+            let r = f.plan.path.sample(tau.clamp(0.0, end));
+            let sp = self.tracker.setpoint(&r, m);
+            return self.send(m.t, sp, out);
+        }
         // Arrival: the closest approach while inside the radius, refined between the two
         // samples around it by the relative velocity (straight flight over one sample period).
         let d = (m.pos - f.target).norm();
@@ -170,8 +179,6 @@ impl Pilot {
             }
         }
         self.prev = Some((*m, d));
-        let tau = m.t - f.plan.t0;
-        let end = f.plan.path.duration();
         if tau > end + 60.0 && d > f.radius {
             self.phase = Phase::Missed {
                 closest: self.closest,
@@ -189,17 +196,27 @@ impl Pilot {
             r.turn_rate = 0.0;
         }
         let sp = self.tracker.setpoint(&r, m);
+        self.send(m.t, sp, out)
+    }
+
+    /// Whether the plan flown now is a hold.
+    pub fn holding(&self) -> bool {
+        self.flown.as_ref().is_some_and(|f| f.hold) && self.pending.is_none()
+    }
+
+    /// `sp` goes out when due: at least every SETPOINT_PERIOD, at once on a large change.
+    fn send(&mut self, t: f64, sp: Setpoint, mut out: Vec<Action>) -> Vec<Action> {
         self.last = Some(sp);
         let due = match self.last_sent {
             None => true,
-            Some((t, s)) => {
-                m.t - t >= SETPOINT_PERIOD - 1e-6
+            Some((t0, s)) => {
+                t - t0 >= SETPOINT_PERIOD - 1e-6
                     || wrap_pi(sp.course - s.course).abs() > 5f64.to_radians()
                     || (sp.airspeed - s.airspeed).abs() > 1.0
             }
         };
         if due {
-            self.last_sent = Some((m.t, sp));
+            self.last_sent = Some((t, sp));
             out.push(Action::Setpoint(sp));
         }
         out
@@ -209,7 +226,7 @@ impl Pilot {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::daemon::planner::{self, Goal};
+    use crate::daemon::planner;
     use crate::daemon::tracker::Measured;
     use crate::geom::unit;
 
@@ -223,12 +240,13 @@ mod tests {
             yaw: 0.0,
             airspeed: 25.0,
         };
-        let plan = planner::plan(&w, &p, 1, &m, Goal::Best { earliest: 0.0 }).unwrap();
+        let plan = planner::plan_alone(&w, &p, 1, &m, None).unwrap();
         Flown {
             id: 1,
             plan,
             target: w.target.pos,
             radius: 30.0,
+            hold: false,
         }
     }
 

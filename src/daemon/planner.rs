@@ -1,37 +1,50 @@
-//! One UAV's plan from where it is now: WPP against the fence's threats and keep-outs, its
-//! coordination function made at the current time, the timing decision (alone: the CM over
-//! itself; later the team's), and the chosen path smoothed at its speed.
+//! One UAV's plan in the paper's three steps, so that a team member can publish its
+//! coordination function before the team's decision exists:
 //!
-//! Pure: the vehicle's measured state and time are arguments.
+//! 1. [`candidates`]: the WPP against the fence's threats and keep-outs from the state the
+//!    plan starts in, giving the candidate paths whose pieces are the coordination function;
+//! 2. the timing decision: the team's agreement ([`crate::team`]) on the published functions;
+//! 3. [`smooth`]: the assigned path smoothed (DTS) for the assigned arrival, checked against
+//!    the keep-outs.
+//!
+//! The offline `cotiming plan` runs the same steps ([`crate::plan`]). Pure: the vehicle's
+//! state and time are arguments.
 
-use crate::cf::{CoordinationFunction, CostWeights, Piece};
-use crate::cm::{self, CmError, Member};
+use crate::cf::{CostWeights, Piece};
+use crate::cm::CmError;
 use crate::daemon::params::{self, CoopParams};
 use crate::daemon::tracker::Measured;
 use crate::daemon::world::World;
 use crate::dts::{DtsError, Path};
 use crate::geom::V2;
 use crate::plan::area_around;
+use crate::team::{self, Offer};
 use crate::wpp::{Candidate, Planner, SearchParams, Vehicle, WppError};
 
-/// How many paths a re-plan looks at when the usual k cannot make its arrival time.
-const WIDE_K: usize = 30;
+/// Step 1's result: the candidate paths from one start state.
+#[derive(Debug, Clone)]
+pub struct Candidates {
+    /// The state the paths start from (its time is the plan's time zero).
+    pub start: Measured,
+    /// Turn-rate limit the paths were planned with (rad/s).
+    pub turn_rate: f64,
+    /// In cost order: the pieces of the coordination function.
+    pub candidates: Vec<Candidate>,
+}
 
-/// What the arrival time must be.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Goal {
-    /// The cheapest arrival no earlier than `earliest` (absolute, s): a new mission.
-    Best { earliest: f64 },
-    /// Exactly this arrival (absolute, s): a re-plan keeps the time the mission was given.
-    Arrive(f64),
+impl Candidates {
+    /// The coordination function's pieces, exact.
+    pub fn pieces(&self) -> Vec<Piece> {
+        self.candidates.iter().map(|c| c.piece).collect()
+    }
 }
 
 #[derive(Debug, Clone)]
 pub struct Plan {
-    /// When it was made (absolute, s): the path's time zero.
+    /// Time zero of the path (absolute, s): it starts at `path.sample(0)` then.
     pub t0: f64,
     pub arrival: f64,
-    /// The coordination variable (team window opening).
+    /// The team's coordination variable (first window opening) the plan was agreed with.
     pub ts: f64,
     pub speed: f64,
     pub length: f64,
@@ -42,9 +55,10 @@ pub struct Plan {
     /// The waypoint route of the chosen path.
     pub waypoints: Vec<V2>,
     pub path: Path,
-    /// `Some(x)`: the goal could not be met and this plan arrives `x` s after it (negative:
-    /// before) at the nearest time the aircraft can make.
-    pub off_goal: Option<f64>,
+    /// The team mission, round and members (bit i-1 for system id i) it was agreed in.
+    pub mission: u32,
+    pub round: u32,
+    pub members: u32,
 }
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -57,6 +71,8 @@ pub enum PlanError {
     Smooth(#[from] DtsError),
     #[error("the smoothed path enters keep-out zone {0}")]
     EntersKeepOut(usize),
+    #[error("the decision assigns path {0}, which is not a candidate")]
+    NoSuchPiece(usize),
 }
 
 /// The vehicle as the path planner sees it, from the parameters and the measurement.
@@ -79,14 +95,8 @@ pub fn weights(p: &CoopParams) -> CostWeights {
     }
 }
 
-/// Plans from the measured state `at` (its time is the plan's t0).
-pub fn plan(
-    world: &World,
-    p: &CoopParams,
-    sysid: u8,
-    at: &Measured,
-    goal: Goal,
-) -> Result<Plan, PlanError> {
+/// Step 1: the candidate paths from the state `at` (its time is the plan's t0).
+pub fn candidates(world: &World, p: &CoopParams, at: &Measured) -> Result<Candidates, PlanError> {
     let veh = vehicle(world, p, at);
     let pts = world.threats.iter().copied().chain([veh.start, veh.target]);
     let area = world
@@ -99,97 +109,45 @@ pub fn plan(
         weights: weights(p),
         search_speed: None,
     };
-    let mut candidates = planner.plan(&veh, &search)?.0;
-    let t0 = at.t;
-    // A fixed arrival time that none of the cheapest k paths can make: look further down the
-    // cost order (a re-plan keeping the team's time matters more than the k-th cheapest).
-    if let Goal::Arrive(t) = goal {
-        let makes = |cs: &[Candidate]| cs.iter().any(|c| c.piece.contains(t - t0));
-        if !makes(&candidates) && search.k < WIDE_K {
-            let wide = SearchParams {
-                k: WIDE_K,
-                ..search
-            };
-            let more = planner.plan(&veh, &wide)?.0;
-            if makes(&more) {
-                candidates = more;
-            }
-        }
-    }
-    let pieces: Vec<Piece> = candidates.iter().map(|c| c.piece).collect();
-    let (piece, theta, ts, cost, off_goal) = match goal {
-        Goal::Best { earliest } => {
-            let lo = earliest - t0;
-            let kept: Vec<(usize, Piece)> = pieces
-                .iter()
-                .enumerate()
-                .filter(|(_, q)| q.theta_max >= lo)
-                .map(|(i, q)| {
-                    (
-                        i,
-                        Piece {
-                            theta_min: q.theta_min.max(lo),
-                            ..*q
-                        },
-                    )
-                })
-                .collect();
-            if kept.is_empty() {
-                let (i, q) = latest(&pieces);
-                (
-                    i,
-                    q.theta_max,
-                    t0 + q.theta_max - p.get(params::DELTA),
-                    q.cost(q.theta_max),
-                    Some(q.theta_max - lo),
-                )
-            } else {
-                let cf = CoordinationFunction::new(kept.iter().map(|k| k.1).collect())
-                    .map_err(|_| WppError::NoPath)?;
-                let d = cm::solve(&[Member {
-                    id: sysid as u32,
-                    t0,
-                    delta: p.get(params::DELTA),
-                    tau: p.get(params::TAU),
-                    cf,
-                }])?;
-                let a = d.members[0];
-                (kept[a.piece].0, a.theta, d.ts, a.cost, None)
-            }
-        }
-        Goal::Arrive(t) => {
-            let want = t - t0;
-            let best = pieces
-                .iter()
-                .enumerate()
-                .filter(|(_, q)| q.contains(want))
-                .min_by(|a, b| a.1.cost(want).total_cmp(&b.1.cost(want)));
-            match best {
-                Some((i, q)) => (i, want, t - p.get(params::DELTA), q.cost(want), None),
-                None => {
-                    // The nearest time any path can make.
-                    let (i, th) = pieces
-                        .iter()
-                        .enumerate()
-                        .map(|(i, q)| (i, want.clamp(q.theta_min, q.theta_max)))
-                        .min_by(|a, b| (a.1 - want).abs().total_cmp(&(b.1 - want).abs()))
-                        .ok_or(WppError::NoPath)?;
-                    let q = pieces[i];
-                    (
-                        i,
-                        th,
-                        t0 + th - p.get(params::DELTA),
-                        q.cost(th),
-                        Some(th - want),
-                    )
-                }
-            }
-        }
-    };
-    let c = &candidates[piece];
-    let speed = (c.length / theta).clamp(c.v_lo, c.v_hi);
-    let path = c.route.smooth(speed, veh.turn_rate)?;
-    if let Some(i) = first_entered(&path, &world.keep_out) {
+    let candidates = planner.plan(&veh, &search)?.0;
+    Ok(Candidates {
+        start: *at,
+        turn_rate: veh.turn_rate,
+        candidates,
+    })
+}
+
+/// What this member publishes for a round from its candidates: `t0_us` is the start state's
+/// time rounded to the wire's microseconds.
+pub fn offer(c: &Candidates, p: &CoopParams, ts_min: Option<f64>) -> Offer {
+    crate::plan::offer(
+        &c.pieces(),
+        c.start.t,
+        ts_min,
+        p.values[params::DELTA],
+        p.values[params::TAU],
+    )
+}
+
+/// Step 3: candidate `piece` smoothed to arrive `theta` after `t0` (the function's time
+/// zero as decoded from the wire), checked against the keep-outs before it is flown.
+#[allow(clippy::too_many_arguments)]
+pub fn smooth(
+    c: &Candidates,
+    piece: usize,
+    theta: f64,
+    t0: f64,
+    ts: f64,
+    cost: f64,
+    keep_out: &[(V2, f64)],
+    agreed: (u32, u32, u32),
+) -> Result<Plan, PlanError> {
+    let cand = c
+        .candidates
+        .get(piece)
+        .ok_or(PlanError::NoSuchPiece(piece))?;
+    let (speed, path) = crate::plan::smooth_assignment(cand, theta, c.turn_rate)?;
+    if let Some(i) = first_entered(&path, keep_out) {
         return Err(PlanError::EntersKeepOut(i));
     }
     Ok(Plan {
@@ -197,24 +155,74 @@ pub fn plan(
         arrival: t0 + path.duration(),
         ts,
         speed,
-        length: c.length,
+        length: cand.length,
         cost,
         piece,
-        waypoints: c.route.waypoints().to_vec(),
-        candidates,
+        waypoints: cand.route.waypoints().to_vec(),
+        candidates: c.candidates.clone(),
         path,
-        off_goal,
+        mission: agreed.0,
+        round: agreed.1,
+        members: agreed.2,
     })
 }
 
-fn latest(pieces: &[Piece]) -> (usize, Piece) {
-    let mut best = (0, pieces[0]);
-    for (i, q) in pieces.iter().enumerate() {
-        if q.theta_max > best.1.theta_max {
-            best = (i, *q);
-        }
-    }
-    best
+/// The three steps for one UAV on its own, at the cheapest arrival with `Ts >= ts_min`: the
+/// same agreement a team of one makes (tests, benches, tools).
+pub fn plan_alone(
+    world: &World,
+    p: &CoopParams,
+    sysid: u8,
+    at: &Measured,
+    ts_min: Option<f64>,
+) -> Result<Plan, PlanError> {
+    let c = candidates(world, p, at)?;
+    let a = team::agree_offline(&[(sysid, offer(&c, p, ts_min))])?;
+    let mine = a
+        .assignment(sysid)
+        .copied()
+        .ok_or(PlanError::Cm(CmError::Empty))?;
+    let t0 = a.function(sysid).map_or(c.start.t, |f| f.t0());
+    smooth(
+        &c,
+        mine.piece,
+        mine.theta,
+        t0,
+        a.decision.ts,
+        mine.cost,
+        &world.keep_out,
+        (a.mission, a.round, a.members),
+    )
+}
+
+/// A straight along the measured course at the measured ground speed from `at`, for
+/// `seconds`: what the aircraft holds while its team agrees, so that where it will be when the
+/// plan starts is known (the plan starts on it).
+pub fn hold(at: &Measured, seconds: f64, turn_rate: f64) -> Result<Plan, DtsError> {
+    let speed = at.vel.norm().max(1.0);
+    let heading = at.course();
+    let prim = crate::dts::Prim {
+        start: at.pos,
+        heading,
+        length: speed * seconds,
+        curvature: 0.0,
+    };
+    let path = Path::from_prims(vec![prim], speed, turn_rate)?;
+    Ok(Plan {
+        t0: at.t,
+        arrival: at.t + path.duration(),
+        ts: 0.0,
+        speed,
+        length: path.length(),
+        cost: 0.0,
+        piece: 0,
+        candidates: Vec::new(),
+        waypoints: vec![at.pos, path.sample(path.duration()).pos],
+        path,
+        mission: 0,
+        round: 0,
+        members: 0,
+    })
 }
 
 /// Where a re-plan of the flown `plan` should start: the state on it at `t_from` (absolute) or,
@@ -260,6 +268,39 @@ pub fn splice(
             yaw: r.heading,
             airspeed: v,
         });
+    }
+    None
+}
+
+/// The state on `plan` at `t` (absolute), wherever that is (inside a turn too); `None` past
+/// its end.
+pub fn state_at(plan: &Plan, t: f64) -> Option<Measured> {
+    let tau = t - plan.t0;
+    if !(0.0..=plan.path.duration()).contains(&tau) {
+        return None;
+    }
+    let r = plan.path.sample(tau);
+    Some(Measured {
+        t,
+        pos: r.pos,
+        vel: crate::geom::unit(r.heading) * plan.speed,
+        yaw: r.heading,
+        airspeed: plan.speed,
+    })
+}
+
+/// The first keep-out disc the path enters after `from` seconds on it, and when (s on the path);
+/// checked every metre.
+pub fn entered_after(path: &Path, from: f64, keep_out: &[(V2, f64)]) -> Option<(usize, f64)> {
+    let v = path.speed();
+    let end = path.duration();
+    let n = ((end - from).max(0.0) * v).ceil() as usize;
+    for k in 0..=n {
+        let t = (from + k as f64 / v).min(end);
+        let q = path.sample(t).pos;
+        if let Some(i) = keep_out.iter().position(|&(h, r)| (q - h).norm() < r) {
+            return Some((i, t));
+        }
     }
     None
 }
@@ -332,33 +373,40 @@ mod tests {
     }
 
     #[test]
-    fn plans_through_the_field_and_keeps_the_time_on_a_replan() {
+    fn plans_through_the_field_in_three_steps() {
         let w = field();
         let mut p = CoopParams::default();
         p.set("COOP_KAPPA", 0.9).unwrap();
-        let first = plan(
-            &w,
-            &p,
-            1,
-            &at(V2::zeros(), 0.0, 1000.0),
-            Goal::Best { earliest: 0.0 },
-        )
-        .unwrap();
-        assert!(first.off_goal.is_none());
+        let start = at(V2::zeros(), 0.0, 1000.0);
+        let first = plan_alone(&w, &p, 1, &start, None).unwrap();
         assert!(first_entered(&first.path, &w.keep_out).is_none());
+        assert!((first.path.sample(0.0).pos - start.pos).norm() < 1e-9);
+        // The plan's time zero is the start's, to the wire's microsecond.
+        assert!((first.t0 - 1000.0).abs() < 1e-6);
+        assert_eq!(first.ts, first.arrival);
         eprintln!(
             "field plan: {:.0} m at {:.1} m/s, {:.1} s, route {:?}",
             first.length,
             first.speed,
             first.path.duration(),
-            first.candidates[first.piece]
-                .route
-                .waypoints()
+            first
+                .waypoints
                 .iter()
                 .map(|p| (p.x.round(), p.y.round()))
                 .collect::<Vec<_>>()
         );
-        // Half-way along, re-planned to the same arrival time from the next straight.
+        // COOP_DELTA shifts Ts, not the arrival: Ts = arrival - DELTA.
+        let mut q = p;
+        q.set("COOP_DELTA", 40.0).unwrap();
+        let late = plan_alone(&w, &q, 1, &start, None).unwrap();
+        assert!((late.arrival - first.arrival).abs() < 1e-6);
+        assert!((late.ts - (late.arrival - 40.0)).abs() < 1e-6);
+        // COOP_TS_MIN bounds Ts (not the arrival): with DELTA 40, Ts >= t0 + 270 puts the
+        // arrival at t0 + 310 at the earliest.
+        let bounded = plan_alone(&w, &q, 1, &start, Some(1000.0 + 270.0)).unwrap();
+        assert!(bounded.ts >= 1270.0 - 1e-6, "Ts {}", bounded.ts);
+        assert!(bounded.arrival >= 1310.0 - 1e-6);
+        // Re-planned half-way from the flown path: starts exactly there.
         let from = splice(
             &first,
             first.t0 + 0.5 * first.path.duration(),
@@ -366,36 +414,32 @@ mod tests {
             &w.keep_out,
         )
         .unwrap();
-        assert!(from.t >= first.t0 + 0.5 * first.path.duration());
-        let again = plan(&w, &p, 1, &from, Goal::Arrive(first.arrival)).unwrap();
-        assert!(again.off_goal.is_none());
-        assert!((again.arrival - first.arrival).abs() < 1e-6);
+        let again = plan_alone(&w, &p, 1, &from, None).unwrap();
         assert!((again.path.sample(0.0).pos - from.pos).norm() < 1e-9);
         // Same inputs, same bits: every UAV re-evaluating this one gets the same answer.
-        let twice = plan(&w, &p, 1, &from, Goal::Arrive(first.arrival)).unwrap();
+        let twice = plan_alone(&w, &p, 1, &from, None).unwrap();
         assert_eq!(twice.arrival.to_bits(), again.arrival.to_bits());
         assert_eq!(twice.speed.to_bits(), again.speed.to_bits());
         assert_eq!(twice.path.prims(), again.path.prims());
-        // A pop-up keep-out on the path ahead: the re-plan avoids it, on time from half-way;
-        // from 30% along, the only ways round it are long, and the plan says how late it is.
+        // A pop-up keep-out on the path ahead: the re-plan avoids it.
         let mut popped = w.clone();
         let ahead = first.path.sample(0.6 * first.path.duration()).pos;
         popped.threats.push(ahead);
         popped.keep_out.push((ahead, 120.0));
-        for (at_frac, on_time) in [(0.5, true), (0.3, false)] {
-            let t = first.t0 + at_frac * first.path.duration();
-            let s = splice(&first, t, 100.0, &popped.keep_out).unwrap();
-            let around = plan(&popped, &p, 1, &s, Goal::Arrive(first.arrival)).unwrap();
-            assert!(first_entered(&around.path, &popped.keep_out).is_none());
-            assert_eq!(around.off_goal.is_none(), on_time, "{:?}", around.off_goal);
-            eprintln!(
-                "pop-up re-plan from {:.0}% along: {:+.1} s from the mission time",
-                100.0 * at_frac,
-                around.arrival - first.arrival
-            );
-        }
-        // An arrival time nobody can make: flown at the nearest, and said.
-        let late = plan(&w, &p, 1, &from, Goal::Arrive(first.arrival + 1e4)).unwrap();
-        assert!(late.off_goal.unwrap() < -1000.0);
+        let s = splice(
+            &first,
+            first.t0 + 0.5 * first.path.duration(),
+            100.0,
+            &popped.keep_out,
+        )
+        .unwrap();
+        let around = plan_alone(&popped, &p, 1, &s, None).unwrap();
+        assert!(first_entered(&around.path, &popped.keep_out).is_none());
+        // Step 3 refuses a piece that is not a candidate.
+        let c = candidates(&w, &p, &start).unwrap();
+        assert_eq!(
+            smooth(&c, 99, 100.0, 0.0, 0.0, 0.0, &[], (0, 0, 0)).unwrap_err(),
+            PlanError::NoSuchPiece(99)
+        );
     }
 }

@@ -5,20 +5,28 @@
 //!
 //! Targets: MISSION_START to first setpoint < 50 ms; tracker/commander < 1% of a core at 20x
 //! speedup, that is under 500 us per 10 Hz measurement (200 measurements per wall second).
+//!
+//! The team (issue 8): one agreement of three members of ten pieces each, every message through
+//! its MAVLink frame (what each daemon computes per round besides its own planning: the
+//! functions decoded, the CM, the digest); and the wire layer alone (a function quantised,
+//! chunked, encoded and reassembled).
 
 use std::hint::black_box;
 use std::time::Duration;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 
+use cotiming::cf::Piece;
 use cotiming::daemon::params::CoopParams;
 use cotiming::daemon::pilot::{Action, Flown, Pilot};
-use cotiming::daemon::planner::{self, Goal};
+use cotiming::daemon::planner;
 use cotiming::daemon::tracker::{Measured, TrackerConfig};
 use cotiming::daemon::world::{Target, World};
 use cotiming::dialect::cotiming::{COMMAND_INT_DATA, MavCmd, MavMessage};
 use cotiming::geom::{V2, unit};
 use cotiming::scenario::Scenario;
+use cotiming::team::wire::{Assembly, Function};
+use cotiming::team::{Offer, agree_offline};
 
 /// UAV 1 of the paper's simultaneous mission, its 33 threats with 50 m keep-outs.
 fn paper() -> (World, Measured, CoopParams) {
@@ -76,17 +84,9 @@ fn daemon(c: &mut Criterion) {
     let mut g = c.benchmark_group("daemon");
     g.sample_size(20).measurement_time(Duration::from_secs(4));
     g.bench_function("plan_from_mission_start_paper_uav1", |b| {
-        b.iter(|| {
-            planner::plan(
-                black_box(&world),
-                &p,
-                1,
-                black_box(&m),
-                Goal::Best { earliest: 0.0 },
-            )
-        })
+        b.iter(|| planner::plan_alone(black_box(&world), &p, 1, black_box(&m), None))
     });
-    let plan = match planner::plan(&world, &p, 1, &m, Goal::Best { earliest: 0.0 }) {
+    let plan = match planner::plan_alone(&world, &p, 1, &m, None) {
         Ok(pl) => pl,
         Err(e) => panic!("{e}"),
     };
@@ -99,6 +99,7 @@ fn daemon(c: &mut Criterion) {
         plan,
         target: world.target.pos,
         radius: 30.0,
+        hold: false,
     });
     let mut k = 0u64;
     g.bench_function("tracker_commander_step", |b| {
@@ -131,5 +132,56 @@ fn daemon(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, daemon);
+fn offers() -> Vec<(u8, Offer)> {
+    (1..=3u8)
+        .map(|id| {
+            let pieces: Vec<Piece> = (0..10)
+                .map(|k| {
+                    let lo = 300.0 + 7.0 * k as f64 + 11.0 * id as f64;
+                    Piece {
+                        theta_min: lo,
+                        theta_max: lo + 90.0,
+                        a: 0.02 + 0.003 * k as f64,
+                        b: 2.0e5 + 1.0e4 * k as f64,
+                    }
+                })
+                .collect();
+            let offer = cotiming::plan::offer(&pieces, 1.8e9, None, 0.0, 0.0);
+            (id, offer)
+        })
+        .collect()
+}
+
+fn team(c: &mut Criterion) {
+    let mut g = c.benchmark_group("team");
+    g.sample_size(30).measurement_time(Duration::from_secs(4));
+    let o = offers();
+    g.bench_function("agreement_3_members_10_pieces", |b| {
+        b.iter(|| agree_offline(black_box(&o)))
+    });
+    let f = Function::new(1, 1, 1, 7, o[0].1.t0_us, 0, 0.0, 0.0, 0, &o[0].1.pieces);
+    g.bench_function("function_10_pieces_through_the_wire", |b| {
+        b.iter(|| {
+            let mut asm: Option<Assembly> = None;
+            for chunk in black_box(&f).chunks() {
+                let bytes =
+                    cotiming::mavframe::encode(1, 191, 0, &MavMessage::COOP_FUNCTION(chunk));
+                if let Some(Ok(frame)) = cotiming::mavframe::frames(&bytes).into_iter().next() {
+                    if let Ok(MavMessage::COOP_FUNCTION(back)) = frame.parse() {
+                        match &mut asm {
+                            None => asm = Assembly::new(&back).ok(),
+                            Some(a) => {
+                                let _ = a.add(&back);
+                            }
+                        }
+                    }
+                }
+            }
+            asm.and_then(|a| a.function(1))
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, daemon, team);
 criterion_main!(benches);

@@ -1,0 +1,595 @@
+//! The flight's part in the team's rounds: starting or joining the mission, planning this
+//! member's function when a round begins (from where it will be, on the plan it flies now),
+//! publishing it, and flying what the team agrees.
+
+use super::*;
+use crate::cf::Piece;
+use crate::team::{Agreement, Event, Offer, list};
+
+fn us(t: f64) -> u64 {
+    (t * 1e6).round().max(0.0) as u64
+}
+
+impl Flight {
+    /// MISSION_START: refused with the reason while the daemon cannot take part; otherwise
+    /// accepted, and the team mission is started (or, when one is in progress, it is kept:
+    /// a repeated start changes nothing).
+    pub(super) fn mission_start(&mut self, now: f64, from: (u8, u8), out: &mut Vec<Out>) {
+        let command = MavCmd::MAV_CMD_MISSION_START;
+        let why = match self.tel {
+            None => Some((MavResult::MAV_RESULT_TEMPORARILY_REJECTED, "no telemetry from the vehicle yet".to_string())),
+            Some(_) if self.stores.is_none() || !self.in_sync => Some((
+                MavResult::MAV_RESULT_TEMPORARILY_REJECTED,
+                "mission and fence still downloading".to_string(),
+            )),
+            Some(_) if self.world.is_none() => Some((
+                MavResult::MAV_RESULT_DENIED,
+                "no usable mission target (see earlier errors)".to_string(),
+            )),
+            Some(t) if !t.absolute && !self.team.solo() => Some((
+                MavResult::MAV_RESULT_DENIED,
+                "no absolute clock: the vehicle's SYSTEM_TIME has no unix time (no GPS fix?), and a team mission compares times".to_string(),
+            )),
+            Some(_) => None,
+        };
+        if let Some((result, text)) = why {
+            self.ack(out, from, command, result);
+            self.say(
+                out,
+                MavSeverity::MAV_SEVERITY_WARNING,
+                format!("mission start refused: {text}"),
+            );
+            return;
+        }
+        self.ack(out, from, command, MavResult::MAV_RESULT_ACCEPTED);
+        if let Mission::Active { arrived: false, .. } = self.mission {
+            self.say(
+                out,
+                MavSeverity::MAV_SEVERITY_INFO,
+                format!(
+                    "mission start: team mission {} already in progress (round {})",
+                    self.team.mission(),
+                    self.team.round()
+                ),
+            );
+            return;
+        }
+        let Some(tel) = self.tel else { return };
+        if !tel.absolute && !self.clock_warned {
+            self.clock_warned = true;
+            self.say(
+                out,
+                MavSeverity::MAV_SEVERITY_WARNING,
+                "no absolute clock (SYSTEM_TIME has no unix time): timing on the vehicle's boot time".into(),
+            );
+        }
+        self.paused = false;
+        self.resume = None;
+        self.retry_at = None;
+        self.begin(&tel);
+        self.update_ready();
+        self.hold_here(&tel.m);
+        self.set_guided(out);
+        let mut ev = Vec::new();
+        if !self.team.start_mission(now, &mut ev) {
+            self.team.new_round(now, &mut ev);
+        }
+        self.handle(now, ev, out);
+        self.status(out);
+    }
+
+    /// The mission begins here (started or joined): Ts no earlier than COOP_TS_MIN from now.
+    fn begin(&mut self, tel: &Telemetry) {
+        let ts_min = self.params.get(params::TS_MIN);
+        self.mission = Mission::Active {
+            ts_min: (ts_min > 0.0).then_some(tel.m.t + ts_min),
+            arrived: false,
+        };
+        self.team.set_arrived(false);
+        self.update_ready();
+    }
+
+    /// What the team machine said.
+    pub(super) fn handle(&mut self, now: f64, events: Vec<Event>, out: &mut Vec<Out>) {
+        for e in events {
+            match e {
+                Event::Send(d, m) => out.push(Out::Team(d, m)),
+                Event::NeedFunction { mission, round } => {
+                    self.need_function(now, mission, round, out)
+                }
+                Event::Joined { mission, by } => {
+                    if let (false, Some(tel)) = (self.in_mission(), self.tel) {
+                        self.say(
+                            out,
+                            MavSeverity::MAV_SEVERITY_INFO,
+                            format!("joining team mission {mission} (started by UAV {by})"),
+                        );
+                        self.begin(&tel);
+                        self.hold_here(&tel.m);
+                        self.set_guided(out);
+                    }
+                    self.team.set_arrived(false);
+                }
+                Event::Round {
+                    mission,
+                    round,
+                    view,
+                } => {
+                    tracing::info!(
+                        "team mission {mission} round {round}: members {}",
+                        list(view)
+                    );
+                    if !self.team.solo() {
+                        let missing = self.team.expected() & !view;
+                        let tail = if missing == 0 {
+                            String::new()
+                        } else {
+                            format!(" (not {}: not heard or not ready)", list(missing))
+                        };
+                        self.say(
+                            out,
+                            MavSeverity::MAV_SEVERITY_INFO,
+                            format!(
+                                "team round {round}: agreeing with UAVs {}{tail}",
+                                list(view)
+                            ),
+                        );
+                    }
+                    self.status(out);
+                }
+                Event::Agreed(a) => self.on_agreed(now, a, out),
+                Event::Failed {
+                    round,
+                    members,
+                    error,
+                    ..
+                } => self.on_failed(round, members, &error, out),
+                Event::Lost(id) => {
+                    let text = format!(
+                        "team: UAV {id} lost (silent {:.0} s, or not ready)",
+                        crate::team::SILENCE_S
+                    );
+                    self.say(out, MavSeverity::MAV_SEVERITY_WARNING, text);
+                }
+                Event::Back(id) => self.say(
+                    out,
+                    MavSeverity::MAV_SEVERITY_INFO,
+                    format!("team: UAV {id} heard, ready"),
+                ),
+                Event::Threats { from, circles } => self.on_threats(now, from, &circles, out),
+                Event::Note(s) => self.say(out, MavSeverity::MAV_SEVERITY_WARNING, s),
+            }
+        }
+    }
+
+    /// A teammate's pop-up threats: planned around from now on; in a mission, a new round.
+    fn on_threats(&mut self, now: f64, from: u8, circles: &[Circle], out: &mut Vec<Out>) {
+        let mut added = 0;
+        for c in circles {
+            let Ok(g) = crate::geodesy::Geodetic::new(
+                c.lat_e7 as f64 * 1e-7,
+                c.lon_e7 as f64 * 1e-7,
+                self.cfg.frame.origin().alt_m,
+            ) else {
+                continue;
+            };
+            let r = c.radius as f64;
+            if !(r.is_finite() && (0.0..1e5).contains(&r)) {
+                continue;
+            }
+            let [n, e, _] = self.cfg.frame.to_ned(&g);
+            let p = V2::new(n, e);
+            if !self
+                .reported
+                .iter()
+                .any(|&(q, qr)| (q - p).norm() < 1.0 && (qr - r).abs() < 1.0)
+            {
+                self.reported.push((p, r));
+                added += 1;
+            }
+        }
+        if added > 0 && self.rebuild_world(out) && self.in_mission() {
+            self.say(
+                out,
+                MavSeverity::MAV_SEVERITY_INFO,
+                format!("UAV {from} reports {added} pop-up threat(s): re-agreeing"),
+            );
+            self.new_round(now, out);
+        }
+    }
+
+    pub(super) fn new_round(&mut self, now: f64, out: &mut Vec<Out>) {
+        let mut ev = Vec::new();
+        self.team.new_round(now, &mut ev);
+        self.handle(now, ev, out);
+    }
+
+    fn need_function(&mut self, now: f64, mission: u32, round: u32, out: &mut Vec<Out>) {
+        self.work = Some(RoundWork {
+            mission,
+            round,
+            started: now,
+            job: None,
+            candidates: None,
+            fixed: false,
+        });
+        if let Mission::Active { arrived: true, .. } = self.mission {
+            let at = flown_plan(&self.pilot).map(|p| p.arrival);
+            self.publish_fixed(now, at, out);
+            return;
+        }
+        // A job of an earlier round may still run: its result will be of no use and is
+        // dropped (jobs are a few milliseconds; waiting for it would only add latency).
+        self.start_job(now, out);
+    }
+
+    /// Plans this member's function for the current round, from where the aircraft will be
+    /// `lead` seconds from now on the plan it flies (a straight held if it flies none).
+    fn start_job(&mut self, now: f64, out: &mut Vec<Out>) {
+        let (Some(w), Some(tel)) = (self.world.clone(), self.tel) else {
+            return;
+        };
+        let t_from = tel.m.t + self.lead();
+        let min_straight =
+            self.params.get(params::V_MAX) / self.params.get(params::TURN_RATE).to_radians();
+        if let Some(p) = flown_plan(&self.pilot) {
+            if p.arrival - tel.m.t < self.lead() + 5.0 {
+                let at = Some(p.arrival);
+                self.say(
+                    out,
+                    MavSeverity::MAV_SEVERITY_INFO,
+                    "too close to the arrival to change the plan: its time is fixed".into(),
+                );
+                self.publish_fixed(now, at, out);
+                return;
+            }
+        }
+        // Where the plan flown will have the aircraft: on a straight long enough for any entry
+        // turn, else on the next straight, else (a plan of turns) wherever it is then. The
+        // plan flown is kept until the team agrees, so a failed round leaves it in place.
+        let spliced = self.pilot.latest().and_then(|f| {
+            planner::splice(&f.plan, t_from, min_straight, &w.keep_out)
+                .or_else(|| planner::splice(&f.plan, t_from, 0.0, &w.keep_out))
+                .or_else(|| {
+                    if f.hold {
+                        None
+                    } else {
+                        planner::state_at(&f.plan, t_from)
+                    }
+                })
+        });
+        let start = match spliced {
+            Some(s) => s,
+            None => {
+                self.hold_here(&tel.m);
+                let held = self
+                    .pilot
+                    .latest()
+                    .and_then(|f| planner::splice(&f.plan, t_from, 0.0, &[]));
+                match held {
+                    Some(s) => s,
+                    None => return,
+                }
+            }
+        };
+        self.next_job += 1;
+        let id = self.next_job;
+        if let Some(work) = &mut self.work {
+            work.job = Some((id, now));
+        }
+        out.push(Out::Plan(Box::new(PlanJob {
+            id,
+            world: w,
+            params: self.planning_params(),
+            start,
+        })));
+    }
+
+    fn ts_min_us(&self) -> u64 {
+        match self.mission {
+            Mission::Active {
+                ts_min: Some(t), ..
+            } => us(t).max(1),
+            _ => 0,
+        }
+    }
+
+    /// Publishes a function fixed at `arrival` (arrived, or no time to change): the team's Ts
+    /// must fit it. Without an arrival, a function with no pieces (no path).
+    fn publish_fixed(&mut self, now: f64, arrival: Option<f64>, out: &mut Vec<Out>) {
+        let Some(work) = &mut self.work else { return };
+        work.fixed = true;
+        let (mission, round) = (work.mission, work.round);
+        let offer = match arrival {
+            Some(t) => Offer {
+                t0_us: us(t - 1.0),
+                ts_min_us: self.ts_min_us(),
+                delta: self.params.values[params::DELTA],
+                tau: self.params.values[params::TAU],
+                flags: CoopFunctionFlags::COOP_FUNCTION_FIXED.bits(),
+                pieces: vec![Piece {
+                    theta_min: 1.0,
+                    theta_max: 1.0,
+                    a: 0.0,
+                    b: 0.0,
+                }],
+            },
+            None => Offer {
+                t0_us: self.now_v().map_or(0, us),
+                ts_min_us: self.ts_min_us(),
+                delta: self.params.values[params::DELTA],
+                tau: self.params.values[params::TAU],
+                flags: CoopFunctionFlags::COOP_FUNCTION_NO_PATH.bits(),
+                pieces: Vec::new(),
+            },
+        };
+        let mut ev = Vec::new();
+        self.team.publish(now, mission, round, &offer, &mut ev);
+        self.handle(now, ev, out);
+    }
+
+    /// A planning job finished.
+    pub fn on_planned(
+        &mut self,
+        now: f64,
+        id: u64,
+        result: Result<Candidates, PlanError>,
+    ) -> Vec<Out> {
+        let mut out = Vec::new();
+        let current = self.work.as_ref().and_then(|w| w.job).filter(|j| j.0 == id);
+        if let Some((_, asked)) = current {
+            let took = (now - asked).max(0.0);
+            self.plan_wall = 0.5 * self.plan_wall + 0.5 * took;
+            let ts_min = self.ts_min();
+            let Some(work) = &mut self.work else {
+                return out;
+            };
+            work.job = None;
+            let (mission, round) = (work.mission, work.round);
+            match result {
+                Ok(c) => {
+                    let offer = planner::offer(&c, &self.params, ts_min);
+                    work.candidates = Some(c);
+                    let mut ev = Vec::new();
+                    self.team.publish(now, mission, round, &offer, &mut ev);
+                    self.handle(now, ev, &mut out);
+                }
+                Err(e) => {
+                    let keep = flown_plan(&self.pilot).map(|p| p.arrival);
+                    let tail = if keep.is_some() {
+                        "; keeping the current plan and its time"
+                    } else {
+                        ""
+                    };
+                    self.say(
+                        &mut out,
+                        MavSeverity::MAV_SEVERITY_ERROR,
+                        format!("planning failed: {e}{tail}"),
+                    );
+                    self.warn_if_entering(&mut out);
+                    self.publish_fixed(now, keep, &mut out);
+                }
+            }
+        } else {
+            tracing::debug!("planning job {id} finished after its round: dropped");
+        }
+        out
+    }
+
+    /// The plan kept (no new one could be made) enters a keep-out ahead: said at CRITICAL, and
+    /// the team tries again soon, from further on (the geometry changes as the aircraft flies).
+    fn warn_if_entering(&mut self, out: &mut Vec<Out>) {
+        let (Some(p), Some(w), Some(now_v)) =
+            (flown_plan(&self.pilot), self.world.as_ref(), self.now_v())
+        else {
+            return;
+        };
+        let from = (now_v - p.t0).max(0.0);
+        let Some((i, at)) = planner::entered_after(&p.path, from, &w.keep_out) else {
+            return;
+        };
+        let text = format!(
+            "the plan flown enters keep-out zone {i} in {:.0} s and no other path was found: trying again in {:.0} s",
+            at - from,
+            RETRY_FAST_S
+        );
+        self.say(out, MavSeverity::MAV_SEVERITY_CRITICAL, text);
+        self.retry_at = Some(now_v + RETRY_FAST_S);
+    }
+
+    fn ts_min(&self) -> Option<f64> {
+        match self.mission {
+            Mission::Active { ts_min, .. } => ts_min,
+            Mission::Idle => None,
+        }
+    }
+
+    fn on_agreed(&mut self, now: f64, a: Agreement, out: &mut Vec<Out>) {
+        let me = self.cfg.system_id;
+        let (Some(mine), Some(f)) = (a.assignment(me).copied(), a.function(me).cloned()) else {
+            return;
+        };
+        if let Some(w) = &self.work {
+            if (w.mission, w.round) == (a.mission, a.round) {
+                self.agree_wall = 0.5 * self.agree_wall + 0.5 * (now - w.started).max(0.0);
+            }
+        }
+        let boot = |t: f64| t - self.tel.map_or(0.0, |t| t.clock_offset);
+        if !self.team.solo() {
+            let text = format!(
+                "team round {} agreed (UAVs {}): Ts boot {:.1} s; UAV {me} arrives Ts{:+.1} s (boot {:.1} s)",
+                a.round,
+                list(a.members),
+                boot(a.decision.ts),
+                mine.arrival - a.decision.ts,
+                boot(mine.arrival)
+            );
+            self.say(out, MavSeverity::MAV_SEVERITY_INFO, text);
+        }
+        if f.flags & CoopFunctionFlags::COOP_FUNCTION_FIXED.bits() != 0 {
+            self.status(out);
+            return;
+        }
+        let cands = self
+            .work
+            .as_ref()
+            .filter(|w| (w.mission, w.round) == (a.mission, a.round))
+            .and_then(|w| w.candidates.clone());
+        let (Some(c), Some(w)) = (cands, self.world.clone()) else {
+            self.say(
+                out,
+                MavSeverity::MAV_SEVERITY_ERROR,
+                format!(
+                    "team round {} agreed, but this UAV has no paths for it",
+                    a.round
+                ),
+            );
+            return;
+        };
+        let plan = planner::smooth(
+            &c,
+            mine.piece,
+            mine.theta,
+            f.t0(),
+            a.decision.ts,
+            mine.cost,
+            &w.keep_out,
+            (a.mission, a.round, a.members),
+        );
+        match plan {
+            Ok(p) => {
+                let late = self.now_v().map_or(0.0, |t| t - p.t0);
+                if late > LATE_S {
+                    self.lead_boost = (self.lead_boost * 2.0).min(16.0);
+                    self.say(
+                        out,
+                        MavSeverity::MAV_SEVERITY_WARNING,
+                        format!(
+                            "team round {} agreed {late:.1} s after this UAV's plan begins: re-agreeing with more lead",
+                            a.round
+                        ),
+                    );
+                    self.new_round(now, out);
+                    return;
+                }
+                self.lead_boost = (self.lead_boost * 0.5).max(1.0);
+                self.fly(now, p, out);
+            }
+            Err(e) => {
+                self.say(
+                    out,
+                    MavSeverity::MAV_SEVERITY_ERROR,
+                    format!("cannot fly the agreed path: {e}; keeping the current plan"),
+                );
+                self.retry_at = self.now_v().map(|t| t + RETRY_S);
+            }
+        }
+    }
+
+    fn on_failed(
+        &mut self,
+        round: u32,
+        members: u32,
+        error: &crate::cm::CmError,
+        out: &mut Vec<Out>,
+    ) {
+        let who = if self.team.solo() {
+            String::new()
+        } else {
+            format!("team round {round} (UAVs {}): ", list(members))
+        };
+        self.say(
+            out,
+            MavSeverity::MAV_SEVERITY_ERROR,
+            format!("{who}timing cannot be met: {error}"),
+        );
+        match flown_plan(&self.pilot).map(|_| self.plan_id) {
+            None => {
+                self.say(
+                    out,
+                    MavSeverity::MAV_SEVERITY_ERROR,
+                    "mission not started".into(),
+                );
+                self.pilot.stop();
+                self.mission = Mission::Idle;
+                self.team.leave();
+                self.update_ready();
+            }
+            Some(id) => {
+                self.say(
+                    out,
+                    MavSeverity::MAV_SEVERITY_WARNING,
+                    format!("keeping plan {id}; trying again in {RETRY_S:.0} s"),
+                );
+                self.retry_at = self.now_v().map(|t| t + RETRY_S);
+            }
+        }
+        self.status(out);
+    }
+
+    /// Flies `plan`: at once, or from its start if that is later (a splice onto the flown
+    /// path), in GUIDED at the target's altitude.
+    fn fly(&mut self, now: f64, plan: Plan, out: &mut Vec<Out>) {
+        let Some(w) = self.world.clone() else { return };
+        self.retry_at = None;
+        let first = flown_plan(&self.pilot).is_none();
+        self.plan_id = self.plan_id.wrapping_add(1);
+        let (arrival, speed, piece, n, t0, duration) = (
+            plan.arrival,
+            plan.speed,
+            plan.piece,
+            plan.candidates.len(),
+            plan.t0,
+            plan.path.duration(),
+        );
+        if self.cfg.geojson {
+            out.push(Out::SaveGeoJson(crate::daemon::geojson::plan_geojson(
+                &self.cfg.frame,
+                &plan,
+                self.plan_id,
+                &w,
+            )));
+        }
+        self.pilot.fly(Flown {
+            id: self.plan_id,
+            plan,
+            target: w.target.pos,
+            radius: w.target.radius,
+            hold: false,
+        });
+        // GUIDED first (the autopilot refuses guided setpoints otherwise), then the altitude,
+        // then the first course and speed from the latest measurement.
+        if self.tel.and_then(|t| t.mode) != Some(GUIDED) {
+            self.set_guided(out);
+        }
+        self.saw_guided = false;
+        self.command_int(
+            out,
+            MavCmd::MAV_CMD_GUIDED_CHANGE_ALTITUDE,
+            w.target.alt_frame,
+            [0.0; 4],
+            w.target.alt as f32,
+        );
+        let kind = if first { "planned" } else { "replanned" };
+        let offset = self.tel.map_or(0.0, |t| t.clock_offset);
+        let since = self.tel.map_or(t0, |t| t.m.t) - t0;
+        let text = format!(
+            "{kind} {}: arrive in {:.1} s (boot {:.1} s), path {}/{n}, {speed:.1} m/s",
+            self.plan_id,
+            duration - since,
+            arrival - offset,
+            piece + 1
+        );
+        self.say(out, MavSeverity::MAV_SEVERITY_INFO, text);
+        let ts_min = self.ts_min();
+        let state = self
+            .pilot
+            .latest()
+            .map(|f| Resume::of(f.id, self.stores.as_deref(), &f.plan, ts_min));
+        out.push(Out::SaveState(Resume::to_text(state.as_ref())));
+        if let Some(tel) = self.tel {
+            out.extend(self.on_telemetry(now, tel));
+        }
+        self.status(out);
+    }
+}

@@ -1,0 +1,56 @@
+//! What the daemon tells the ground station about its mission: COOP_STATUS at 1 Hz of vehicle
+//! time and on every change, with the plan, the tracking errors and the team's round.
+
+use super::*;
+
+impl Flight {
+    /// What the daemon is doing, as COOP_STATE.
+    pub fn state(&self) -> CoopState {
+        let flying_plan = flown_plan(&self.pilot).is_some();
+        match (self.mission, self.pilot.phase()) {
+            (_, Phase::Arrived(_)) => CoopState::COOP_STATE_ARRIVED,
+            (_, Phase::Missed { .. }) => CoopState::COOP_STATE_MISSED,
+            (Mission::Active { .. }, Phase::Flying) if flying_plan => CoopState::COOP_STATE_FLYING,
+            (Mission::Active { .. }, _) => CoopState::COOP_STATE_PLANNING,
+            (Mission::Idle, _) if self.paused => CoopState::COOP_STATE_PAUSED,
+            _ => CoopState::COOP_STATE_IDLE,
+        }
+    }
+
+    pub(super) fn status(&mut self, out: &mut Vec<Out>) {
+        let Some(tel) = self.tel else { return };
+        self.last_status = tel.m.t;
+        let us = |t: f64| if t > 0.0 { (t * 1e6).round() as u64 } else { 0 };
+        let sp = self.pilot.last_setpoint().filter(|_| !self.pilot.holding());
+        let mut m = COOP_STATUS_DATA {
+            time_boot_ms: tel.boot_ms,
+            state: self.state(),
+            along_track_error: sp.map_or(f32::NAN, |s| s.along as f32),
+            cross_track_error: sp.map_or(f32::NAN, |s| s.cross as f32),
+            arrival_error: match self.pilot.phase() {
+                Phase::Arrived(a) => a.error as f32,
+                _ => f32::NAN,
+            },
+            team_mission: self.team.mission(),
+            round_pending: self.team.round(),
+            view: self.team.view(),
+            ..Default::default()
+        };
+        if let Some(f) = self.pilot.latest().filter(|f| !f.hold) {
+            let p = &f.plan;
+            m.t0_unix_usec = us(p.t0);
+            m.arrival_unix_usec = us(p.arrival);
+            m.ts_unix_usec = us(p.ts);
+            m.arrival_boot_ms = ((p.arrival - tel.clock_offset) * 1e3).round().max(0.0) as u32;
+            m.speed = p.speed as f32;
+            m.length = p.length as f32;
+            m.cost = p.cost as f32;
+            m.plan_id = f.id;
+            m.path_index = p.piece.min(255) as u8;
+            m.candidates = p.candidates.len().min(255) as u8;
+            m.round = p.round;
+            m.members = p.members;
+        }
+        self.send(out, MavMessage::COOP_STATUS(m));
+    }
+}

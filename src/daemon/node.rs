@@ -1,0 +1,387 @@
+//! The whole daemon as one pure state machine: datagrams from the autopilot link and the team
+//! link, finished planning jobs and the passing of (wall) time go in; datagrams to send,
+//! planning jobs to run and files to write come out ([`Effect`]). The tokio shell
+//! (`daemon::run`) and the deterministic team simulation in the tests drive the same `Node`.
+//!
+//! Inside, frames are routed to the concerns' own machines: the link watch
+//! ([`heartbeat`](crate::daemon::heartbeat)), mission/fence sync ([`sync`](crate::daemon::sync)),
+//! the parameter server, the telemetry and the flight with its team.
+
+use std::collections::BTreeMap;
+use std::net::SocketAddr;
+
+use crate::daemon::COMPONENT;
+use crate::daemon::config::DaemonConfig;
+use crate::daemon::flight::{Flight, FlightConfig, Out, PlanJob};
+use crate::daemon::heartbeat::{self, LinkEvent, LinkWatch};
+use crate::daemon::param_server::{ParamOut, ParamServer};
+use crate::daemon::params::CoopParams;
+use crate::daemon::planner::{Candidates, PlanError};
+use crate::daemon::resume::Resume;
+use crate::daemon::sync::{Sync, SyncOut};
+use crate::daemon::telemetry::TelemetryState;
+use crate::dialect::cotiming::*;
+use crate::geodesy::LocalFrame;
+use crate::mavframe::{self, Frame};
+use crate::team::Dest;
+
+/// Which of the daemon's files.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FileKind {
+    Params,
+    State,
+    GeoJson,
+}
+
+/// What the shell must do.
+#[derive(Debug, Clone)]
+pub enum Effect {
+    /// A datagram for the autopilot.
+    Autopilot(Vec<u8>),
+    /// A datagram for teammates at these addresses.
+    Team(Vec<SocketAddr>, Vec<u8>),
+    /// Run this planning job and hand its result to [`Node::on_planned`].
+    Plan(Box<PlanJob>),
+    /// Replace a file's contents (atomically).
+    Write(FileKind, String),
+}
+
+/// STATUSTEXT messages for `text`, split into 50-byte chunks (MAVLink 2 chunk ids when long).
+pub fn statustext(severity: MavSeverity, text: &str, id: u16) -> Vec<MavMessage> {
+    let bytes = text.as_bytes();
+    let chunks: Vec<&[u8]> = bytes.chunks(50).collect();
+    let many = chunks.len() > 1;
+    chunks
+        .iter()
+        .enumerate()
+        .map(|(i, c)| {
+            let mut t = [0u8; 50];
+            t[..c.len()].copy_from_slice(c);
+            MavMessage::STATUSTEXT(STATUSTEXT_DATA {
+                severity,
+                text: t.into(),
+                id: if many { id } else { 0 },
+                chunk_seq: i as u8,
+            })
+        })
+        .collect()
+}
+
+fn log(severity: MavSeverity, text: &str) {
+    match severity {
+        MavSeverity::MAV_SEVERITY_EMERGENCY
+        | MavSeverity::MAV_SEVERITY_ALERT
+        | MavSeverity::MAV_SEVERITY_CRITICAL
+        | MavSeverity::MAV_SEVERITY_ERROR => tracing::error!("{text}"),
+        MavSeverity::MAV_SEVERITY_WARNING => tracing::warn!("{text}"),
+        _ => tracing::info!("{text}"),
+    }
+}
+
+pub struct Node {
+    system_id: u8,
+    watch: LinkWatch,
+    sync: Sync,
+    params: ParamServer,
+    telemetry: TelemetryState,
+    flight: Flight,
+    peers: Vec<SocketAddr>,
+    team_link: bool,
+    /// Where each teammate was last heard.
+    heard_at: BTreeMap<u8, SocketAddr>,
+    ap_seq: u8,
+    team_seq: u8,
+    text_id: u16,
+    bad_frames: u64,
+    has_geojson: bool,
+}
+
+impl Node {
+    /// The daemon of `cfg` with its parameters (defaults and file applied) and the state file's
+    /// mission, if one was in flight.
+    pub fn new(cfg: &DaemonConfig, params: CoopParams, resume: Option<Resume>) -> Node {
+        let frame = LocalFrame::new(cfg.origin);
+        let flight = Flight::new(
+            FlightConfig {
+                system_id: cfg.system_id,
+                airframe: cfg.airframe.clone(),
+                frame,
+                geojson: cfg.geojson.is_some(),
+            },
+            params,
+            resume,
+        );
+        Node {
+            system_id: cfg.system_id,
+            watch: LinkWatch::default(),
+            sync: Sync::new(cfg.system_id, COMPONENT),
+            params: ParamServer::new(cfg.system_id, params),
+            telemetry: TelemetryState::new(frame),
+            flight,
+            peers: cfg.team.as_ref().map_or(Vec::new(), |t| t.peers.clone()),
+            team_link: cfg.team.is_some(),
+            heard_at: BTreeMap::new(),
+            ap_seq: 0,
+            team_seq: 0,
+            text_id: 0,
+            bad_frames: 0,
+            has_geojson: cfg.geojson.is_some(),
+        }
+    }
+
+    pub fn flight(&self) -> &Flight {
+        &self.flight
+    }
+
+    pub fn system_id(&self) -> u8 {
+        self.system_id
+    }
+
+    fn send_autopilot(&mut self, m: &MavMessage, fx: &mut Vec<Effect>) {
+        self.ap_seq = self.ap_seq.wrapping_add(1);
+        fx.push(Effect::Autopilot(mavframe::encode(
+            self.system_id,
+            COMPONENT,
+            self.ap_seq,
+            m,
+        )));
+    }
+
+    fn say(&mut self, severity: MavSeverity, text: &str, fx: &mut Vec<Effect>) {
+        log(severity, text);
+        self.text_id = self.text_id.wrapping_add(1).max(1);
+        for m in statustext(severity, text, self.text_id) {
+            self.send_autopilot(&m, fx);
+        }
+    }
+
+    fn flight_out(&mut self, outs: Vec<Out>, fx: &mut Vec<Effect>) {
+        for o in outs {
+            match o {
+                Out::Autopilot(m) => self.send_autopilot(&m, fx),
+                Out::UnknownCommandAck { command, to } => {
+                    self.ap_seq = self.ap_seq.wrapping_add(1);
+                    fx.push(Effect::Autopilot(mavframe::encode_unknown_command_ack(
+                        self.system_id,
+                        COMPONENT,
+                        self.ap_seq,
+                        command,
+                        MavResult::MAV_RESULT_UNSUPPORTED as u8,
+                        to,
+                    )));
+                }
+                Out::Team(dest, m) => {
+                    if !self.team_link {
+                        continue;
+                    }
+                    let addrs = match dest {
+                        Dest::All => self.peers.clone(),
+                        Dest::Member(id) => match self.heard_at.get(&id) {
+                            Some(a) => vec![*a],
+                            None => self.peers.clone(),
+                        },
+                    };
+                    if addrs.is_empty() {
+                        continue;
+                    }
+                    self.team_seq = self.team_seq.wrapping_add(1);
+                    fx.push(Effect::Team(
+                        addrs,
+                        mavframe::encode(self.system_id, COMPONENT, self.team_seq, &m),
+                    ));
+                }
+                Out::Plan(job) => fx.push(Effect::Plan(job)),
+                Out::Say(severity, text) => self.say(severity, &text, fx),
+                Out::SaveState(text) => fx.push(Effect::Write(FileKind::State, text)),
+                Out::SaveGeoJson(text) => {
+                    if self.has_geojson {
+                        fx.push(Effect::Write(FileKind::GeoJson, text));
+                    }
+                }
+            }
+        }
+    }
+
+    fn sync_out(&mut self, now: f64, outs: Vec<SyncOut>, fx: &mut Vec<Effect>) {
+        for o in outs {
+            match o {
+                SyncOut::Send(m) => self.send_autopilot(&m, fx),
+                SyncOut::Stores(s) => {
+                    let out = self.flight.on_stores(now, s);
+                    self.flight_out(out, fx);
+                }
+                SyncOut::InSync(b) => {
+                    let out = self.flight.on_in_sync(now, b);
+                    self.flight_out(out, fx);
+                }
+            }
+        }
+    }
+
+    fn link_event(&mut self, now: f64, e: LinkEvent, fx: &mut Vec<Effect>) {
+        match e {
+            LinkEvent::Up => tracing::info!("autopilot link up"),
+            LinkEvent::Lost => tracing::warn!(
+                "autopilot link lost (no heartbeat for {} s)",
+                heartbeat::LINK_TIMEOUT_S
+            ),
+        }
+        let out = self.sync.on_link(now, e == LinkEvent::Up);
+        self.sync_out(now, out, fx);
+    }
+
+    /// A datagram from the autopilot link.
+    pub fn on_autopilot(&mut self, now: f64, datagram: &[u8]) -> Vec<Effect> {
+        let mut fx = Vec::new();
+        for f in mavframe::frames(datagram) {
+            match f {
+                Ok(frame) => self.on_frame(now, &frame, &mut fx),
+                Err(e) => self.bad_frame(&e),
+            }
+        }
+        fx
+    }
+
+    fn bad_frame(&mut self, e: &mavframe::FrameError) {
+        self.bad_frames += 1;
+        if self.bad_frames.is_power_of_two() {
+            tracing::warn!("dropped a bad frame ({e}); {} so far", self.bad_frames);
+        }
+    }
+
+    fn on_frame(&mut self, now: f64, frame: &Frame, fx: &mut Vec<Effect>) {
+        let msg = frame.parse().ok();
+        let from_autopilot = frame.sysid == self.system_id && frame.compid == 1;
+        if from_autopilot {
+            if let Some(MavMessage::HEARTBEAT(_)) = &msg {
+                if let Some(e) = self.watch.heard(now) {
+                    self.link_event(now, e, fx);
+                }
+            }
+            if let Some(m) = &msg {
+                if let Some(tel) = self.telemetry.on_message(m) {
+                    let out = self.flight.on_telemetry(now, tel);
+                    self.flight_out(out, fx);
+                }
+            }
+            if matches!(frame.msgid, 0 | 42 | 44 | 47 | 73) {
+                let out = self.sync.on_frame(now, frame, msg.as_ref());
+                self.sync_out(now, out, fx);
+            }
+            if let Some(MavMessage::COMMAND_ACK(a)) = &msg {
+                if a.target_system == self.system_id && a.target_component == COMPONENT {
+                    let out = self.flight.on_ack(now, a);
+                    self.flight_out(out, fx);
+                }
+            }
+        }
+        if let Some(
+            m @ (MavMessage::PARAM_REQUEST_LIST(_)
+            | MavMessage::PARAM_REQUEST_READ(_)
+            | MavMessage::PARAM_SET(_)),
+        ) = &msg
+        {
+            for o in self.params.on_message(m) {
+                match o {
+                    ParamOut::Send(m) => self.send_autopilot(&m, fx),
+                    ParamOut::Say(s, t) => self.say(s, &t, fx),
+                    ParamOut::Save(text) => fx.push(Effect::Write(FileKind::Params, text)),
+                    ParamOut::Changed(p, i) => {
+                        let out = self.flight.on_params(now, p, i);
+                        self.flight_out(out, fx);
+                    }
+                }
+            }
+        }
+        if let Some((_, ts, tc)) = frame.raw_command() {
+            if ts == self.system_id && tc == COMPONENT {
+                let out = self.flight.on_command(now, frame, msg.as_ref());
+                self.flight_out(out, fx);
+            }
+        }
+    }
+
+    /// A datagram from the team link, sent from `from` (kept: the address a teammate is
+    /// answered at, and, with the frame's signature bytes, what MAVLink 2 signing will check).
+    pub fn on_team(&mut self, now: f64, from: SocketAddr, datagram: &[u8]) -> Vec<Effect> {
+        let mut fx = Vec::new();
+        for f in mavframe::frames(datagram) {
+            match f {
+                Ok(frame) => {
+                    let Ok(msg) = frame.parse() else { continue };
+                    if frame.sysid != self.system_id {
+                        self.heard_at.insert(frame.sysid, from);
+                    }
+                    let out = self.flight.on_team(now, frame.sysid, &msg);
+                    self.flight_out(out, &mut fx);
+                }
+                Err(e) => self.bad_frame(&e),
+            }
+        }
+        fx
+    }
+
+    /// A planning job finished.
+    pub fn on_planned(
+        &mut self,
+        now: f64,
+        id: u64,
+        result: Result<Candidates, PlanError>,
+    ) -> Vec<Effect> {
+        let mut fx = Vec::new();
+        let out = self.flight.on_planned(now, id, result);
+        self.flight_out(out, &mut fx);
+        fx
+    }
+
+    /// Time passing (wall s); call at 20 Hz or faster.
+    pub fn tick(&mut self, now: f64) -> Vec<Effect> {
+        let mut fx = Vec::new();
+        let (beat, ev) = self.watch.tick(now);
+        if beat {
+            self.send_autopilot(&heartbeat::heartbeat(), &mut fx);
+            if self.team_link {
+                self.team_seq = self.team_seq.wrapping_add(1);
+                let bytes = mavframe::encode(
+                    self.system_id,
+                    COMPONENT,
+                    self.team_seq,
+                    &heartbeat::heartbeat(),
+                );
+                fx.push(Effect::Team(self.peers.clone(), bytes));
+            }
+        }
+        if let Some(e) = ev {
+            self.link_event(now, e, &mut fx);
+        }
+        let out = self.sync.tick(now);
+        self.sync_out(now, out, &mut fx);
+        let out = self.flight.tick(now);
+        self.flight_out(out, &mut fx);
+        fx
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn long_statustext_is_chunked() {
+        let text = "x".repeat(120);
+        let m = statustext(MavSeverity::MAV_SEVERITY_INFO, &text, 7);
+        assert_eq!(m.len(), 3);
+        for (i, msg) in m.iter().enumerate() {
+            match msg {
+                MavMessage::STATUSTEXT(s) => {
+                    assert_eq!((s.id, s.chunk_seq as usize), (7, i));
+                }
+                _ => panic!(),
+            }
+        }
+        assert_eq!(
+            statustext(MavSeverity::MAV_SEVERITY_INFO, "short", 7).len(),
+            1
+        );
+    }
+}

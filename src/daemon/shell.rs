@@ -1,0 +1,245 @@
+//! The tokio shell around [`Node`]: one loop that receives datagrams on the autopilot and team
+//! sockets, ticks at 20 Hz and hands finished planning jobs back, and executes what the node
+//! asks (send, plan on the blocking pool, write files atomically, record the tlog). No rule
+//! lives here: everything decided is decided in the node, where it is tested.
+
+use std::net::SocketAddr;
+use std::time::{Duration, Instant};
+
+use tokio::net::UdpSocket;
+use tokio::sync::mpsc;
+
+use crate::daemon::COMPONENT;
+use crate::daemon::config::DaemonConfig;
+use crate::daemon::link::{self, TlogTx};
+use crate::daemon::node::{Effect, FileKind, Node};
+use crate::daemon::params::{self, CoopParams};
+use crate::daemon::planner::{Candidates, PlanError};
+use crate::daemon::resume::Resume;
+
+/// How often the node's timers are looked at (wall).
+const TICK: Duration = Duration::from_millis(50);
+/// After a receive error (an ICMP port unreachable while a peer is down, say), that socket
+/// is not read again for this long, so the loop never spins.
+const RECV_PAUSE: Duration = Duration::from_millis(100);
+
+#[derive(Debug, thiserror::Error)]
+pub enum DaemonError {
+    #[error("cannot bind the {what} socket {addr}: {source}")]
+    Bind {
+        what: &'static str,
+        addr: SocketAddr,
+        source: std::io::Error,
+    },
+    #[error("{0}")]
+    Params(#[from] params::ParamError),
+    #[error("cannot create the state directory {dir}: {source}")]
+    StateDir { dir: String, source: std::io::Error },
+}
+
+type Planned = (u64, Result<Candidates, PlanError>);
+
+/// Runs the daemon until SIGINT/SIGTERM.
+pub async fn run(cfg: DaemonConfig) -> Result<(), DaemonError> {
+    tokio::fs::create_dir_all(&cfg.state_dir)
+        .await
+        .map_err(|source| DaemonError::StateDir {
+            dir: cfg.state_dir.display().to_string(),
+            source,
+        })?;
+    let params = load_params(&cfg).await?;
+    let resume = match tokio::fs::read_to_string(&cfg.state_file).await {
+        Ok(text) => Resume::from_text(&text),
+        Err(_) => None,
+    };
+    let (tlog, tlog_task) = match &cfg.tlog {
+        Some(p) => {
+            let (tx, rx) = mpsc::channel(16_384);
+            (
+                Some(tx),
+                Some(tokio::spawn(link::tlog_writer(p.clone(), rx))),
+            )
+        }
+        None => (None, None),
+    };
+    let ap = bind("autopilot link", cfg.bind).await?;
+    let team = match &cfg.team {
+        Some(t) => Some(bind("team link", t.bind).await?),
+        None => None,
+    };
+    let mut node = Node::new(&cfg, params, resume);
+    tracing::info!(
+        system_id = cfg.system_id,
+        autopilot = %cfg.autopilot,
+        state_dir = %cfg.state_dir.display(),
+        "cotiming daemon up (component {COMPONENT})"
+    );
+    let (plan_tx, mut plan_rx) = mpsc::channel::<Planned>(64);
+    let started = Instant::now();
+    let now = || started.elapsed().as_secs_f64();
+    let mut tick = tokio::time::interval(TICK);
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    let mut ap_buf = vec![0u8; 65_536];
+    let mut team_buf = vec![0u8; 65_536];
+    let mut ap_paused = Instant::now();
+    let mut team_paused = Instant::now();
+    let shutdown = shutdown_signal();
+    tokio::pin!(shutdown);
+    let mut exec = Executor {
+        cfg: &cfg,
+        ap: &ap,
+        team: team.as_ref(),
+        tlog: &tlog,
+        plan_tx: &plan_tx,
+    };
+    loop {
+        let fx = tokio::select! {
+            r = ap.recv_from(&mut ap_buf), if Instant::now() >= ap_paused => match r {
+                Ok((n, _)) => {
+                    link::record(&tlog, &ap_buf[..n]);
+                    node.on_autopilot(now(), &ap_buf[..n])
+                }
+                Err(e) => {
+                    tracing::debug!("autopilot link receive error: {e}");
+                    ap_paused = Instant::now() + RECV_PAUSE;
+                    Vec::new()
+                }
+            },
+            r = recv(team.as_ref(), &mut team_buf), if Instant::now() >= team_paused => match r {
+                Ok((n, from)) => {
+                    link::record(&tlog, &team_buf[..n]);
+                    node.on_team(now(), from, &team_buf[..n])
+                }
+                Err(e) => {
+                    tracing::debug!("team link receive error: {e}");
+                    team_paused = Instant::now() + RECV_PAUSE;
+                    Vec::new()
+                }
+            },
+            Some((id, result)) = plan_rx.recv() => node.on_planned(now(), id, result),
+            _ = tick.tick() => node.tick(now()),
+            _ = &mut shutdown => break,
+        };
+        exec.run(fx).await;
+    }
+    tracing::info!("shutting down");
+    drop(tlog);
+    if let Some(t) = tlog_task {
+        let _ = tokio::time::timeout(Duration::from_secs(2), t).await;
+    }
+    Ok(())
+}
+
+/// Receives on the team socket, or never when there is none.
+async fn recv(sock: Option<&UdpSocket>, buf: &mut [u8]) -> std::io::Result<(usize, SocketAddr)> {
+    match sock {
+        Some(s) => s.recv_from(buf).await,
+        None => std::future::pending().await,
+    }
+}
+
+struct Executor<'a> {
+    cfg: &'a DaemonConfig,
+    ap: &'a UdpSocket,
+    team: Option<&'a UdpSocket>,
+    tlog: &'a Option<TlogTx>,
+    plan_tx: &'a mpsc::Sender<Planned>,
+}
+
+impl Executor<'_> {
+    /// Executes the node's effects in order. Send errors are logged, never fatal (a peer may
+    /// simply not be up yet).
+    async fn run(&mut self, fx: Vec<Effect>) {
+        for e in fx {
+            match e {
+                Effect::Autopilot(bytes) => {
+                    link::record(self.tlog, &bytes);
+                    if let Err(e) = self.ap.send_to(&bytes, self.cfg.autopilot).await {
+                        tracing::debug!("send to the autopilot failed: {e}");
+                    }
+                }
+                Effect::Team(addrs, bytes) => {
+                    let Some(sock) = self.team else { continue };
+                    link::record(self.tlog, &bytes);
+                    for a in addrs {
+                        if let Err(e) = sock.send_to(&bytes, a).await {
+                            tracing::debug!(%a, "send to a teammate failed: {e}");
+                        }
+                    }
+                }
+                Effect::Plan(job) => {
+                    let tx = self.plan_tx.clone();
+                    tokio::task::spawn_blocking(move || {
+                        let r = job.run();
+                        let _ = tx.blocking_send((job.id, r));
+                    });
+                }
+                Effect::Write(kind, text) => {
+                    let path = match kind {
+                        FileKind::Params => Some(&self.cfg.params_file),
+                        FileKind::State => Some(&self.cfg.state_file),
+                        FileKind::GeoJson => self.cfg.geojson.as_ref(),
+                    };
+                    if let Some(p) = path {
+                        if let Err(e) = write_atomic(p, text).await {
+                            tracing::error!("cannot write {}: {e}", p.display());
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// A UDP socket bound to `addr`.
+async fn bind(what: &'static str, addr: SocketAddr) -> Result<UdpSocket, DaemonError> {
+    let sock = UdpSocket::bind(addr)
+        .await
+        .map_err(|source| DaemonError::Bind { what, addr, source })?;
+    Ok(sock)
+}
+
+async fn shutdown_signal() {
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{SignalKind, signal};
+        match signal(SignalKind::terminate()) {
+            Ok(mut term) => {
+                tokio::select! {
+                    _ = tokio::signal::ctrl_c() => {}
+                    _ = term.recv() => {}
+                }
+            }
+            Err(_) => {
+                let _ = tokio::signal::ctrl_c().await;
+            }
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = tokio::signal::ctrl_c().await;
+    }
+}
+
+async fn load_params(cfg: &DaemonConfig) -> Result<CoopParams, DaemonError> {
+    let mut p = cfg.params;
+    match tokio::fs::read_to_string(&cfg.params_file).await {
+        Ok(text) => p.apply_file(&text, &cfg.params_file.display().to_string())?,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+        Err(e) => {
+            return Err(DaemonError::Params(params::ParamError::File {
+                file: cfg.params_file.display().to_string(),
+                line: 1,
+                msg: e.to_string(),
+            }));
+        }
+    }
+    Ok(p)
+}
+
+/// Writes `text` to `path` by a rename, so a crash never leaves half a file.
+async fn write_atomic(path: &std::path::Path, text: String) -> std::io::Result<()> {
+    let tmp = path.with_extension("tmp");
+    tokio::fs::write(&tmp, text).await?;
+    tokio::fs::rename(&tmp, path).await
+}

@@ -1,0 +1,921 @@
+//! The team: every UAV's daemon agrees with its teammates on one coordination variable `Ts`
+//! (the paper's figure 2), as a pure state machine. Time (the wall clock, seconds) and
+//! deliveries are passed in; messages to send and what happened come out as [`Event`]s.
+//!
+//! **Rounds.** A team mission is a number shared by its members (the first member to start
+//! it picks one above any it has seen; the others join when they hear of it). Agreement
+//! happens in rounds, numbered upwards within the mission; a new round starts when the mission
+//! starts and whenever any member's world, parameters or membership change. On entering a
+//! round a member fixes its *view* (the members it hears, ready, in its `COOP_TEAM`), plans from
+//! where it will be, and publishes its coordination function with that view. A member
+//! *decides* when it holds a function from every member of its view, all published with the
+//! same view: it runs the CM on those functions as decoded from the wire and announces the
+//! decision with a digest of them. It *commits* (flies the decision) when every member of the
+//! view has announced the same digest. Rounds below the current one are stale and ignored; a
+//! message from a higher round pulls a member up to it. Until a round commits, every member
+//! keeps flying the last agreed plan.
+//!
+//! **Membership.** Teammates send COOP_PEER four times a second; one silent for
+//! [`SILENCE_S`] is dropped and, in a mission, the rest re-agree without it. One that comes
+//! back (or becomes ready) is counted again, which starts the next round with it.
+//!
+//! **Delivery.** Functions, decisions and threat reports are re-sent every [`RESEND_S`] to each
+//! member that has not acknowledged them (COOP_ACK), until acknowledged or superseded by a
+//! newer round; duplicates are acknowledged and otherwise ignored.
+
+pub mod wire;
+
+use std::collections::{BTreeMap, BTreeSet};
+
+use crate::cf::Piece;
+use crate::cm::{Assignment, CmError, Decision};
+use crate::dialect::cotiming::{
+    COOP_ACK_DATA, COOP_DECISION_DATA, COOP_FUNCTION_DATA, COOP_PEER_DATA, COOP_THREAT_DATA,
+    CoopAckKind, CoopPeerState, MavMessage,
+};
+use wire::{Assembly, Circle, DecisionMsg, Function, bit, ids};
+
+/// A member not heard for this long (wall s) is dropped from the team.
+pub const SILENCE_S: f64 = 3.0;
+/// Unacknowledged messages are re-sent this often (wall s).
+pub const RESEND_S: f64 = 0.2;
+/// COOP_PEER, the team heartbeat, goes out this often (wall s).
+pub const PEER_PERIOD_S: f64 = 0.25;
+/// A round that has not decided after this long (wall s) is reported as stuck, once.
+pub const STUCK_S: f64 = 5.0;
+/// A mission's first round waits this long at most (wall s) for teammates that are heard but
+/// not ready yet (still downloading their mission, say), so they plan in it from the start.
+pub const START_WAIT_S: f64 = 2.0;
+
+/// Where a team message goes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Dest {
+    /// Every teammate (and every configured peer address).
+    All,
+    /// One teammate.
+    Member(u8),
+}
+
+/// A member's own contribution to a round, exact (it is quantised for the wire here).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Offer {
+    /// Time zero of the pieces (vehicle clock, unix us).
+    pub t0_us: u64,
+    /// Earliest Ts this member accepts (unix us), 0 for none.
+    pub ts_min_us: u64,
+    pub delta: f32,
+    pub tau: f32,
+    /// COOP_FUNCTION_FLAGS bits.
+    pub flags: u8,
+    pub pieces: Vec<Piece>,
+}
+
+/// A committed round: the decision every member of it computed from the same functions.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Agreement {
+    pub mission: u32,
+    pub round: u32,
+    pub members: u32,
+    pub digest: [u8; 16],
+    pub decision: Decision,
+    /// The functions it was computed from, as decoded, ascending sender.
+    pub functions: Vec<Function>,
+}
+
+impl Agreement {
+    /// What the decision asks of member `id`.
+    pub fn assignment(&self, id: u8) -> Option<&Assignment> {
+        self.decision.members.iter().find(|a| a.id == id as u32)
+    }
+
+    pub fn function(&self, id: u8) -> Option<&Function> {
+        self.functions.iter().find(|f| f.sender == id)
+    }
+}
+
+/// What happened, and what to do.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Event {
+    Send(Dest, MavMessage),
+    /// Plan from where the aircraft will be and [`Team::publish`] the function for this round.
+    NeedFunction {
+        mission: u32,
+        round: u32,
+    },
+    /// A teammate is in a team mission this member was not in: it now is too.
+    Joined {
+        mission: u32,
+        by: u8,
+    },
+    /// A round began (`view`: the members counted in it).
+    Round {
+        mission: u32,
+        round: u32,
+        view: u32,
+    },
+    /// Every member of the round announced the same decision: fly it.
+    Agreed(Agreement),
+    /// The round's functions admit no timing (the same verdict at every member).
+    Failed {
+        mission: u32,
+        round: u32,
+        members: u32,
+        error: CmError,
+    },
+    /// A member was dropped (silent, or no longer ready).
+    Lost(u8),
+    /// A member is heard (again), ready.
+    Back(u8),
+    /// Exclusion circles a teammate reports (a pop-up threat in its fence).
+    Threats {
+        from: u8,
+        circles: Vec<Circle>,
+    },
+    /// Something the operator should know (a stuck round, a misconfigured teammate).
+    Note(String),
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Peer {
+    last: f64,
+    state: CoopPeerState,
+    mission: u32,
+    round: u32,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+struct Key {
+    kind: u8,
+    mission: u32,
+    number: u32,
+    chunk: u8,
+}
+
+#[derive(Debug, Clone)]
+struct Outgoing {
+    key: Key,
+    msg: MavMessage,
+    pending: BTreeSet<u8>,
+    next: f64,
+}
+
+/// The current round's collections.
+#[derive(Debug, Clone, Default)]
+struct RoundState {
+    /// Entered: the view is fixed and this member takes part (otherwise the number is only
+    /// known, from a teammate's heartbeat).
+    entered: bool,
+    view: u32,
+    started: f64,
+    published: bool,
+    assemblies: BTreeMap<u8, Assembly>,
+    functions: BTreeMap<u8, Function>,
+    own: Option<(DecisionMsg, Result<Decision, CmError>)>,
+    decisions: BTreeMap<u8, DecisionMsg>,
+    stuck_said: bool,
+    done: bool,
+}
+
+/// One member's side of the agreement.
+#[derive(Debug, Clone)]
+pub struct Team {
+    me: u8,
+    expected: u32,
+    ready: bool,
+    arrived: bool,
+    mission: u32,
+    round: u32,
+    highest_mission: u32,
+    r: RoundState,
+    peers: BTreeMap<u8, Peer>,
+    view: u32,
+    agreed: Option<Agreement>,
+    outbox: Vec<Outgoing>,
+    next_peer: f64,
+    report: u32,
+    threats_seen: BTreeSet<(u8, u32, u8)>,
+    strangers: BTreeSet<u8>,
+    /// A mission started here whose first round waits for teammates until then (wall s).
+    start_by: Option<f64>,
+}
+
+fn ack(kind: CoopAckKind, to: u8, mission: u32, number: u32, chunk: u8) -> MavMessage {
+    MavMessage::COOP_ACK(COOP_ACK_DATA {
+        team_mission: mission,
+        number,
+        target_system: to,
+        kind,
+        chunk,
+    })
+}
+
+/// Member ids in `mask`, for messages.
+pub fn list(mask: u32) -> String {
+    let v: Vec<String> = ids(mask).map(|i| i.to_string()).collect();
+    if v.is_empty() {
+        "none".into()
+    } else {
+        v.join(",")
+    }
+}
+
+impl Team {
+    /// Member `me` of the team `members` (bit i-1 for system id i; `me` is always a member).
+    pub fn new(me: u8, members: u32) -> Team {
+        Team {
+            me,
+            expected: members | bit(me),
+            ready: false,
+            arrived: false,
+            mission: 0,
+            round: 0,
+            highest_mission: 0,
+            r: RoundState::default(),
+            peers: BTreeMap::new(),
+            view: 0,
+            agreed: None,
+            outbox: Vec::new(),
+            next_peer: f64::NEG_INFINITY,
+            report: 0,
+            threats_seen: BTreeSet::new(),
+            strangers: BTreeSet::new(),
+            start_by: None,
+        }
+    }
+
+    pub fn me(&self) -> u8 {
+        self.me
+    }
+
+    /// The team mission (0: none) and the current round.
+    pub fn mission(&self) -> u32 {
+        self.mission
+    }
+
+    pub fn round(&self) -> u32 {
+        self.round
+    }
+
+    /// The members counted now (alive, ready, in COOP_TEAM).
+    pub fn view(&self) -> u32 {
+        self.view
+    }
+
+    pub fn expected(&self) -> u32 {
+        self.expected
+    }
+
+    /// A team of one needs no link.
+    pub fn solo(&self) -> bool {
+        self.expected == bit(self.me)
+    }
+
+    /// The last committed round.
+    pub fn agreed(&self) -> Option<&Agreement> {
+        self.agreed.as_ref()
+    }
+
+    /// The round in progress is settled (decided and committed, or failed).
+    pub fn settled(&self) -> bool {
+        self.r.done
+    }
+
+    /// Changes the membership (COOP_TEAM); takes effect at the next view check.
+    pub fn set_members(&mut self, members: u32) {
+        self.expected = members | bit(self.me);
+    }
+
+    /// Whether this member can take part (telemetry, mission, fence, clock).
+    pub fn set_ready(&mut self, ready: bool) {
+        self.ready = ready;
+    }
+
+    /// Its arrival is behind it: teammates see it as arrived.
+    pub fn set_arrived(&mut self, arrived: bool) {
+        self.arrived = arrived;
+    }
+
+    fn state(&self) -> CoopPeerState {
+        match (self.ready, self.mission != 0, self.arrived) {
+            (false, _, _) => CoopPeerState::COOP_PEER_NOT_READY,
+            (true, false, _) => CoopPeerState::COOP_PEER_READY,
+            (true, true, false) => CoopPeerState::COOP_PEER_ACTIVE,
+            (true, true, true) => CoopPeerState::COOP_PEER_ARRIVED,
+        }
+    }
+
+    fn compute_view(&self, now: f64) -> u32 {
+        let mut v = if self.ready { bit(self.me) } else { 0 };
+        for (&id, p) in &self.peers {
+            if self.expected & bit(id) != 0
+                && now - p.last < SILENCE_S
+                && p.state != CoopPeerState::COOP_PEER_NOT_READY
+            {
+                v |= bit(id);
+            }
+        }
+        v
+    }
+
+    /// MISSION_START: starts a team mission, or does nothing when one is in progress (a
+    /// repeated start is idempotent). `true` when a mission was started.
+    pub fn start_mission(&mut self, now: f64, out: &mut Vec<Event>) -> bool {
+        if self.mission != 0 && !self.arrived {
+            return false;
+        }
+        self.mission = self.highest_mission.max(self.mission) + 1;
+        self.highest_mission = self.mission;
+        self.round = 0;
+        self.r = RoundState::default();
+        self.agreed = None;
+        self.arrived = false;
+        self.start_by = Some(now + START_WAIT_S);
+        self.begin_when_ready(now, out);
+        true
+    }
+
+    /// The first round of a mission started here begins once every teammate heard is ready,
+    /// or at `start_by`.
+    fn begin_when_ready(&mut self, now: f64, out: &mut Vec<Event>) {
+        let Some(by) = self.start_by else { return };
+        let heard = (self.alive_mask(now) & self.expected) | bit(self.me);
+        let view = self.compute_view(now);
+        if view == heard || now >= by {
+            self.start_by = None;
+            self.view = view;
+            self.enter(now, 1, out);
+        }
+    }
+
+    /// After a restart with a mission in flight: back in mission `mission` (a new number when
+    /// the state file has none), at round `round`, without entering a round; teammates count
+    /// this member again and the next round includes it.
+    pub fn resume(&mut self, mission: u32, round: u32) {
+        let mission = if mission == 0 {
+            self.highest_mission + 1
+        } else {
+            mission
+        };
+        if mission < self.mission {
+            return;
+        }
+        self.mission = mission;
+        self.highest_mission = self.highest_mission.max(mission);
+        self.round = round;
+        self.r = RoundState::default();
+        self.arrived = false;
+    }
+
+    /// Leaves the team mission (stopped by the operator): no more rounds until the next.
+    pub fn leave(&mut self) {
+        self.start_by = None;
+        self.mission = 0;
+        self.round = 0;
+        self.r = RoundState::default();
+        self.agreed = None;
+        self.arrived = false;
+        self.outbox
+            .retain(|o| o.key.kind == CoopAckKind::COOP_ACK_THREAT as u8);
+    }
+
+    /// Starts a new round of the mission in progress (the world, the parameters or this
+    /// member's progress changed). Nothing outside a mission.
+    pub fn new_round(&mut self, now: f64, out: &mut Vec<Event>) {
+        if self.mission == 0 {
+            return;
+        }
+        let next = self.round + 1;
+        self.view = self.compute_view(now);
+        self.enter(now, next, out);
+    }
+
+    fn enter(&mut self, now: f64, round: u32, out: &mut Vec<Event>) {
+        self.start_by = None;
+        self.round = round;
+        self.r = RoundState {
+            entered: true,
+            view: self.view,
+            started: now,
+            ..RoundState::default()
+        };
+        // Older functions and decisions are superseded.
+        let (m, r) = (self.mission, round);
+        self.outbox.retain(|o| {
+            o.key.kind == CoopAckKind::COOP_ACK_THREAT as u8
+                || (o.key.mission, o.key.number) >= (m, r)
+        });
+        out.push(Event::Round {
+            mission: m,
+            round: r,
+            view: self.view,
+        });
+        if self.view & bit(self.me) != 0 {
+            out.push(Event::NeedFunction {
+                mission: m,
+                round: r,
+            });
+        }
+    }
+
+    fn join(&mut self, mission: u32, by: u8, out: &mut Vec<Event>) {
+        self.mission = mission;
+        self.highest_mission = self.highest_mission.max(mission);
+        self.round = 0;
+        self.r = RoundState::default();
+        self.agreed = None;
+        self.arrived = false;
+        out.push(Event::Joined { mission, by });
+    }
+
+    fn queue(&mut self, now: f64, key: Key, msg: MavMessage, to: u32, out: &mut Vec<Event>) {
+        if self.solo() {
+            return;
+        }
+        let pending: BTreeSet<u8> = ids(to).filter(|&i| i != self.me).collect();
+        out.push(Event::Send(Dest::All, msg.clone()));
+        if !pending.is_empty() {
+            self.outbox.retain(|o| o.key != key);
+            self.outbox.push(Outgoing {
+                key,
+                msg,
+                pending,
+                next: now + RESEND_S,
+            });
+        }
+    }
+
+    /// This member's function for `round` (ignored when the round is no longer current).
+    pub fn publish(
+        &mut self,
+        now: f64,
+        mission: u32,
+        round: u32,
+        offer: &Offer,
+        out: &mut Vec<Event>,
+    ) {
+        if (mission, round) != (self.mission, self.round) || !self.r.entered || self.r.published {
+            return;
+        }
+        let f = Function::new(
+            self.me,
+            mission,
+            round,
+            self.r.view,
+            offer.t0_us,
+            offer.ts_min_us,
+            offer.delta,
+            offer.tau,
+            offer.flags,
+            &offer.pieces,
+        );
+        self.r.published = true;
+        let view = self.r.view;
+        for c in f.chunks() {
+            let key = Key {
+                kind: CoopAckKind::COOP_ACK_FUNCTION as u8,
+                mission,
+                number: round,
+                chunk: c.chunk,
+            };
+            self.queue(now, key, MavMessage::COOP_FUNCTION(c), view, out);
+        }
+        self.r.functions.insert(self.me, f);
+        self.try_decide(now, out);
+    }
+
+    /// Reports exclusion circles to the team (a pop-up threat in this member's fence).
+    pub fn report_threats(&mut self, now: f64, circles: &[Circle], out: &mut Vec<Event>) {
+        if circles.is_empty() {
+            return;
+        }
+        self.report += 1;
+        let to = self.view | (self.expected & !bit(self.me));
+        for c in wire::threat_chunks(self.mission, self.report, circles) {
+            let key = Key {
+                kind: CoopAckKind::COOP_ACK_THREAT as u8,
+                mission: self.mission,
+                number: self.report,
+                chunk: c.chunk,
+            };
+            let to = to & self.alive_mask(now);
+            self.queue(now, key, MavMessage::COOP_THREAT(c), to, out);
+        }
+    }
+
+    fn alive_mask(&self, now: f64) -> u32 {
+        self.peers
+            .iter()
+            .filter(|(_, p)| now - p.last < SILENCE_S)
+            .fold(0, |m, (&id, _)| m | bit(id))
+    }
+
+    fn try_decide(&mut self, now: f64, out: &mut Vec<Event>) {
+        if self.r.own.is_some() || !self.r.published {
+            return;
+        }
+        let view = self.r.view;
+        let mut fs: Vec<&Function> = Vec::new();
+        for id in ids(view) {
+            match self.r.functions.get(&id) {
+                Some(f) if f.view == view => fs.push(f),
+                _ => return,
+            }
+        }
+        let outcome = wire::decide(&fs);
+        let digest = wire::digest(self.mission, self.round, view, &fs);
+        let msg = wire::decision_message(self.mission, self.round, view, digest, &outcome);
+        let own = DecisionMsg::of(&msg);
+        self.r.own = Some((own, outcome));
+        let key = Key {
+            kind: CoopAckKind::COOP_ACK_DECISION as u8,
+            mission: self.mission,
+            number: self.round,
+            chunk: 0,
+        };
+        self.queue(now, key, MavMessage::COOP_DECISION(msg), view, out);
+        self.try_commit(now, out);
+    }
+
+    fn try_commit(&mut self, now: f64, out: &mut Vec<Event>) {
+        if self.r.done {
+            return;
+        }
+        let Some((own, outcome)) = &self.r.own else {
+            return;
+        };
+        let view = self.r.view;
+        for id in ids(view).filter(|&i| i != self.me) {
+            match self.r.decisions.get(&id) {
+                None => return,
+                Some(d) if d.digest == own.digest && d.members == own.members => {}
+                Some(_) => {
+                    out.push(Event::Note(format!(
+                        "team round {}: UAV {id} decided on other functions; starting round {}",
+                        self.round,
+                        self.round + 1
+                    )));
+                    self.new_round(now, out);
+                    return;
+                }
+            }
+        }
+        self.r.done = true;
+        match outcome {
+            Ok(d) => {
+                let functions: Vec<Function> = ids(view)
+                    .filter_map(|i| self.r.functions.get(&i).cloned())
+                    .collect();
+                let a = Agreement {
+                    mission: self.mission,
+                    round: self.round,
+                    members: view,
+                    digest: own.digest,
+                    decision: d.clone(),
+                    functions,
+                };
+                self.agreed = Some(a.clone());
+                out.push(Event::Agreed(a));
+            }
+            Err(e) => out.push(Event::Failed {
+                mission: self.mission,
+                round: self.round,
+                members: view,
+                error: e.clone(),
+            }),
+        }
+    }
+
+    /// A message from system `from` on the team link.
+    pub fn receive(&mut self, now: f64, from: u8, msg: &MavMessage, out: &mut Vec<Event>) {
+        if from == self.me {
+            if self.strangers.insert(from) {
+                out.push(Event::Note(format!(
+                    "another daemon on the team link uses this UAV's system id {from}"
+                )));
+            }
+            return;
+        }
+        if self.expected & bit(from) == 0 {
+            if self.strangers.insert(from) {
+                out.push(Event::Note(format!(
+                    "UAV {from} is on the team link but not in COOP_TEAM ({}): ignored",
+                    list(self.expected)
+                )));
+            }
+            return;
+        }
+        let peer = self.peers.entry(from).or_insert(Peer {
+            last: now,
+            state: CoopPeerState::COOP_PEER_NOT_READY,
+            mission: 0,
+            round: 0,
+        });
+        peer.last = now;
+        match msg {
+            MavMessage::COOP_PEER(p) => self.on_peer(now, from, p, out),
+            MavMessage::COOP_FUNCTION(f) => self.on_function(now, from, f, out),
+            MavMessage::COOP_DECISION(d) => self.on_decision(now, from, d, out),
+            MavMessage::COOP_ACK(a) => self.on_ack(from, a),
+            MavMessage::COOP_THREAT(t) => self.on_threat(from, t, out),
+            _ => {}
+        }
+    }
+
+    fn on_peer(&mut self, now: f64, from: u8, p: &COOP_PEER_DATA, out: &mut Vec<Event>) {
+        if let Some(peer) = self.peers.get_mut(&from) {
+            peer.state = p.state;
+            peer.mission = p.team_mission;
+            peer.round = p.round;
+        }
+        self.highest_mission = self.highest_mission.max(p.team_mission);
+        let active = matches!(
+            p.state,
+            CoopPeerState::COOP_PEER_ACTIVE | CoopPeerState::COOP_PEER_ARRIVED
+        );
+        if active && self.ready && p.team_mission > self.mission {
+            self.join(p.team_mission, from, out);
+            self.round = p.round;
+        }
+        self.check_view(now, out);
+    }
+
+    /// Moves to `(mission, round)` when it is ahead of this member. `false`: stale.
+    fn catch_up(
+        &mut self,
+        now: f64,
+        from: u8,
+        mission: u32,
+        round: u32,
+        out: &mut Vec<Event>,
+    ) -> bool {
+        self.highest_mission = self.highest_mission.max(mission);
+        if mission > self.mission {
+            if !self.ready {
+                return false;
+            }
+            self.join(mission, from, out);
+        }
+        if mission < self.mission || round < self.round {
+            return false;
+        }
+        if round > self.round || !self.r.entered {
+            self.start_by = None;
+            self.view = self.compute_view(now);
+            self.enter(now, round, out);
+        }
+        true
+    }
+
+    fn on_function(&mut self, now: f64, from: u8, f: &COOP_FUNCTION_DATA, out: &mut Vec<Event>) {
+        out.push(Event::Send(
+            Dest::Member(from),
+            ack(
+                CoopAckKind::COOP_ACK_FUNCTION,
+                from,
+                f.team_mission,
+                f.round,
+                f.chunk,
+            ),
+        ));
+        if !self.catch_up(now, from, f.team_mission, f.round, out) {
+            return;
+        }
+        if self.r.functions.contains_key(&from) {
+            return;
+        }
+        let r = match self.r.assemblies.get_mut(&from) {
+            Some(a) => a.add(f),
+            None => Assembly::new(f).map(|a| {
+                self.r.assemblies.insert(from, a);
+            }),
+        };
+        if let Err(e) = r {
+            out.push(Event::Note(format!(
+                "UAV {from}: coordination function refused: {e}"
+            )));
+            return;
+        }
+        if let Some(func) = self.r.assemblies.get(&from).and_then(|a| a.function(from)) {
+            self.r.assemblies.remove(&from);
+            self.r.functions.insert(from, func);
+            self.try_decide(now, out);
+        }
+    }
+
+    fn on_decision(&mut self, now: f64, from: u8, d: &COOP_DECISION_DATA, out: &mut Vec<Event>) {
+        out.push(Event::Send(
+            Dest::Member(from),
+            ack(
+                CoopAckKind::COOP_ACK_DECISION,
+                from,
+                d.team_mission,
+                d.round,
+                0,
+            ),
+        ));
+        if !self.catch_up(now, from, d.team_mission, d.round, out) {
+            return;
+        }
+        self.r.decisions.insert(from, DecisionMsg::of(d));
+        self.try_commit(now, out);
+    }
+
+    fn on_ack(&mut self, from: u8, a: &COOP_ACK_DATA) {
+        if a.target_system != self.me {
+            return;
+        }
+        let key = Key {
+            kind: a.kind as u8,
+            mission: a.team_mission,
+            number: a.number,
+            chunk: a.chunk,
+        };
+        for o in &mut self.outbox {
+            if o.key == key {
+                o.pending.remove(&from);
+            }
+        }
+        self.outbox.retain(|o| !o.pending.is_empty());
+    }
+
+    fn on_threat(&mut self, from: u8, t: &COOP_THREAT_DATA, out: &mut Vec<Event>) {
+        out.push(Event::Send(
+            Dest::Member(from),
+            ack(
+                CoopAckKind::COOP_ACK_THREAT,
+                from,
+                t.team_mission,
+                t.report,
+                t.chunk,
+            ),
+        ));
+        if self.threats_seen.insert((from, t.report, t.chunk)) {
+            let circles = wire::threat_circles(t);
+            if !circles.is_empty() {
+                out.push(Event::Threats { from, circles });
+            }
+        }
+    }
+
+    /// Membership from the liveness of teammates: a change in a mission starts a new round.
+    fn check_view(&mut self, now: f64, out: &mut Vec<Event>) {
+        let v = self.compute_view(now);
+        if v == self.view {
+            return;
+        }
+        for id in ids(self.view & !v).filter(|&i| i != self.me) {
+            out.push(Event::Lost(id));
+        }
+        for id in ids(v & !self.view).filter(|&i| i != self.me) {
+            out.push(Event::Back(id));
+        }
+        let gone = self.view & !v;
+        self.view = v;
+        for o in &mut self.outbox {
+            o.pending.retain(|&i| bit(i) & gone == 0);
+        }
+        self.outbox.retain(|o| !o.pending.is_empty());
+        if self.start_by.is_some() {
+            self.begin_when_ready(now, out);
+        } else if self.mission != 0 && self.ready {
+            self.new_round(now, out);
+        }
+    }
+
+    /// Time passing: the team heartbeat, re-sends, membership, stuck rounds.
+    pub fn tick(&mut self, now: f64, out: &mut Vec<Event>) {
+        if self.solo() {
+            self.view = if self.ready { bit(self.me) } else { 0 };
+            return;
+        }
+        if now >= self.next_peer {
+            self.next_peer = now + PEER_PERIOD_S;
+            out.push(Event::Send(
+                Dest::All,
+                MavMessage::COOP_PEER(COOP_PEER_DATA {
+                    team_mission: self.mission,
+                    round: self.round,
+                    agreed_round: self.agreed.as_ref().map_or(0, |a| a.round),
+                    view: self.view,
+                    state: self.state(),
+                }),
+            ));
+        }
+        for o in &mut self.outbox {
+            if now >= o.next {
+                o.next = now + RESEND_S;
+                for &id in &o.pending {
+                    out.push(Event::Send(Dest::Member(id), o.msg.clone()));
+                }
+            }
+        }
+        self.check_view(now, out);
+        self.begin_when_ready(now, out);
+        if self.r.entered && !self.r.done && !self.r.stuck_said && now - self.r.started > STUCK_S {
+            self.r.stuck_said = true;
+            out.push(Event::Note(self.why_stuck()));
+        }
+    }
+
+    fn why_stuck(&self) -> String {
+        let view = self.r.view;
+        let missing: Vec<String> = ids(view)
+            .filter(|i| !self.r.functions.contains_key(i))
+            .map(|i| i.to_string())
+            .collect();
+        let differ: Vec<String> = self
+            .r
+            .functions
+            .values()
+            .filter(|f| f.view != view)
+            .map(|f| format!("UAV {} counts {}", f.sender, list(f.view)))
+            .collect();
+        let mut s = format!(
+            "team round {} not agreed after {STUCK_S:.0} s: members {}",
+            self.round,
+            list(view)
+        );
+        if !missing.is_empty() {
+            s += &format!("; no function from {}", missing.join(","));
+        }
+        if !differ.is_empty() {
+            s += &format!("; views differ: {}", differ.join(", "));
+        }
+        s
+    }
+}
+
+/// Runs the agreement of `offers` (one per member, system ids ascending or not) on a perfect
+/// in-memory network, every message through its MAVLink frame: the decision the daemons
+/// would reach from these functions. Used by `cotiming plan`.
+pub fn agree_offline(offers: &[(u8, Offer)]) -> Result<Agreement, CmError> {
+    let mask = offers.iter().fold(0, |m, (id, _)| m | bit(*id));
+    let mut teams: Vec<Team> = offers.iter().map(|(id, _)| Team::new(*id, mask)).collect();
+    for t in &mut teams {
+        t.set_ready(true);
+    }
+    let mut queue: std::collections::VecDeque<(usize, Vec<Event>)> = Default::default();
+    for (i, t) in teams.iter_mut().enumerate() {
+        let mut ev = Vec::new();
+        t.tick(0.0, &mut ev);
+        queue.push_back((i, ev));
+    }
+    let mut result: Vec<Option<Result<Agreement, CmError>>> = vec![None; teams.len()];
+    let mut started = false;
+    let mut steps = 0;
+    loop {
+        let Some((i, events)) = queue.pop_front() else {
+            if started {
+                break;
+            }
+            started = true;
+            let mut ev = Vec::new();
+            teams[0].start_mission(0.0, &mut ev);
+            queue.push_back((0, ev));
+            continue;
+        };
+        steps += 1;
+        if steps > 1_000_000 {
+            break;
+        }
+        for e in events {
+            match e {
+                Event::Send(dest, msg) => {
+                    let from = teams[i].me;
+                    let bytes = crate::mavframe::encode(from, 191, 0, &msg);
+                    let Some(Ok(frame)) = crate::mavframe::frames(&bytes).into_iter().next() else {
+                        continue;
+                    };
+                    let Ok(back) = frame.parse() else { continue };
+                    for (j, t) in teams.iter_mut().enumerate() {
+                        let to_j = match dest {
+                            Dest::All => j != i,
+                            Dest::Member(id) => t.me == id,
+                        };
+                        if to_j {
+                            let mut ev = Vec::new();
+                            t.receive(0.0, from, &back, &mut ev);
+                            queue.push_back((j, ev));
+                        }
+                    }
+                }
+                Event::NeedFunction { mission, round } => {
+                    let offer = &offers[i].1;
+                    let mut ev = Vec::new();
+                    teams[i].publish(0.0, mission, round, offer, &mut ev);
+                    queue.push_back((i, ev));
+                }
+                Event::Agreed(a) => result[i] = Some(Ok(a)),
+                Event::Failed { error, .. } => result[i] = Some(Err(error)),
+                _ => {}
+            }
+        }
+    }
+    match result.into_iter().next().flatten() {
+        Some(r) => r,
+        None => Err(CmError::Empty),
+    }
+}
+
+#[cfg(test)]
+mod tests;

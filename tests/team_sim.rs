@@ -1,0 +1,296 @@
+//! The team, deterministic and fast: three SITL vehicles and three daemon cores stepped
+//! together in simulated time over an in-memory team link (see `team_sim/harness.rs`), flying
+//! the paper's missions to the agreed times; a pop-up threat and a lost teammate make the team
+//! re-agree. Figures print with `--nocapture`.
+
+#[path = "team_sim/harness.rs"]
+mod harness;
+
+use std::time::Instant;
+
+use cotiming::geom::V2;
+use cotiming::team::Agreement;
+use cotiming::team::wire::ids;
+use harness::*;
+
+/// The fence of the paper missions: the 5 km battle area and each radar site a 100 m keep-out.
+const KEEP_OUT_M: f64 = 100.0;
+
+fn paper_sim(name: &str, net: Net) -> (Sim, cotiming::scenario::Scenario) {
+    let sc = scenario(name);
+    // As configs/team: 10 deg/s, which the Aerosonde's 30 degree bank holds at 28 m/s.
+    let mut common = common_params(&sc);
+    common.push(("COOP_TURN_RATE", 10.0));
+    let mut sim = Sim::new(&sc, &common, &timing_params(&sc), net);
+    sim.upload_mission(sc.uavs[0].vehicle.target);
+    let area = sc
+        .area
+        .map_or((V2::zeros(), V2::new(5000.0, 5000.0)), |a| (a.min, a.max));
+    let threats: Vec<(V2, f64)> = sc.threats.iter().map(|&h| (h, KEEP_OUT_M)).collect();
+    let fence = sim.fence_items(area, &threats);
+    for i in 0..sc.uavs.len() {
+        sim.upload_fence(i, &fence);
+    }
+    // Downloads and the team's heartbeats.
+    let synced = sim.run_until(10.0, |s| {
+        s.nodes
+            .iter()
+            .flatten()
+            .all(|n| n.flight().world().is_some())
+            && (0..3).all(|i| s.node(i).flight().team().view() == 0b111)
+    });
+    assert!(synced, "not ready: {}", sim.texts());
+    (sim, sc)
+}
+
+fn agreements(sim: &Sim) -> Vec<Agreement> {
+    sim.nodes
+        .iter()
+        .flatten()
+        .filter_map(|n| n.flight().team().agreed().cloned())
+        .collect()
+}
+
+/// Every live member flies the same agreement.
+fn same_agreement(sim: &Sim) -> Agreement {
+    let a = agreements(sim);
+    assert_eq!(
+        a.len(),
+        sim.nodes.iter().flatten().count(),
+        "{}",
+        sim.texts()
+    );
+    for b in &a[1..] {
+        assert_eq!(
+            (b.mission, b.round, b.digest),
+            (a[0].mission, a[0].round, a[0].digest)
+        );
+        assert_eq!(b.decision.ts.to_bits(), a[0].decision.ts.to_bits());
+    }
+    a[0].clone()
+}
+
+struct Flown {
+    errors: Vec<f64>,
+}
+
+/// Flies to the end and checks every UAV against the agreement it flew: inside its window,
+/// through the target within its radius, within 1.0 s of its assigned arrival.
+fn fly_to_the_end(sim: &mut Sim, sc: &cotiming::scenario::Scenario, label: &str) -> Flown {
+    assert!(
+        sim.run_until(900.0, |s| s.all_arrived()),
+        "{label}: no arrival\n{}",
+        sim.texts()
+    );
+    let a = same_agreement(sim);
+    let mut errors = Vec::new();
+    for i in ids(a.members) {
+        let k = i as usize - 1;
+        let asg = a.assignment(i).expect("assigned");
+        let lo = a.decision.ts + sc.timing.delta[k];
+        let hi = lo + sc.timing.tau[k];
+        assert!(
+            asg.arrival >= lo - 1e-6 && asg.arrival <= hi + 1e-6,
+            "{label} UAV {i}: window"
+        );
+        let (miss, at) = sim.seen[k].closest;
+        let err = at - asg.arrival;
+        println!(
+            "{label}: UAV {i} assigned {:.2} s after Ts (window +{:.0}..+{:.0}), arrived {err:+.2} s, {miss:.1} m from the target",
+            asg.arrival - a.decision.ts,
+            sc.timing.delta[k],
+            sc.timing.delta[k] + sc.timing.tau[k]
+        );
+        assert!(
+            miss < 30.0,
+            "{label} UAV {i}: {miss:.1} m from the target\n{}",
+            sim.texts()
+        );
+        assert!(
+            err.abs() < 1.0,
+            "{label} UAV {i}: {err:+.2} s off\n{}",
+            sim.texts()
+        );
+        errors.push(err);
+    }
+    Flown { errors }
+}
+
+#[test]
+fn the_paper_missions_fly_to_the_agreed_times() {
+    for (name, loss) in [("simultaneous", 0.0), ("tight", 0.2), ("loose", 0.0)] {
+        let wall = Instant::now();
+        let (mut sim, sc) = paper_sim(name, Net::new(7, loss, 0.05, 0.02));
+        let frames0: Vec<u64> = sim.seen.iter().map(|s| s.team_frames).collect();
+        let bytes0: Vec<u64> = sim.seen.iter().map(|s| s.team_bytes).collect();
+        let t_start = sim.t;
+        sim.command(
+            0,
+            cotiming::dialect::cotiming::MavCmd::MAV_CMD_MISSION_START,
+        );
+        assert!(
+            sim.run_until(30.0, |s| agreements(s).len() == 3),
+            "{name}: no agreement\n{}",
+            sim.texts()
+        );
+        let took = sim.t - t_start;
+        let a = same_agreement(&sim);
+        assert_eq!(a.members, 0b111);
+        // The decision is the CM's on exactly the functions agreed on.
+        let fs: Vec<&cotiming::team::wire::Function> = a.functions.iter().collect();
+        assert_eq!(cotiming::team::wire::decide(&fs).unwrap(), a.decision);
+        let sent: Vec<String> = (0..3)
+            .map(|i| {
+                format!(
+                    "UAV {} {} frames {} B",
+                    i + 1,
+                    sim.seen[i].team_frames - frames0[i],
+                    sim.seen[i].team_bytes - bytes0[i]
+                )
+            })
+            .collect();
+        println!(
+            "{name} ({:.0}% loss): MISSION_START to agreement {took:.2} s (simulated); team link {}",
+            loss * 100.0,
+            sent.join(", ")
+        );
+        let flown = fly_to_the_end(&mut sim, &sc, name);
+        println!(
+            "{name}: Ts {:.2} s after the start, worst arrival error {:.2} s; {:.2} s of wall time",
+            a.decision.ts - (EPOCH_US as f64 * 1e-6 + t_start),
+            flown.errors.iter().fold(0.0f64, |m, e| m.max(e.abs())),
+            wall.elapsed().as_secs_f64()
+        );
+    }
+}
+
+/// The smoothed plan UAV `i` flies now, sampled, as local points.
+fn planned_track(sim: &Sim, i: usize) -> Vec<V2> {
+    let f = sim.node(i).flight().pilot().latest().expect("a plan");
+    let p = &f.plan.path;
+    (0..=400)
+        .map(|k| p.sample(p.duration() * k as f64 / 400.0).pos)
+        .collect()
+}
+
+/// A threat pops up on UAV 2's path ahead, in its fence only: it reports it, the whole team
+/// re-agrees from where it is, every new plan keeps out of it, and all arrive on the new times.
+#[test]
+fn a_popup_threat_makes_the_team_re_agree_and_arrive_on_time() {
+    let (mut sim, sc) = paper_sim("simultaneous", Net::new(11, 0.1, 0.0, 0.02));
+    sim.command(
+        0,
+        cotiming::dialect::cotiming::MavCmd::MAV_CMD_MISSION_START,
+    );
+    assert!(sim.run_until(30.0, |s| agreements(s).len() == 3));
+    let dur = same_agreement(&sim).decision.ts - (EPOCH_US as f64 * 1e-6 + sim.t);
+    // 40% of the way, a threat on UAV 2's path ahead.
+    sim.run_for(0.4 * dur);
+    let first = same_agreement(&sim);
+    let track = planned_track(&sim, 1);
+    let popup = track[(0.6 * track.len() as f64) as usize];
+    let radius = 150.0;
+    let area = (V2::zeros(), V2::new(5000.0, 5000.0));
+    let mut threats: Vec<(V2, f64)> = sc.threats.iter().map(|&h| (h, KEEP_OUT_M)).collect();
+    threats.push((popup, radius));
+    let fence = sim.fence_items(area, &threats);
+    sim.upload_fence(1, &fence);
+    let t_up = sim.t;
+    assert!(
+        sim.run_until(30.0, |s| {
+            let a = agreements(s);
+            a.len() == 3
+                && a.iter()
+                    .all(|x| x.round > first.round && x.digest == a[0].digest)
+        }),
+        "no re-agreement\n{}",
+        sim.texts()
+    );
+    let again = same_agreement(&sim);
+    println!(
+        "pop-up threat: re-agreed (round {} -> {}) {:.2} s after the fence upload; Ts moved {:+.2} s",
+        first.round,
+        again.round,
+        sim.t - t_up,
+        again.decision.ts - first.decision.ts
+    );
+    assert!(
+        sim.seen[0]
+            .texts
+            .iter()
+            .any(|(_, t)| t.contains("reports 1 pop-up threat")),
+        "{}",
+        sim.texts()
+    );
+    for i in 0..3 {
+        let clear = planned_track(&sim, i)
+            .iter()
+            .map(|p| (p - popup).norm())
+            .fold(f64::INFINITY, f64::min);
+        assert!(
+            clear > radius,
+            "UAV {}'s new plan passes {clear:.0} m from the pop-up\n{}",
+            i + 1,
+            sim.texts()
+        );
+    }
+    fly_to_the_end(&mut sim, &sc, "pop-up");
+}
+
+/// A daemon dies mid-mission: the others notice within the silence time, re-agree at once and
+/// arrive on their new times. Restarted from its files it resumes its plan and is re-admitted.
+#[test]
+fn a_lost_teammate_is_dropped_the_rest_re_agree_and_it_is_re_admitted() {
+    let (mut sim, sc) = paper_sim("tight", Net::new(5, 0.0, 0.0, 0.01));
+    sim.command(
+        0,
+        cotiming::dialect::cotiming::MavCmd::MAV_CMD_MISSION_START,
+    );
+    assert!(sim.run_until(30.0, |s| agreements(s).len() == 3));
+    let first = same_agreement(&sim);
+    sim.run_for(60.0);
+    sim.kill(2);
+    let killed = sim.t;
+    assert!(
+        sim.run_until(10.0, |s| {
+            let a = agreements(s);
+            a.len() == 2
+                && a.iter()
+                    .all(|x| x.members == 0b011 && x.digest == a[0].digest)
+        }),
+        "no re-agreement without UAV 3\n{}",
+        sim.texts()
+    );
+    let without = same_agreement(&sim);
+    let took = sim.t - killed;
+    println!(
+        "UAV 3 killed: UAVs 1, 2 re-agreed (round {} -> {}) {took:.2} s after (silence {:.0} s); Ts moved {:+.2} s",
+        first.round,
+        without.round,
+        cotiming::team::SILENCE_S,
+        without.decision.ts - first.decision.ts
+    );
+    assert!(took < cotiming::team::SILENCE_S + 1.0, "{took:.2} s");
+    // Back 20 s later from its state file.
+    sim.run_for(20.0);
+    sim.restart(2);
+    assert!(
+        sim.run_until(15.0, |s| {
+            let a = agreements(s);
+            a.len() == 3
+                && a.iter()
+                    .all(|x| x.members == 0b111 && x.digest == a[0].digest)
+        }),
+        "UAV 3 not re-admitted\n{}",
+        sim.texts()
+    );
+    assert!(
+        sim.seen[2]
+            .texts
+            .iter()
+            .any(|(_, t)| t.starts_with("resuming plan")),
+        "{}",
+        sim.texts()
+    );
+    fly_to_the_end(&mut sim, &sc, "re-admitted");
+}

@@ -1,0 +1,678 @@
+//! A whole team in one process, in simulated time: the SITL's vehicles (the library, the same
+//! code `cotiming-sitl` runs) and one daemon core ([`Node`]) per UAV, stepped together at the
+//! simulator's 100 Hz, every message through its MAVLink frame. The autopilot links are
+//! direct; the team link is an in-memory network that drops, delays and duplicates on a seeded
+//! schedule. Planning jobs run at once and their results arrive 20 ms of simulated time later.
+//! The daemons' wall clock is the simulated clock (speedup 1), so the team's timers (3 s of
+//! silence, 0.2 s re-sends) keep their real meaning. No sockets, no wall clock: exact and
+//! repeatable.
+
+#![allow(dead_code)]
+
+use std::net::SocketAddr;
+
+use cotiming::daemon::config::DaemonConfig;
+use cotiming::daemon::node::{Effect, Node};
+use cotiming::daemon::pilot::Phase;
+use cotiming::daemon::planner::{Candidates, PlanError};
+use cotiming::dialect::cotiming::*;
+use cotiming::geodesy::{Geodetic, LocalFrame};
+use cotiming::geom::V2;
+use cotiming::mavframe::{self, Frame};
+use cotiming::scenario::Scenario;
+use cotiming_sitl::airframe::Airframe;
+use cotiming_sitl::autopilot::Design;
+use cotiming_sitl::mission::Peer;
+use cotiming_sitl::sim::DT;
+use cotiming_sitl::vehicle::{Dest, Reply, Start, Vehicle};
+use cotiming_sitl::wind::Wind;
+use mavlink_core::Message as _;
+
+pub const ORIGIN: [f64; 3] = [40.2338, -111.6585, 1387.0];
+pub const EPOCH_US: u64 = 1_800_000_000_000_000;
+const GCS: Peer = Peer {
+    sysid: 255,
+    compid: 190,
+};
+
+/// The paper's missions, as bundled.
+pub fn scenario(name: &str) -> Scenario {
+    let text = match name {
+        "simultaneous" => include_str!("../../configs/scenarios/simultaneous.toml"),
+        "tight" => include_str!("../../configs/scenarios/tight.toml"),
+        _ => include_str!("../../configs/scenarios/loose.toml"),
+    };
+    match Scenario::parse(text, name) {
+        Ok(s) => s,
+        Err(e) => panic!("{e}"),
+    }
+}
+
+/// Seeded xorshift64*.
+struct Rng(u64);
+impl Rng {
+    fn uniform(&mut self) -> f64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        (self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+/// The team link: loss, duplication and delay per datagram.
+pub struct Net {
+    rng: Rng,
+    pub loss: f64,
+    pub dup: f64,
+    pub max_delay: f64,
+    queue: Vec<(f64, u64, usize, SocketAddr, Vec<u8>)>,
+    seq: u64,
+}
+
+impl Net {
+    pub fn new(seed: u64, loss: f64, dup: f64, max_delay: f64) -> Net {
+        Net {
+            rng: Rng(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1),
+            loss,
+            dup,
+            max_delay,
+            queue: Vec::new(),
+            seq: 0,
+        }
+    }
+}
+
+/// What one UAV's daemon said and sent, as a ground station and the test see it.
+#[derive(Default)]
+pub struct Seen {
+    pub texts: Vec<(f64, String)>,
+    pub status: Option<COOP_STATUS_DATA>,
+    pub team_frames: u64,
+    pub team_bytes: u64,
+    /// Truth: the closest approach to the target (distance m, vehicle unix s).
+    pub closest: (f64, f64),
+    prev: Option<(f64, V2, V2)>,
+}
+
+pub struct Sim {
+    pub vehicles: Vec<Vehicle>,
+    pub nodes: Vec<Option<Node>>,
+    pub cfgs: Vec<DaemonConfig>,
+    pub seen: Vec<Seen>,
+    pub net: Net,
+    /// Simulated time (s) since the start; the vehicles' clocks are EPOCH_US + this.
+    pub t: f64,
+    jobs: Vec<(f64, usize, u64, Result<Candidates, PlanError>)>,
+    pub target: V2,
+    pub frame: LocalFrame,
+    steps: u64,
+    /// Last state file text written by each daemon (for restarts).
+    pub state_files: Vec<String>,
+    pub params_files: Vec<String>,
+}
+
+fn addr(i: usize) -> SocketAddr {
+    SocketAddr::from(([127, 0, 0, 1], 14_601 + i as u16))
+}
+
+/// The daemon configuration of UAV `i` (0-based) in a team of `n`.
+pub fn daemon_config(i: usize, n: usize, params: &[(&str, f64)]) -> DaemonConfig {
+    let peers: Vec<String> = (0..n)
+        .filter(|&j| j != i)
+        .map(|j| format!("\"{}\"", addr(j)))
+        .collect();
+    let mut text = format!(
+        "system_id = {}\nautopilot = \"127.0.0.1:{}\"\norigin = [{}, {}, {}]\n[team]\nbind = \"{}\"\npeers = [{}]\n[params]\n",
+        i + 1,
+        14_560 + 10 * i,
+        ORIGIN[0],
+        ORIGIN[1],
+        ORIGIN[2],
+        addr(i),
+        peers.join(", ")
+    );
+    for (k, v) in params {
+        text.push_str(&format!("{k} = {v:?}\n"));
+    }
+    match DaemonConfig::parse(
+        &text,
+        "sim.toml",
+        Some(std::path::Path::new("/nonexistent")),
+    ) {
+        Ok(c) => c,
+        Err(e) => panic!("{e}"),
+    }
+}
+
+fn item(
+    seq: u16,
+    command: MavCmd,
+    frame: MavFrame,
+    p1: f32,
+    lat_lon: (f64, f64),
+    z: f32,
+) -> MISSION_ITEM_INT_DATA {
+    MISSION_ITEM_INT_DATA {
+        seq,
+        command,
+        frame,
+        param1: p1,
+        x: (lat_lon.0 * 1e7).round() as i32,
+        y: (lat_lon.1 * 1e7).round() as i32,
+        z,
+        autocontinue: 1,
+        ..Default::default()
+    }
+}
+
+impl Sim {
+    /// The vehicles at the scenario's starts (100 m, 25 m/s, in GUIDED holding their course) with
+    /// their daemons; `params[i]` are UAV i's COOP_* values on top of `common`.
+    pub fn new(
+        sc: &Scenario,
+        common: &[(&str, f64)],
+        params: &[Vec<(&str, f64)>],
+        net: Net,
+    ) -> Sim {
+        let n = sc.uavs.len();
+        let origin = match Geodetic::new(ORIGIN[0], ORIGIN[1], ORIGIN[2]) {
+            Ok(g) => g,
+            Err(e) => panic!("{e}"),
+        };
+        let frame = LocalFrame::new(origin);
+        let mut vehicles = Vec::new();
+        let mut nodes = Vec::new();
+        let mut cfgs = Vec::new();
+        for (i, u) in sc.uavs.iter().enumerate() {
+            let start = Start {
+                north: u.vehicle.start.x,
+                east: u.vehicle.start.y,
+                altitude: 100.0,
+                heading: u.vehicle.heading,
+                airspeed: 25.0,
+            };
+            let v = match Vehicle::new(
+                i as u8 + 1,
+                Airframe::aerosonde(),
+                origin,
+                start,
+                Wind::calm(),
+                &Design::default(),
+                EPOCH_US,
+                1.0,
+            ) {
+                Ok(v) => v,
+                Err(e) => panic!("{e}"),
+            };
+            vehicles.push(v);
+            let mut p: Vec<(&str, f64)> = common.to_vec();
+            p.extend(params.get(i).cloned().unwrap_or_default());
+            let cfg = daemon_config(i, n, &p);
+            nodes.push(Some(Node::new(&cfg, cfg.params, None)));
+            cfgs.push(cfg);
+        }
+        Sim {
+            vehicles,
+            nodes,
+            cfgs,
+            seen: (0..n)
+                .map(|_| Seen {
+                    closest: (f64::INFINITY, 0.0),
+                    ..Seen::default()
+                })
+                .collect(),
+            net,
+            t: 0.0,
+            jobs: Vec::new(),
+            target: sc.uavs[0].vehicle.target,
+            frame,
+            steps: 0,
+            state_files: vec![String::new(); n],
+            params_files: vec![String::new(); n],
+        }
+    }
+
+    fn geo(&self, p: V2) -> (f64, f64) {
+        let g = self.frame.to_geodetic([p.x, p.y, 0.0]);
+        (g.lat_deg, g.lon_deg)
+    }
+
+    /// Uploads the mission (home, then the target at 100 m) to every vehicle, as a GCS does.
+    pub fn upload_mission(&mut self, target: V2) {
+        self.target = target;
+        let wp = MavCmd::MAV_CMD_NAV_WAYPOINT;
+        let rel = MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT;
+        let items = vec![
+            item(
+                0,
+                wp,
+                MavFrame::MAV_FRAME_GLOBAL,
+                0.0,
+                (ORIGIN[0], ORIGIN[1]),
+                0.0,
+            ),
+            item(1, wp, rel, 0.0, self.geo(target), 100.0),
+        ];
+        for i in 0..self.vehicles.len() {
+            self.upload(i, MavMissionType::MAV_MISSION_TYPE_MISSION, &items);
+        }
+    }
+
+    /// The fence: the operating area as an inclusion polygon and each threat a keep-out circle.
+    pub fn fence_items(&self, area: (V2, V2), threats: &[(V2, f64)]) -> Vec<MISSION_ITEM_INT_DATA> {
+        let g = MavFrame::MAV_FRAME_GLOBAL;
+        let (lo, hi) = area;
+        let corners = [lo, V2::new(lo.x, hi.y), hi, V2::new(hi.x, lo.y)];
+        let mut items = Vec::new();
+        for c in corners {
+            let seq = items.len() as u16;
+            items.push(item(
+                seq,
+                MavCmd::MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
+                g,
+                4.0,
+                self.geo(c),
+                0.0,
+            ));
+        }
+        for &(c, r) in threats {
+            let seq = items.len() as u16;
+            items.push(item(
+                seq,
+                MavCmd::MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION,
+                g,
+                r as f32,
+                self.geo(c),
+                0.0,
+            ));
+        }
+        items
+    }
+
+    pub fn upload_fence(&mut self, i: usize, items: &[MISSION_ITEM_INT_DATA]) {
+        self.upload(i, MavMissionType::MAV_MISSION_TYPE_FENCE, items);
+    }
+
+    /// The mission protocol from a GCS, through the vehicle's MAVLink handling.
+    fn upload(&mut self, i: usize, kind: MavMissionType, items: &[MISSION_ITEM_INT_DATA]) {
+        let sysid = self.vehicles[i].sysid;
+        let mut next = Some(MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+            count: items.len() as u16,
+            target_system: sysid,
+            target_component: 1,
+            mission_type: kind,
+            opaque_id: 0,
+        }));
+        let mut guard = 0;
+        while let Some(m) = next.take() {
+            guard += 1;
+            assert!(guard < 10_000, "upload did not finish");
+            let frame = frame_of(255, 190, &m);
+            let out = self.vehicles[i].handle(GCS, &frame, self.t);
+            for (_, r) in out {
+                let Reply::Msg(reply) = r else { continue };
+                match reply {
+                    MavMessage::MISSION_REQUEST_INT(rq) if rq.mission_type == kind => {
+                        let mut it = items[rq.seq as usize].clone();
+                        it.target_system = sysid;
+                        it.target_component = 1;
+                        it.mission_type = kind;
+                        next = Some(MavMessage::MISSION_ITEM_INT(it));
+                    }
+                    MavMessage::MISSION_ACK(a) => {
+                        assert_eq!(
+                            a.mavtype,
+                            MavMissionResult::MAV_MISSION_ACCEPTED,
+                            "upload refused"
+                        );
+                    }
+                    _ => {}
+                }
+            }
+        }
+    }
+
+    /// COMMAND_LONG from the GCS to UAV `i`'s daemon (as the autopilot routes it).
+    pub fn command(&mut self, i: usize, command: MavCmd) {
+        let m = MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            command,
+            target_system: i as u8 + 1,
+            target_component: 191,
+            ..Default::default()
+        });
+        let bytes = mavframe::encode(255, 190, 0, &m);
+        self.deliver_to_node(i, &bytes);
+    }
+
+    /// PARAM_SET from the GCS to UAV `i`'s daemon.
+    pub fn set_param(&mut self, i: usize, name: &str, value: f32) {
+        let m = MavMessage::PARAM_SET(PARAM_SET_DATA {
+            param_value: value,
+            target_system: i as u8 + 1,
+            target_component: 191,
+            param_id: name.into(),
+            param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
+        });
+        let bytes = mavframe::encode(255, 190, 0, &m);
+        self.deliver_to_node(i, &bytes);
+    }
+
+    fn deliver_to_node(&mut self, i: usize, bytes: &[u8]) {
+        let t = self.t;
+        if let Some(n) = &mut self.nodes[i] {
+            let fx = n.on_autopilot(t, bytes);
+            self.effects(i, fx);
+        }
+    }
+
+    /// Kills UAV `i`'s daemon (its autopilot flies on with the last setpoints).
+    pub fn kill(&mut self, i: usize) {
+        self.nodes[i] = None;
+    }
+
+    /// Restarts UAV `i`'s daemon from its files.
+    pub fn restart(&mut self, i: usize) {
+        let cfg = &self.cfgs[i];
+        let mut p = cfg.params;
+        if !self.params_files[i].is_empty() {
+            let _ = p.apply_file(&self.params_files[i], "params");
+        }
+        let resume = cotiming::daemon::resume::Resume::from_text(&self.state_files[i]);
+        self.nodes[i] = Some(Node::new(cfg, p, resume));
+    }
+
+    fn effects(&mut self, i: usize, fx: Vec<Effect>) {
+        let mut work = vec![(i, fx)];
+        while let Some((i, fx)) = work.pop() {
+            for e in fx {
+                match e {
+                    Effect::Autopilot(bytes) => {
+                        for f in mavframe::frames(&bytes).into_iter().flatten() {
+                            let replies = self.route_to_vehicle(i, &f);
+                            if !replies.is_empty() {
+                                let t = self.t;
+                                if let Some(n) = &mut self.nodes[i] {
+                                    let mut all = Vec::new();
+                                    for r in replies {
+                                        all.extend(n.on_autopilot(t, &r));
+                                    }
+                                    work.push((i, all));
+                                }
+                            }
+                        }
+                    }
+                    Effect::Team(addrs, bytes) => {
+                        self.seen[i].team_frames += addrs.len() as u64;
+                        self.seen[i].team_bytes += (addrs.len() * bytes.len()) as u64;
+                        for a in addrs {
+                            let j = (a.port() - 14_601) as usize;
+                            self.send_team(i, j, &bytes);
+                        }
+                    }
+                    Effect::Plan(job) => {
+                        let r = job.run();
+                        self.jobs.push((self.t + 0.02, i, job.id, r));
+                    }
+                    Effect::Write(kind, text) => match kind {
+                        cotiming::daemon::node::FileKind::State => self.state_files[i] = text,
+                        cotiming::daemon::node::FileKind::Params => self.params_files[i] = text,
+                        cotiming::daemon::node::FileKind::GeoJson => {}
+                    },
+                }
+            }
+        }
+    }
+
+    fn send_team(&mut self, from: usize, to: usize, bytes: &[u8]) {
+        let net = &mut self.net;
+        let copies = if net.rng.uniform() < net.dup { 2 } else { 1 };
+        for _ in 0..copies {
+            if net.rng.uniform() < net.loss {
+                continue;
+            }
+            let at = self.t + net.max_delay * net.rng.uniform();
+            net.seq += 1;
+            net.queue
+                .push((at, net.seq, to, addr(from), bytes.to_vec()));
+        }
+    }
+
+    /// A frame from daemon `i` to its autopilot: handled as the SITL's router would; the
+    /// vehicle's replies for the daemon come back (encoded), others are what the GCS sees.
+    fn route_to_vehicle(&mut self, i: usize, f: &Frame) -> Vec<Vec<u8>> {
+        let v = &mut self.vehicles[i];
+        let parsed = f.parse().ok();
+        let target = match &parsed {
+            Some(m) => m
+                .target_system_id()
+                .map(|s| (s, m.target_component_id().unwrap_or(0))),
+            None => f.raw_target(),
+        };
+        let local =
+            matches!(target, Some((s, c)) if (s == v.sysid || s == 0) && (c == 1 || c == 0));
+        if target.is_none() {
+            // Broadcasts from the daemon (STATUSTEXT, COOP_STATUS, ...): the GCS sees them.
+            match &parsed {
+                Some(MavMessage::STATUSTEXT(s)) => {
+                    let text = s
+                        .text
+                        .to_str()
+                        .unwrap_or("")
+                        .trim_end_matches('\0')
+                        .to_string();
+                    let seen = &mut self.seen[i];
+                    if s.id != 0 && s.chunk_seq > 0 {
+                        if let Some(last) = seen.texts.last_mut() {
+                            last.1.push_str(&text);
+                        }
+                    } else {
+                        seen.texts.push((self.t, text));
+                    }
+                }
+                Some(MavMessage::COOP_STATUS(s)) => self.seen[i].status = Some(s.clone()),
+                _ => {}
+            }
+        }
+        if !local {
+            return Vec::new();
+        }
+        let me = Peer {
+            sysid: f.sysid,
+            compid: f.compid,
+        };
+        let out = v.handle_parsed(me, f, parsed.as_ref(), self.t);
+        let sysid = v.sysid;
+        out.into_iter()
+            .filter(|(d, _)| matches!(d, Dest::All) || matches!(d, Dest::To(p) if *p == me))
+            .map(|(_, r)| match r {
+                Reply::Msg(m) => mavframe::encode(sysid, 1, 0, &m),
+                Reply::UnknownCommand { command, to } => mavframe::encode_unknown_command_ack(
+                    sysid,
+                    1,
+                    0,
+                    command,
+                    3,
+                    (to.sysid, to.compid),
+                ),
+            })
+            .collect()
+    }
+
+    /// One simulation step of 10 ms.
+    pub fn step(&mut self) {
+        self.steps += 1;
+        self.t = self.steps as f64 * DT;
+        let t = self.t;
+        for i in 0..self.vehicles.len() {
+            self.vehicles[i].step();
+            let msgs = self.vehicles[i].streams();
+            let sysid = self.vehicles[i].sysid;
+            self.track_truth(i);
+            if let Some(n) = &mut self.nodes[i] {
+                let mut fx = Vec::new();
+                for m in msgs {
+                    fx.extend(n.on_autopilot(t, &mavframe::encode(sysid, 1, 0, &m)));
+                }
+                self.effects(i, fx);
+            }
+        }
+        // The team link.
+        self.net
+            .queue
+            .sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        let n = self.net.queue.partition_point(|q| q.0 <= t);
+        let due: Vec<_> = self.net.queue.drain(..n).collect();
+        for (_, _, to, from, bytes) in due {
+            if let Some(node) = &mut self.nodes[to] {
+                let fx = node.on_team(t, from, &bytes);
+                self.effects(to, fx);
+            }
+        }
+        // Planning results.
+        let mut k = 0;
+        while k < self.jobs.len() {
+            if self.jobs[k].0 <= t {
+                let (_, i, id, r) = self.jobs.remove(k);
+                if let Some(node) = &mut self.nodes[i] {
+                    let fx = node.on_planned(t, id, r);
+                    self.effects(i, fx);
+                }
+            } else {
+                k += 1;
+            }
+        }
+        if self.steps % 5 == 0 {
+            for i in 0..self.vehicles.len() {
+                let out = self.vehicles[i].tick(t);
+                let sysid = self.vehicles[i].sysid;
+                let replies: Vec<Vec<u8>> = out
+                    .into_iter()
+                    .filter_map(|(d, r)| match (d, r) {
+                        (Dest::To(p), Reply::Msg(m)) if p.compid == 191 => {
+                            Some(mavframe::encode(sysid, 1, 0, &m))
+                        }
+                        _ => None,
+                    })
+                    .collect();
+                if let Some(node) = &mut self.nodes[i] {
+                    let mut fx = node.tick(t);
+                    for r in replies {
+                        fx.extend(node.on_autopilot(t, &r));
+                    }
+                    self.effects(i, fx);
+                }
+            }
+        }
+    }
+
+    fn track_truth(&mut self, i: usize) {
+        let s = &self.vehicles[i].aircraft.state;
+        let pos = V2::new(s.pos.x, s.pos.y);
+        let v = s.vel_ned();
+        let vel = V2::new(v.x, v.y);
+        let now = EPOCH_US as f64 * 1e-6 + self.vehicles[i].t();
+        let seen = &mut self.seen[i];
+        if let Some((pt, pp, pv)) = seen.prev {
+            let e = pp - self.target;
+            let vv = pv.dot(&pv);
+            let dt = if vv > 0.0 {
+                (-e.dot(&pv) / vv).clamp(0.0, now - pt)
+            } else {
+                0.0
+            };
+            let d = (e + pv * dt).norm();
+            if d < seen.closest.0 {
+                seen.closest = (d, pt + dt);
+            }
+        }
+        seen.prev = Some((now, pos, vel));
+    }
+
+    pub fn run_for(&mut self, seconds: f64) {
+        let end = self.t + seconds;
+        while self.t < end - 1e-9 {
+            self.step();
+        }
+    }
+
+    /// Runs until `cond` holds or `seconds` pass; whether it held.
+    pub fn run_until(&mut self, seconds: f64, mut cond: impl FnMut(&Sim) -> bool) -> bool {
+        let end = self.t + seconds;
+        while self.t < end {
+            self.step();
+            if self.steps % 10 == 0 && cond(self) {
+                return true;
+            }
+        }
+        cond(self)
+    }
+
+    pub fn node(&self, i: usize) -> &Node {
+        match &self.nodes[i] {
+            Some(n) => n,
+            None => panic!("UAV {} is down", i + 1),
+        }
+    }
+
+    /// Every live UAV has arrived (or missed).
+    pub fn all_arrived(&self) -> bool {
+        self.nodes.iter().flatten().all(|n| {
+            matches!(
+                n.flight().pilot().phase(),
+                Phase::Arrived(_) | Phase::Missed { .. }
+            )
+        })
+    }
+
+    /// The daemons' texts, for failure messages.
+    pub fn texts(&self) -> String {
+        self.seen
+            .iter()
+            .enumerate()
+            .map(|(i, s)| {
+                let t: Vec<String> = s
+                    .texts
+                    .iter()
+                    .rev()
+                    .take(12)
+                    .rev()
+                    .map(|(t, x)| format!("  {t:.1}: {x}"))
+                    .collect();
+                format!("UAV {}:\n{}", i + 1, t.join("\n"))
+            })
+            .collect::<Vec<_>>()
+            .join("\n")
+    }
+}
+
+fn frame_of(sysid: u8, compid: u8, m: &MavMessage) -> Frame {
+    match mavframe::frames(&mavframe::encode(sysid, compid, 0, m))
+        .into_iter()
+        .next()
+    {
+        Some(Ok(f)) => f,
+        _ => panic!("cannot frame {m:?}"),
+    }
+}
+
+/// The parameters a scenario gives each UAV (its window).
+pub fn timing_params(sc: &Scenario) -> Vec<Vec<(&'static str, f64)>> {
+    (0..sc.uavs.len())
+        .map(|i| {
+            vec![
+                ("COOP_DELTA", sc.timing.delta[i]),
+                ("COOP_TAU", sc.timing.tau[i]),
+            ]
+        })
+        .collect()
+}
+
+/// What the default parameters need for a team of `n` (COOP_TEAM) and the paper's costs.
+pub fn common_params(sc: &Scenario) -> Vec<(&'static str, f64)> {
+    let n = sc.uavs.len();
+    vec![
+        ("COOP_TEAM", ((1u32 << n) - 1) as f64),
+        ("COOP_KAPPA", sc.planner.weights.kappa),
+        ("COOP_K", sc.planner.k_paths as f64),
+    ]
+}
