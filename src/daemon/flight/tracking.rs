@@ -1,0 +1,195 @@
+//! Flying the agreed plan between rounds: each measurement tracked, the arrival detected,
+//! the autopilot's answers checked, and falling behind beyond recovery noticed.
+
+use super::*;
+
+impl Flight {
+    /// A measurement: tracking, arrival, the clock rate, falling behind, retries.
+    pub fn on_telemetry(&mut self, now: f64, tel: Telemetry) -> Vec<Out> {
+        let mut out = Vec::new();
+        let first = self.tel.is_none();
+        self.tel = Some(tel);
+        self.clock.observe(tel.m.t, now);
+        if first {
+            self.update_ready();
+        }
+        let actions = self.pilot.on_measurement(&tel.m);
+        if tel.mode == Some(GUIDED) {
+            self.saw_guided = true;
+        } else if self.saw_guided && self.pilot.phase() == Phase::Flying && tel.mode.is_some() {
+            // Someone else took the vehicle out of GUIDED: stand back until told again.
+            self.say(
+                &mut out,
+                MavSeverity::MAV_SEVERITY_WARNING,
+                format!(
+                    "mode changed to {:?} by someone else: mission paused",
+                    tel.mode
+                ),
+            );
+            self.pilot.stop();
+            self.mission = Mission::Idle;
+            self.paused = true;
+            self.team.leave();
+            self.update_ready();
+            self.status(&mut out);
+            return out;
+        }
+        for a in actions {
+            match a {
+                Action::Setpoint(sp) => {
+                    let accel = 9.81 * self.cfg.airframe.roll_limit.tan();
+                    self.command_int(
+                        &mut out,
+                        MavCmd::MAV_CMD_GUIDED_CHANGE_HEADING,
+                        MavFrame::MAV_FRAME_GLOBAL,
+                        [
+                            0.0,
+                            (sp.course.to_degrees() as f32).rem_euclid(360.0) % 360.0,
+                            accel as f32,
+                            0.0,
+                        ],
+                        0.0,
+                    );
+                    self.command_int(
+                        &mut out,
+                        MavCmd::MAV_CMD_GUIDED_CHANGE_SPEED,
+                        MavFrame::MAV_FRAME_GLOBAL,
+                        [0.0, sp.airspeed as f32, 0.0, 0.0],
+                        0.0,
+                    );
+                }
+                Action::Arrived(pilot::Arrival { at, miss, error }) => {
+                    self.say(
+                        &mut out,
+                        MavSeverity::MAV_SEVERITY_NOTICE,
+                        format!(
+                            "arrived: {error:+.2} s from the plan, {miss:.1} m from the target (boot {:.2} s)",
+                            at - tel.clock_offset
+                        ),
+                    );
+                    self.arrived(&mut out);
+                }
+                Action::Missed { closest } => {
+                    self.say(
+                        &mut out,
+                        MavSeverity::MAV_SEVERITY_ERROR,
+                        format!("missed the target: closest {closest:.0} m"),
+                    );
+                    self.arrived(&mut out);
+                }
+            }
+        }
+        self.check_behind(now, &tel, &mut out);
+        if self.retry_at.is_some_and(|t| tel.m.t >= t) {
+            self.retry_at = None;
+            if self.in_mission() {
+                self.new_round(now, &mut out);
+            }
+        }
+        self.try_resume(now, &mut out);
+        if tel.m.t - self.last_status >= 1.0 {
+            self.status(&mut out);
+        }
+        out
+    }
+
+    /// The arrival is behind this member: its part of any later round is fixed.
+    pub(super) fn arrived(&mut self, out: &mut Vec<Out>) {
+        if let Mission::Active { ts_min, .. } = self.mission {
+            self.mission = Mission::Active {
+                ts_min,
+                arrived: true,
+            };
+        }
+        self.team.set_arrived(true);
+        out.push(Out::SaveState(Resume::to_text(None)));
+        self.status(out);
+    }
+
+    /// Falling behind the reference by more than the speed range can make up (for a few
+    /// seconds, not just after a turn) makes the team re-agree from where this UAV really is.
+    pub(super) fn check_behind(&mut self, now: f64, tel: &Telemetry, out: &mut Vec<Out>) {
+        let Some(f) = self.pilot.flown() else { return };
+        let Some(sp) = self.pilot.last_setpoint() else {
+            return;
+        };
+        if f.hold || self.pilot.phase() != Phase::Flying || !self.in_mission() {
+            self.behind_since = None;
+            return;
+        }
+        let t = tel.m.t;
+        let remaining = f.plan.arrival - t;
+        let p = self.planning_params();
+        let (lo, hi) = (p.get(params::V_MIN), p.get(params::V_MAX));
+        let need = f.plan.speed - sp.along / remaining.max(1e-3);
+        let off = (sp.along / f.plan.speed).abs();
+        let cannot = need > hi + BEHIND_MARGIN || need < lo - BEHIND_MARGIN;
+        if remaining < 2.0 * self.lead() + 10.0 || off < 2.0 || !cannot {
+            self.behind_since = None;
+            return;
+        }
+        let since = *self.behind_since.get_or_insert(t);
+        if t - since < BEHIND_FOR_S || t - self.last_behind < BEHIND_GAP_S {
+            return;
+        }
+        self.behind_since = None;
+        self.last_behind = t;
+        self.say(
+            out,
+            MavSeverity::MAV_SEVERITY_WARNING,
+            format!(
+                "{:.1} s {} the plan, which would need {need:.1} m/s (speeds {lo:.1}..{hi:.1}): re-agreeing from here",
+                off,
+                if sp.along < 0.0 { "behind" } else { "ahead of" }
+            ),
+        );
+        self.hold_here(&tel.m);
+        self.new_round(now, out);
+    }
+
+    /// Holds the measured course from `m` (the next plan starts on this straight).
+    pub(super) fn hold_here(&mut self, m: &Measured) {
+        let rate = self.params.get(params::TURN_RATE).to_radians();
+        if let Ok(plan) = planner::hold(m, HOLD_S, rate) {
+            let target = self.world.as_ref().map_or(V2::zeros(), |w| w.target.pos);
+            self.pilot.fly(Flown {
+                id: self.plan_id,
+                plan,
+                target,
+                radius: 0.0,
+                hold: true,
+            });
+        }
+    }
+
+    /// A COMMAND_ACK from the autopilot for one of ours.
+    pub fn on_ack(&mut self, _now: f64, a: &COMMAND_ACK_DATA) -> Vec<Out> {
+        let mut out = Vec::new();
+        if a.result == MavResult::MAV_RESULT_ACCEPTED {
+            return out;
+        }
+        let now = self.now_v().unwrap_or(0.0);
+        let guided_cmd = matches!(
+            a.command,
+            MavCmd::MAV_CMD_GUIDED_CHANGE_HEADING
+                | MavCmd::MAV_CMD_GUIDED_CHANGE_SPEED
+                | MavCmd::MAV_CMD_GUIDED_CHANGE_ALTITUDE
+        );
+        if now - self.last_ack_warning >= 5.0 {
+            self.last_ack_warning = now;
+            self.say(
+                &mut out,
+                MavSeverity::MAV_SEVERITY_WARNING,
+                format!("autopilot answered {:?} with {:?}", a.command, a.result),
+            );
+        }
+        if guided_cmd
+            && a.result == MavResult::MAV_RESULT_FAILED
+            && self.pilot.phase() == Phase::Flying
+            && !self.saw_guided
+        {
+            self.set_guided(&mut out);
+        }
+        out
+    }
+}
