@@ -45,6 +45,16 @@ impl Frame {
         &self.payload
     }
 
+    /// The MAVLink 2 signature (link id, timestamp, signature: 13 bytes) of a signed frame, as
+    /// received, for the signing check a link will make.
+    pub fn signature(&self) -> Option<&[u8]> {
+        let signed = self.version == MavlinkVersion::V2
+            && self.bytes.len() > 2
+            && self.bytes[2] & SIGNED != 0
+            && self.bytes.len() >= 13;
+        signed.then(|| &self.bytes[self.bytes.len() - 13..])
+    }
+
     /// The message, if every field is valid in the dialect.
     pub fn parse(&self) -> Result<MavMessage, mavlink_core::error::ParserError> {
         MavMessage::parse(self.version, self.msgid, &self.payload)
@@ -305,6 +315,21 @@ mod tests {
         for f in &got {
             assert_eq!(f.parse().unwrap(), msg);
         }
+    }
+
+    #[test]
+    fn a_signed_frame_keeps_its_signature_bytes() {
+        let mut b = encode(1, 191, 0, &cmd_long(MavCmd::MAV_CMD_DO_SET_MODE));
+        assert!(frames(&b)[0].as_ref().unwrap().signature().is_none());
+        // Mark it signed and append a (made-up) signature: the frame is kept whole.
+        b[2] |= SIGNED;
+        let len = b[1] as usize;
+        let crc = mavlink_core::calculate_crc(&b[1..10 + len], MavMessage::extra_crc(76));
+        b[10 + len..12 + len].copy_from_slice(&crc.to_le_bytes());
+        b.extend_from_slice(&[7u8; 13]);
+        let f = frames(&b).remove(0).unwrap();
+        assert_eq!(f.signature(), Some(&[7u8; 13][..]));
+        assert_eq!(f.bytes, b);
     }
 
     #[test]

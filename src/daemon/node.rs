@@ -24,6 +24,7 @@ use crate::dialect::cotiming::*;
 use crate::geodesy::LocalFrame;
 use crate::mavframe::{self, Frame};
 use crate::team::Dest;
+use crate::team::wire::bit;
 
 /// Which of the daemon's files.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -101,6 +102,13 @@ impl Node {
     /// mission, if one was in flight.
     pub fn new(cfg: &DaemonConfig, params: CoopParams, resume: Option<Resume>) -> Node {
         let frame = LocalFrame::new(cfg.origin);
+        let teammates = params.get(crate::daemon::params::TEAM) as u32 & !bit(cfg.system_id);
+        if cfg.team.is_none() && teammates != 0 {
+            tracing::warn!(
+                "COOP_TEAM names teammates but {} has no [team] link: this UAV will agree alone",
+                cfg.file
+            );
+        }
         let flight = Flight::new(
             FlightConfig {
                 system_id: cfg.system_id,
