@@ -123,6 +123,8 @@
       <field type="uint32_t" name="agreed_round">Round of the plan it flies (0: none).</field>
       <field type="uint32_t" name="view">Members it counts now (bit i-1 for system id i).</field>
       <field type="uint8_t" name="state" enum="COOP_PEER_STATE">Its part in the team.</field>
+      <extensions/>
+      <field type="uint64_t" name="time_unix_usec" units="us">Its vehicle's clock when sent (0: unknown), so teammates notice clocks that disagree.</field>
     </message>
   </messages>
 </mavlink>

@@ -47,6 +47,9 @@ pub const RESEND_S: f64 = 0.2;
 pub const PEER_PERIOD_S: f64 = 0.25;
 /// A round that has not decided after this long (wall s) is reported as stuck, once.
 pub const STUCK_S: f64 = 5.0;
+/// Teammates whose vehicle clocks differ by more than this (s) are warned about: the team's
+/// times would not mean the same to them.
+pub const CLOCK_SKEW_S: f64 = 2.0;
 /// A mission's first round waits this long at most (wall s) for teammates that are heard but
 /// not ready yet (still downloading their mission, say), so they plan in it from the start.
 pub const START_WAIT_S: f64 = 2.0;
@@ -201,6 +204,10 @@ pub struct Team {
     strangers: BTreeSet<u8>,
     /// A mission started here whose first round waits for teammates until then (wall s).
     start_by: Option<f64>,
+    /// This vehicle's clock: (vehicle s, at wall s, vehicle s per wall s).
+    clock: Option<(f64, f64, f64)>,
+    /// Teammates whose clock disagreement has been said.
+    skewed: BTreeSet<u8>,
 }
 
 fn ack(kind: CoopAckKind, to: u8, mission: u32, number: u32, chunk: u8) -> MavMessage {
@@ -244,7 +251,20 @@ impl Team {
             threats_seen: BTreeSet::new(),
             strangers: BTreeSet::new(),
             start_by: None,
+            clock: None,
+            skewed: BTreeSet::new(),
         }
+    }
+
+    /// The vehicle's clock (absolute s) read at wall time `wall`, running at `rate` vehicle
+    /// seconds per wall second: sent in COOP_PEER so teammates can compare clocks.
+    pub fn set_clock(&mut self, vehicle: f64, wall: f64, rate: f64) {
+        self.clock = Some((vehicle, wall, rate));
+    }
+
+    /// The vehicle's clock now (absolute s), extrapolated from the last reading.
+    fn vehicle_now(&self, wall: f64) -> Option<f64> {
+        self.clock.map(|(v, w, r)| v + (wall - w).max(0.0) * r)
     }
 
     pub fn me(&self) -> u8 {
@@ -630,6 +650,9 @@ impl Team {
                     agreed_round: self.agreed.as_ref().map_or(0, |a| a.round),
                     view: self.view,
                     state: self.state(),
+                    time_unix_usec: self
+                        .vehicle_now(now)
+                        .map_or(0, |t| (t * 1e6).round().max(0.0) as u64),
                 }),
             ));
         }

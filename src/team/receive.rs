@@ -45,6 +45,21 @@ impl Team {
             peer.mission = p.team_mission;
             peer.round = p.round;
         }
+        if let (Some(mine), true) = (self.vehicle_now(now), p.time_unix_usec > 0) {
+            let skew = p.time_unix_usec as f64 * 1e-6 - mine;
+            if skew.abs() > CLOCK_SKEW_S {
+                if self.skewed.insert(from) {
+                    out.push(Event::Note(format!(
+                        "UAV {from}'s clock is {:.1} s {} this UAV's: the team's times will not agree \
+                         (fly a simulated team in one simulator; real vehicles on GPS time)",
+                        skew.abs(),
+                        if skew > 0.0 { "ahead of" } else { "behind" }
+                    )));
+                }
+            } else {
+                self.skewed.remove(&from);
+            }
+        }
         self.highest_mission = self.highest_mission.max(p.team_mission);
         let active = matches!(
             p.state,

@@ -434,6 +434,7 @@ fn stale_rounds_and_catching_up() {
             agreed_round: 0,
             view: 0b11,
             state,
+            time_unix_usec: 0,
         })
     };
     a.receive(0.0, 2, &peer(0, 0, CoopPeerState::COOP_PEER_READY), &mut ev);
@@ -661,4 +662,33 @@ fn a_start_waits_briefly_for_teammates_not_ready_yet() {
         round: 1,
         view: 0b01
     }));
+}
+
+/// Vehicle clocks that disagree (two simulators, a vehicle without GPS time) are said once.
+#[test]
+fn teammates_clocks_that_disagree_are_said() {
+    let mut a = Team::new(1, 0b11);
+    a.set_ready(true);
+    a.set_clock(1_800_000_000.0, 10.0, 20.0);
+    let peer = |t: f64| {
+        MavMessage::COOP_PEER(COOP_PEER_DATA {
+            state: CoopPeerState::COOP_PEER_READY,
+            time_unix_usec: (t * 1e6) as u64,
+            ..Default::default()
+        })
+    };
+    let notes = |ev: &[Event]| ev.iter().filter(|e| matches!(e, Event::Note(_))).count();
+    // 0.1 s of wall later at 20x, the teammate's clock reads 2 s later: in step.
+    let mut ev = Vec::new();
+    a.receive(10.1, 2, &peer(1_800_000_002.0), &mut ev);
+    assert_eq!(notes(&ev), 0);
+    // 31 s ahead: said, once.
+    let mut ev = Vec::new();
+    a.receive(10.1, 2, &peer(1_800_000_033.0), &mut ev);
+    a.receive(10.2, 2, &peer(1_800_000_035.0), &mut ev);
+    assert_eq!(notes(&ev), 1);
+    assert!(
+        matches!(&ev[0], Event::Note(t) if t.contains("31.0 s ahead")),
+        "{ev:?}"
+    );
 }

@@ -45,6 +45,9 @@ pub const RETRY_S: f64 = 10.0;
 /// After planning failed with the plan flown entering a keep-out, try again this much later
 /// (vehicle s).
 pub const RETRY_FAST_S: f64 = 3.0;
+/// Telemetry older than this (wall s) is stale: the UAV cannot plan from it (it keeps its plan
+/// and time in a round) nor join a mission.
+pub const TEL_STALE_S: f64 = 2.0;
 /// How long a hold lasts at most (vehicle s): far longer than any agreement.
 pub const HOLD_S: f64 = 1800.0;
 /// Airspeed kept in hand beyond the wind when narrowing the planning speeds (m/s).
@@ -176,6 +179,9 @@ pub struct Flight {
     clock_warned: bool,
     /// The world changed while the stores were downloading: a round is due once they are in.
     round_when_synced: bool,
+    /// Wall time of the latest telemetry, and whether it is older than TEL_STALE_S.
+    tel_wall: f64,
+    tel_stale: bool,
 }
 
 impl Flight {
@@ -224,6 +230,8 @@ impl Flight {
             lead_boost: 1.0,
             clock_warned: false,
             round_when_synced: false,
+            tel_wall: f64::NEG_INFINITY,
+            tel_stale: false,
         }
     }
 
@@ -315,8 +323,8 @@ impl Flight {
     fn update_ready(&mut self) {
         let clock_ok = self.team.solo() || self.tel.is_some_and(|t| t.absolute);
         let base = self.tel.is_some() && self.world.is_some() && !self.paused;
-        let ready = base && (self.in_mission() || (self.in_sync && clock_ok));
-        self.team.set_ready(ready);
+        let joinable = self.in_sync && clock_ok && !self.tel_stale;
+        self.team.set_ready(base && (self.in_mission() || joinable));
     }
 
     /// The parameters a plan is made with: the ground speeds narrowed, when the wind would
@@ -505,6 +513,11 @@ impl Flight {
     /// Time passing (wall): the team's heartbeat, re-sends and membership.
     pub fn tick(&mut self, now: f64) -> Vec<Out> {
         let mut out = Vec::new();
+        let stale = self.tel.is_some() && now - self.tel_wall > TEL_STALE_S;
+        if stale != self.tel_stale {
+            self.tel_stale = stale;
+            self.update_ready();
+        }
         let mut ev = Vec::new();
         self.team.tick(now, &mut ev);
         self.handle(now, ev, &mut out);

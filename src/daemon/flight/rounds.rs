@@ -98,7 +98,10 @@ impl Flight {
                     self.need_function(now, mission, round, out)
                 }
                 Event::Joined { mission, by } => {
-                    if let (false, Some(tel)) = (self.in_mission(), self.tel) {
+                    // Idle, or arrived in an earlier mission: this one is new work. Flying an
+                    // earlier mission's plan, it keeps it until this one's round re-plans.
+                    let fresh = !matches!(self.mission, Mission::Active { arrived: false, .. });
+                    if let (true, Some(tel)) = (fresh, self.tel) {
                         self.say(
                             out,
                             MavSeverity::MAV_SEVERITY_INFO,
@@ -215,6 +218,18 @@ impl Flight {
         });
         if let Mission::Active { arrived: true, .. } = self.mission {
             let at = flown_plan(&self.pilot).map(|p| p.arrival);
+            self.publish_fixed(now, at, out);
+            return;
+        }
+        if self.tel_stale {
+            // No fresh telemetry (the autopilot link is down): where the aircraft will be is
+            // not known, so it keeps its plan and time.
+            let at = flown_plan(&self.pilot).map(|p| p.arrival);
+            self.say(
+                out,
+                MavSeverity::MAV_SEVERITY_WARNING,
+                "no fresh telemetry: keeping the current plan and its time in this round".into(),
+            );
             self.publish_fixed(now, at, out);
             return;
         }

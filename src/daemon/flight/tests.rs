@@ -388,3 +388,30 @@ fn a_new_fence_circle_in_flight_starts_a_round_around_it() {
     assert!(planner::first_entered(&p.path, &[(mid, 100.0)]).is_none());
     assert_eq!(p.round, 2);
 }
+
+/// Without fresh telemetry (the autopilot link down) a round keeps the plan and its time
+/// instead of planning from a stale state; telemetry back, rounds plan again.
+#[test]
+fn a_round_without_fresh_telemetry_keeps_the_plan_and_its_time() {
+    let mut f = flight(&[]);
+    ready(&mut f, T0, true);
+    let first = start(&mut f, 0.0);
+    settle(&mut f, 0.0, first);
+    let plan = f.pilot().latest().unwrap().plan.clone();
+    f.tick(5.0);
+    let mut p = CoopParams::default();
+    p.set("COOP_KAPPA", 0.6).unwrap();
+    let out = f.on_params(5.0, p, params::KAPPA);
+    assert!(jobs(&out).is_empty());
+    assert!(
+        texts(&out).iter().any(|t| t.contains("no fresh telemetry")),
+        "{:?}",
+        texts(&out)
+    );
+    assert_eq!(f.pilot().latest().unwrap().plan.arrival, plan.arrival);
+    // Telemetry again: the next round plans.
+    f.on_telemetry(5.1, along(&f, plan.t0 + 1.0, 0.0));
+    p.set("COOP_KAPPA", 0.7).unwrap();
+    let out = f.on_params(5.2, p, params::KAPPA);
+    assert_eq!(jobs(&out).len(), 1);
+}

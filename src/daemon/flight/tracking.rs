@@ -7,9 +7,14 @@ impl Flight {
     /// A measurement: tracking, arrival, the clock rate, falling behind, retries.
     pub fn on_telemetry(&mut self, now: f64, tel: Telemetry) -> Vec<Out> {
         let mut out = Vec::new();
-        let first = self.tel.is_none();
+        let first = self.tel.is_none() || self.tel_stale;
         self.tel = Some(tel);
+        self.tel_wall = now;
+        self.tel_stale = false;
         self.clock.observe(tel.m.t, now);
+        if tel.absolute {
+            self.team.set_clock(tel.m.t, now, self.clock.rate);
+        }
         if first {
             self.update_ready();
         }
