@@ -264,13 +264,13 @@ fn a_lost_teammate_is_dropped_the_rest_re_agree_and_it_is_re_admitted() {
     let without = same_agreement(&sim);
     let took = sim.t - killed;
     println!(
-        "UAV 3 killed: UAVs 1, 2 re-agreed (round {} -> {}) {took:.2} s after (silence {:.0} s); Ts moved {:+.2} s",
+        "UAV 3 killed: UAVs 1, 2 re-agreed (round {} -> {}) {took:.2} s after (silence {:.1} s); Ts moved {:+.2} s",
         first.round,
         without.round,
         cotiming::team::SILENCE_S,
         without.decision.ts - first.decision.ts
     );
-    assert!(took < cotiming::team::SILENCE_S + 1.0, "{took:.2} s");
+    assert!(took < 3.0, "re-agreed {took:.2} s after the kill");
     // Back 20 s later from its state file.
     sim.run_for(20.0);
     sim.restart(2);

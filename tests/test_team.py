@@ -519,9 +519,9 @@ class Changes(unittest.TestCase):
             took = time.time() - t_kill
             self.assertTrue(ok, "UAVs 1 and 2 did not re-agree: %s\n%s" % (w.summary(), run.outputs()))
             again = run.check_agreement(self, w, members=(1, 2))
-            print("daemon 3 killed: UAVs 1, 2 re-agreed %.2f s of wall time later (silence limit 3 s), Ts moved %+.2f s"
+            print("daemon 3 killed: UAVs 1, 2 re-agreed %.2f s of wall time later (dropped after 2.5 s of silence), Ts moved %+.2f s"
                   % (took, again["ts"] - first["ts"]))
-            self.assertLess(took, 3.0 + 1.5)
+            self.assertLess(took, 3.0, "the others must have re-agreed within 3 s of the kill")
             self.assertTrue(any("UAV 3 lost" in t for t in w.texts[0]), w.texts[0])
             ok = w.until(lambda w: all(w.status[i].state == mav.COOP_STATE_ARRIVED for i in (0, 1)), 600 / SPEEDUP + 60)
             self.assertTrue(ok, "%s\n%s" % (w.summary(), run.outputs()))

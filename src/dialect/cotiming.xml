@@ -117,7 +117,7 @@
       <field type="uint8_t" name="chunk">Which chunk (0 for a decision).</field>
     </message>
     <message id="45005" name="COOP_PEER">
-      <description>A daemon's team heartbeat on the team link, 4 times a second: a member silent for 3 s is dropped from the team and the rest re-agree without it.</description>
+      <description>A daemon's team heartbeat on the team link, 4 times a second: a member not heard for 2.5 s is dropped from the team and the rest re-agree without it.</description>
       <field type="uint32_t" name="team_mission">Team mission it takes part in (0: none).</field>
       <field type="uint32_t" name="round">Highest round of that mission it knows.</field>
       <field type="uint32_t" name="agreed_round">Round of the plan it flies (0: none).</field>

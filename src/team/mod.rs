@@ -39,8 +39,10 @@ use crate::dialect::cotiming::{
 };
 use wire::{Assembly, Circle, DecisionMsg, Function, bit, ids};
 
-/// A member not heard for this long (wall s) is dropped from the team.
-pub const SILENCE_S: f64 = 3.0;
+/// A member not heard for this long (wall s) is dropped from the team: one silent for 3 s
+/// always is, and the rest have re-agreed without it by then (ten heartbeats missed in a row,
+/// about 6e-6 at 30% loss).
+pub const SILENCE_S: f64 = 2.5;
 /// Unacknowledged messages are re-sent this often (wall s).
 pub const RESEND_S: f64 = 0.2;
 /// COOP_PEER, the team heartbeat, goes out this often (wall s).

@@ -149,7 +149,7 @@ impl Flight {
                 } => self.on_failed(round, members, &error, out),
                 Event::Lost(id) => {
                     let text = format!(
-                        "team: UAV {id} lost (silent {:.0} s, or not ready)",
+                        "team: UAV {id} lost (silent {:.1} s, or not ready)",
                         crate::team::SILENCE_S
                     );
                     self.say(out, MavSeverity::MAV_SEVERITY_WARNING, text);
