@@ -306,6 +306,34 @@ def download(conn, mission_type, target=(1, 1)):
     return items
 
 
+def set_param(gcs, name, value, sysid=1, tries=1):
+    """PARAM_SET to daemon `sysid` (component 191); the PARAM_VALUE it answers with (asked
+    again up to `tries` times if none comes)."""
+    mav = mavutil.mavlink
+    for _ in range(tries):
+        drain(gcs)
+        gcs.mav.param_set_send(sysid, 191, name.encode(), value, mav.MAV_PARAM_TYPE_REAL32)
+        pv = wait_for(gcs, "PARAM_VALUE", lambda m: m.param_id == name and m.get_srcComponent() == 191, timeout=3)
+        if pv is not None:
+            return pv
+    return None
+
+
+def start_mission(gcs, sysid=1, timeout=20.0):
+    """MISSION_START to daemon `sysid`, repeated while it is still downloading; the final ACK."""
+    mav = mavutil.mavlink
+    deadline = time.time() + timeout
+    ack = None
+    while time.time() < deadline:
+        drain(gcs)
+        gcs.mav.command_long_send(sysid, 191, mav.MAV_CMD_MISSION_START, 0, 0, 0, 0, 0, 0, 0, 0)
+        ack = wait_for(gcs, "COMMAND_ACK", lambda a: a.command == mav.MAV_CMD_MISSION_START, timeout=2)
+        if ack is not None and ack.result != mav.MAV_RESULT_TEMPORARILY_REJECTED:
+            return ack
+        time.sleep(0.3)
+    return ack
+
+
 def report(name, ok, detail=""):
     print(("PASS " if ok else "FAIL ") + name + ((": " + detail) if detail else ""))
     sys.stdout.flush()

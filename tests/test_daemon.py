@@ -15,7 +15,9 @@ import unittest
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
-from sitl_harness import Daemon, Sitl, connect, drain, load_dialect, upload, wait_for, write  # noqa: E402
+from sitl_harness import (  # noqa: E402
+    Daemon, Sitl, connect, drain, load_dialect, set_param, start_mission, upload, wait_for, write,
+)
 
 mav = load_dialect()
 
@@ -86,27 +88,6 @@ def items(text, fence=False):
     wp = mavwp.MAVWPLoader()
     wp.load(write("mission.txt", text))
     return [wp.wp(i) for i in range(wp.count())]
-
-
-def set_param(gcs, name, value):
-    """PARAM_SET to the companion; returns the PARAM_VALUE it answers with."""
-    drain(gcs)
-    gcs.mav.param_set_send(COMPANION[0], COMPANION[1], name.encode(), value, mav.MAV_PARAM_TYPE_REAL32)
-    return wait_for(gcs, "PARAM_VALUE", lambda m: m.param_id == name, timeout=5)
-
-
-def start_mission(gcs, timeout=20.0):
-    """MISSION_START to the companion, repeated while it is still downloading; the final ACK."""
-    deadline = time.time() + timeout
-    ack = None
-    while time.time() < deadline:
-        drain(gcs)
-        gcs.mav.command_long_send(COMPANION[0], COMPANION[1], mav.MAV_CMD_MISSION_START, 0, 0, 0, 0, 0, 0, 0, 0)
-        ack = wait_for(gcs, "COMMAND_ACK", lambda a: a.command == mav.MAV_CMD_MISSION_START, timeout=2)
-        if ack is not None and ack.result != mav.MAV_RESULT_TEMPORARILY_REJECTED:
-            return ack
-        time.sleep(0.3)
-    return ack
 
 
 class Flight:

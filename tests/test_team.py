@@ -25,7 +25,9 @@ import unittest
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
-from sitl_harness import ROOT, Daemon, Sitl, connect, drain, load_dialect, upload, wait_for, write  # noqa: E402
+from sitl_harness import (  # noqa: E402
+    ROOT, Daemon, Sitl, connect, load_dialect, set_param, start_mission, upload, wait_for, write,
+)
 
 mav = load_dialect()
 
@@ -303,29 +305,6 @@ def settled(w, members, uavs=(1, 2, 3)):
                for s in st)
 
 
-def set_param(gcs, sysid, name, value):
-    for _ in range(5):
-        drain(gcs)
-        gcs.mav.param_set_send(sysid, 191, name.encode(), value, mav.MAV_PARAM_TYPE_REAL32)
-        pv = wait_for(gcs, "PARAM_VALUE", lambda m: m.param_id == name and m.get_srcComponent() == 191, timeout=2)
-        if pv is not None:
-            return pv
-    return None
-
-
-def start_mission(gcs, sysid, timeout=30.0):
-    deadline = time.time() + timeout
-    ack = None
-    while time.time() < deadline:
-        drain(gcs)
-        gcs.mav.command_long_send(sysid, 191, mav.MAV_CMD_MISSION_START, 0, 0, 0, 0, 0, 0, 0, 0)
-        ack = wait_for(gcs, "COMMAND_ACK", lambda a: a.command == mav.MAV_CMD_MISSION_START, timeout=2)
-        if ack is not None and ack.result != mav.MAV_RESULT_TEMPORARILY_REJECTED:
-            return ack
-        time.sleep(0.3)
-    return ack
-
-
 class TeamRun:
     """One SITL with three vehicles, three daemons with a monitor on their team link."""
 
@@ -369,7 +348,7 @@ class TeamRun:
             a = upload(g, fence_items(), mav.MAV_MISSION_TYPE_FENCE, target=tgt)
             tc.assertEqual(a.type, mav.MAV_MISSION_ACCEPTED)
             for name, v in (("COOP_DELTA", self.delta[i]), ("COOP_TAU", self.tau[i])):
-                pv = set_param(g, i + 1, name, v)
+                pv = set_param(g, name, v, sysid=i + 1, tries=5)
                 tc.assertIsNotNone(pv, name)
                 tc.assertAlmostEqual(pv.param_value, v, places=4)
         tc.assertTrue(wait_for(self.gcs[0], "SYSTEM_TIME", lambda m: m.time_boot_ms >= START_MS, timeout=30))
@@ -384,7 +363,7 @@ class TeamRun:
         """MISSION_START to UAV 1 only; returns the Watch once every UAV flies, and the wall
         time from the start to the team's agreement."""
         t0 = time.time()
-        ack = start_mission(self.gcs[0], 1)
+        ack = start_mission(self.gcs[0], sysid=1, timeout=30)
         tc.assertIsNotNone(ack)
         tc.assertEqual(ack.result, mav.MAV_RESULT_ACCEPTED)
         w = Watch(self.gcs)

@@ -57,8 +57,14 @@ pub enum WorldError {
 }
 
 fn position(frame: &LocalFrame, it: &MISSION_ITEM_INT_DATA) -> Result<V2, String> {
-    let (lat, lon) = (it.x as f64 * 1e-7, it.y as f64 * 1e-7);
-    if it.x == 0 && it.y == 0 {
+    local(frame, it.x, it.y)
+}
+
+/// North, east (m) of a position in degE7 (as mission items and threat reports carry it), at
+/// the origin's altitude; an error for (0, 0) or a point more than 1000 km away.
+pub fn local(frame: &LocalFrame, lat_e7: i32, lon_e7: i32) -> Result<V2, String> {
+    let (lat, lon) = (lat_e7 as f64 * 1e-7, lon_e7 as f64 * 1e-7);
+    if lat_e7 == 0 && lon_e7 == 0 {
         return Err("has no position (latitude and longitude are 0)".into());
     }
     let g = Geodetic::new(lat, lon, frame.origin().alt_m).map_err(|e| e.to_string())?;

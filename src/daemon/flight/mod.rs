@@ -431,15 +431,9 @@ impl Flight {
             if it.command != MavCmd::MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION {
                 continue;
             }
-            let Ok(g) = crate::geodesy::Geodetic::new(
-                it.x as f64 * 1e-7,
-                it.y as f64 * 1e-7,
-                self.cfg.frame.origin().alt_m,
-            ) else {
+            let Ok(c) = world::local(&self.cfg.frame, it.x, it.y) else {
                 continue;
             };
-            let [n, e, _] = self.cfg.frame.to_ned(&g);
-            let c = V2::new(n, e);
             let r = it.param1 as f64;
             if !before
                 .iter()

@@ -169,19 +169,13 @@ impl Flight {
     fn on_threats(&mut self, now: f64, from: u8, circles: &[Circle], out: &mut Vec<Out>) {
         let mut added = 0;
         for c in circles {
-            let Ok(g) = crate::geodesy::Geodetic::new(
-                c.lat_e7 as f64 * 1e-7,
-                c.lon_e7 as f64 * 1e-7,
-                self.cfg.frame.origin().alt_m,
-            ) else {
+            let Ok(p) = world::local(&self.cfg.frame, c.lat_e7, c.lon_e7) else {
                 continue;
             };
             let r = c.radius as f64;
             if !(r.is_finite() && (0.0..1e5).contains(&r)) {
                 continue;
             }
-            let [n, e, _] = self.cfg.frame.to_ned(&g);
-            let p = V2::new(n, e);
             if !self
                 .reported
                 .iter()
