@@ -74,6 +74,31 @@ struct Flown {
     errors: Vec<f64>,
 }
 
+/// Team-link frames and bytes each UAV sent since `since` (a snapshot of `traffic`).
+fn traffic(sim: &Sim) -> Vec<(u64, u64)> {
+    sim.seen
+        .iter()
+        .map(|s| (s.team_frames, s.team_bytes))
+        .collect()
+}
+
+fn sent_since(sim: &Sim, since: &[(u64, u64)]) -> String {
+    traffic(sim)
+        .iter()
+        .zip(since)
+        .enumerate()
+        .map(|(i, (now, then))| {
+            format!(
+                "UAV {} {} frames {} B",
+                i + 1,
+                now.0 - then.0,
+                now.1 - then.1
+            )
+        })
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
 /// Flies to the end and checks every UAV against the agreement it flew: inside its window,
 /// through the target within its radius, within 1.0 s of its assigned arrival.
 fn fly_to_the_end(sim: &mut Sim, sc: &cotiming::scenario::Scenario, label: &str) -> Flown {
@@ -196,6 +221,7 @@ fn a_popup_threat_makes_the_team_re_agree_and_arrive_on_time() {
     let fence = sim.fence_items(area, &threats);
     sim.upload_fence(1, &fence);
     let t_up = sim.t;
+    let before = traffic(&sim);
     assert!(
         sim.run_until(30.0, |s| {
             let a = agreements(s);
@@ -208,11 +234,12 @@ fn a_popup_threat_makes_the_team_re_agree_and_arrive_on_time() {
     );
     let again = same_agreement(&sim);
     println!(
-        "pop-up threat: re-agreed (round {} -> {}) {:.2} s after the fence upload; Ts moved {:+.2} s",
+        "pop-up threat: re-agreed (round {} -> {}) {:.2} s after the fence upload; Ts moved {:+.2} s; team link {} (heartbeats included)",
         first.round,
         again.round,
         sim.t - t_up,
-        again.decision.ts - first.decision.ts
+        again.decision.ts - first.decision.ts,
+        sent_since(&sim, &before)
     );
     assert!(
         sim.seen[0]
@@ -251,6 +278,7 @@ fn a_lost_teammate_is_dropped_the_rest_re_agree_and_it_is_re_admitted() {
     sim.run_for(60.0);
     sim.kill(2);
     let killed = sim.t;
+    let before = traffic(&sim);
     assert!(
         sim.run_until(10.0, |s| {
             let a = agreements(s);
@@ -264,11 +292,12 @@ fn a_lost_teammate_is_dropped_the_rest_re_agree_and_it_is_re_admitted() {
     let without = same_agreement(&sim);
     let took = sim.t - killed;
     println!(
-        "UAV 3 killed: UAVs 1, 2 re-agreed (round {} -> {}) {took:.2} s after (silence {:.1} s); Ts moved {:+.2} s",
+        "UAV 3 killed: UAVs 1, 2 re-agreed (round {} -> {}) {took:.2} s after (silence {:.1} s); Ts moved {:+.2} s; team link {} (heartbeats of {took:.1} s included)",
         first.round,
         without.round,
         cotiming::team::SILENCE_S,
-        without.decision.ts - first.decision.ts
+        without.decision.ts - first.decision.ts,
+        sent_since(&sim, &before)
     );
     assert!(took < 3.0, "re-agreed {took:.2} s after the kill");
     // Back 20 s later from its state file.
