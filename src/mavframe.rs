@@ -190,6 +190,66 @@ pub fn frames(buf: &[u8]) -> Vec<Result<Frame, FrameError>> {
     out
 }
 
+/// Frames out of a byte stream (TCP, a serial port), where a frame may arrive in pieces and
+/// bytes may be lost: complete frames come out as their bytes, and what cannot be a frame is
+/// skipped (counted), a byte at a time until the next start marker that checks out.
+#[derive(Debug, Default)]
+pub struct Reassembler {
+    buf: Vec<u8>,
+    /// Bytes skipped so far (noise, lost sync, frames of unknown messages).
+    pub skipped: u64,
+}
+
+/// More than this in the buffer without a frame is noise: dropped.
+const STREAM_BUFFER_MAX: usize = 1 << 16;
+
+impl Reassembler {
+    /// Appends `bytes`; the complete frames now in the buffer (each its own bytes).
+    pub fn push(&mut self, bytes: &[u8]) -> Vec<Vec<u8>> {
+        self.buf.extend_from_slice(bytes);
+        let mut out = Vec::new();
+        let mut i = 0;
+        while i < self.buf.len() {
+            let (header, v2) = match self.buf[i] {
+                STX_V2 => (10, true),
+                STX_V1 => (6, false),
+                _ => {
+                    i += 1;
+                    self.skipped += 1;
+                    continue;
+                }
+            };
+            if self.buf.len() < i + header {
+                break;
+            }
+            let len = self.buf[i + 1] as usize;
+            let signature = if v2 && self.buf[i + 2] & SIGNED != 0 {
+                13
+            } else {
+                0
+            };
+            let total = header + len + 2 + signature;
+            if self.buf.len() < i + total {
+                break;
+            }
+            let candidate = &self.buf[i..i + total];
+            if matches!(frames(candidate).first(), Some(Ok(_))) {
+                out.push(candidate.to_vec());
+                i += total;
+            } else {
+                i += 1;
+                self.skipped += 1;
+            }
+        }
+        self.buf.drain(..i);
+        if self.buf.len() > STREAM_BUFFER_MAX {
+            self.skipped += self.buf.len() as u64;
+            self.buf.clear();
+        }
+        out
+    }
+}
+
 fn check(body: &[u8], crc: u16, msgid: u32) -> Result<(), FrameError> {
     if MavMessage::default_message_from_id(msgid).is_none() {
         return Err(FrameError::UnknownMessage(msgid));
@@ -330,6 +390,39 @@ mod tests {
         let f = frames(&b).remove(0).unwrap();
         assert_eq!(f.signature(), Some(&[7u8; 13][..]));
         assert_eq!(f.bytes, b);
+    }
+
+    /// A stream cut anywhere, with noise between frames, gives back exactly the frames.
+    #[test]
+    fn a_stream_in_pieces_gives_back_its_frames() {
+        let msgs: Vec<Vec<u8>> = (0..20u8)
+            .map(|k| encode(1, 1, k, &cmd_long(MavCmd::MAV_CMD_DO_SET_MODE)))
+            .collect();
+        let mut stream = Vec::new();
+        for (k, m) in msgs.iter().enumerate() {
+            if k % 3 == 0 {
+                stream.extend_from_slice(&[0x00, 0xFD, 0x42]); // noise with a false start
+            }
+            stream.extend_from_slice(m);
+        }
+        // A false start with a long length holds the frames after it until enough bytes have
+        // come to reject it, as in any MAVLink parser: the stream goes on, so they come out.
+        let more: Vec<Vec<u8>> = (20..30u8)
+            .map(|k| encode(1, 1, k, &cmd_long(MavCmd::MAV_CMD_DO_SET_MODE)))
+            .collect();
+        for m in &more {
+            stream.extend_from_slice(m);
+        }
+        for cut in [1usize, 2, 7, 13, 64, 1000] {
+            let mut r = Reassembler::default();
+            let mut got = Vec::new();
+            for piece in stream.chunks(cut) {
+                got.extend(r.push(piece));
+            }
+            assert_eq!(&got[..msgs.len()], &msgs[..], "pieces of {cut}");
+            assert!(got.len() >= msgs.len() + more.len() - 3);
+            assert!(r.skipped > 0);
+        }
     }
 
     #[test]

@@ -328,6 +328,12 @@ def start_mission(gcs, sysid=1, timeout=20.0):
         drain(gcs)
         gcs.mav.command_long_send(sysid, 191, mav.MAV_CMD_MISSION_START, 0, 0, 0, 0, 0, 0, 0, 0)
         ack = wait_for(gcs, "COMMAND_ACK", lambda a: a.command == mav.MAV_CMD_MISSION_START, timeout=2)
+        if ack is not None and ack.result == mav.MAV_RESULT_IN_PROGRESS:
+            # The daemon reads the stores again first (an autopilot without ids): the final
+            # answer follows.
+            final = wait_for(gcs, "COMMAND_ACK", lambda a: a.command == mav.MAV_CMD_MISSION_START
+                             and a.result != mav.MAV_RESULT_IN_PROGRESS, timeout=15)
+            return final
         if ack is not None and ack.result != mav.MAV_RESULT_TEMPORARILY_REJECTED:
             return ack
         time.sleep(0.3)

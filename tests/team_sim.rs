@@ -323,3 +323,91 @@ fn a_lost_teammate_is_dropped_the_rest_re_agree_and_it_is_re_admitted() {
     );
     fly_to_the_end(&mut sim, &sc, "re-admitted");
 }
+
+/// An autopilot that gives no ids for its stores (ArduPilot): the mission uploaded after the
+/// daemons started is the one flown (MISSION_START reads the stores again: IN_PROGRESS, then
+/// ACCEPTED), and a fence circle uploaded mid-flight is in the plans within 3 s.
+#[test]
+fn without_ids_new_missions_and_pop_up_threats_are_still_seen() {
+    use cotiming::dialect::cotiming::{MavCmd, MavResult};
+    let sc = scenario("simultaneous");
+    let mut common = common_params(&sc);
+    common.push(("COOP_TURN_RATE", 10.0));
+    let mut sim = Sim::new(
+        &sc,
+        &common,
+        &timing_params(&sc),
+        Net::new(3, 0.0, 0.0, 0.01),
+    );
+    sim.without_ids();
+    // The daemons start with empty stores; the mission and fence come later.
+    sim.run_for(3.0);
+    sim.upload_mission(sc.uavs[0].vehicle.target);
+    let area = (V2::zeros(), V2::new(5000.0, 5000.0));
+    let threats: Vec<(V2, f64)> = sc.threats.iter().map(|&h| (h, KEEP_OUT_M)).collect();
+    let fence = sim.fence_items(area, &threats);
+    for i in 0..3 {
+        sim.upload_fence(i, &fence);
+    }
+    sim.run_for(0.5);
+    sim.command(0, MavCmd::MAV_CMD_MISSION_START);
+    assert!(
+        sim.run_until(30.0, |s| agreements(s).len() == 3),
+        "{}",
+        sim.texts()
+    );
+    let acks: Vec<MavResult> = sim.seen[0]
+        .acks
+        .iter()
+        .filter(|a| a.1 == MavCmd::MAV_CMD_MISSION_START)
+        .map(|a| a.2)
+        .collect();
+    assert_eq!(
+        acks,
+        vec![
+            MavResult::MAV_RESULT_IN_PROGRESS,
+            MavResult::MAV_RESULT_ACCEPTED
+        ]
+    );
+    for i in 0..3 {
+        let t = sim.node(i).flight().world().unwrap().target.pos;
+        assert!(
+            (t - sc.uavs[0].vehicle.target).norm() < 1.0,
+            "UAV {} flies to {t:?}",
+            i + 1
+        );
+    }
+    // Mid-flight, a threat on UAV 2's path in its fence only.
+    sim.run_for(120.0);
+    let track = planned_track(&sim, 1);
+    let popup = track[(0.6 * track.len() as f64) as usize];
+    let mut threats2 = threats.clone();
+    threats2.push((popup, 150.0));
+    let fence2 = sim.fence_items(area, &threats2);
+    let first = same_agreement(&sim);
+    sim.upload_fence(1, &fence2);
+    let t_up = sim.t;
+    assert!(
+        sim.run_until(10.0, |s| {
+            let a = agreements(s);
+            a.len() == 3
+                && a.iter()
+                    .all(|x| x.round > first.round && x.digest == a[0].digest)
+        }),
+        "{}",
+        sim.texts()
+    );
+    let took = sim.t - t_up;
+    println!(
+        "without ids: fence circle uploaded mid-flight in every plan {took:.2} s later (simulated)"
+    );
+    assert!(took < 3.0, "{took:.2} s");
+    for i in 0..3 {
+        let clear = planned_track(&sim, i)
+            .iter()
+            .map(|p| (p - popup).norm())
+            .fold(f64::INFINITY, f64::min);
+        assert!(clear > 150.0, "UAV {}: {clear:.0} m", i + 1);
+    }
+    fly_to_the_end(&mut sim, &sc, "without ids");
+}

@@ -62,6 +62,14 @@ struct Cli {
     /// Simulated seconds for --bench.
     #[arg(long, default_value_t = 60.0)]
     duration: f64,
+    /// Report no opaque ids for the mission, fence and rally lists (0 in MISSION_CURRENT,
+    /// MISSION_COUNT and MISSION_ACK), as ArduPilot does.
+    #[arg(long)]
+    no_opaque_ids: bool,
+    /// Simulated seconds before the GPS fix: until then SYSTEM_TIME's time_unix_usec is 0, as
+    /// on ArduPilot before a fix.
+    #[arg(long, value_name = "SECONDS", default_value_t = 0.0)]
+    gps_fix_after: f64,
     /// Log filter (error, warn, info, debug, trace, or tracing directives).
     #[arg(long, default_value = "info")]
     log: String,
@@ -162,7 +170,11 @@ fn main() -> ExitCode {
             epoch_us,
             speedup_value,
         ) {
-            Ok(v) => vehicles.push(v),
+            Ok(mut v) => {
+                v.missions.report_ids = !cli.no_opaque_ids;
+                v.gps_fix_after(cli.gps_fix_after);
+                vehicles.push(v)
+            }
             Err(e) => return fail(&format!("vehicle {}: {e}", i + 1)),
         }
     }

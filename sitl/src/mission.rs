@@ -117,6 +117,9 @@ pub struct MissionServer {
     next_id: u32,
     /// Total accepted uploads, for status and tests.
     pub accepted: u32,
+    /// Report the lists' opaque ids (MISSION_COUNT, MISSION_ACK); off, they read 0 as on
+    /// ArduPilot.
+    pub report_ids: bool,
 }
 
 /// Messages to send, each to a peer.
@@ -228,6 +231,7 @@ impl MissionServer {
             uploads: Default::default(),
             next_id: 1,
             accepted: 0,
+            report_ids: true,
         }
     }
 
@@ -236,8 +240,13 @@ impl MissionServer {
     }
 
     /// The list's opaque id (changes on every accepted upload or clear; 0 before any).
+    /// The list's opaque id as reported (0 when ids are not reported).
     pub fn id(&self, kind: Kind) -> u32 {
-        self.stores[kind as usize].id
+        if self.report_ids {
+            self.stores[kind as usize].id
+        } else {
+            0
+        }
     }
 
     pub fn busy(&self, kind: Kind) -> bool {
@@ -252,7 +261,7 @@ impl MissionServer {
                 target_component: to.compid,
                 mavtype: result,
                 mission_type: kind.mav(),
-                opaque_id: self.stores[kind as usize].id,
+                opaque_id: self.id(kind),
             }),
         )
     }
@@ -325,7 +334,7 @@ impl MissionServer {
                             target_component: from.compid,
                             count: s.items.len() as u16,
                             mission_type: kind.mav(),
-                            opaque_id: s.id,
+                            opaque_id: if self.report_ids { s.id } else { 0 },
                         }),
                     )]
                 }

@@ -106,6 +106,9 @@ pub struct Vehicle {
     params: Params,
     /// UNIX time (us) at simulated time 0.
     epoch_us: u64,
+    /// Simulated time of the GPS fix: before it SYSTEM_TIME has no unix time (0) and
+    /// GPS_RAW_INT no fix, as on ArduPilot.
+    pub gps_fix_at: f64,
     /// Physics steps taken: the streams' clock, exact in integers.
     steps: u64,
     streams: Vec<Stream>,
@@ -215,6 +218,7 @@ impl Vehicle {
             missions: MissionServer::new(sysid, COMPID),
             params,
             epoch_us,
+            gps_fix_at: 0.0,
             steps: 0,
             streams: DEFAULT_STREAMS
                 .iter()
@@ -422,9 +426,26 @@ impl Vehicle {
         })
     }
 
+    /// No GPS fix (so no unix time) for the first `seconds` of simulated time.
+    pub fn gps_fix_after(&mut self, seconds: f64) {
+        self.gps_fix_at = if seconds.is_finite() {
+            seconds.max(0.0)
+        } else {
+            0.0
+        };
+    }
+
+    fn has_fix(&self) -> bool {
+        self.aircraft.t >= self.gps_fix_at
+    }
+
     fn system_time(&self) -> MavMessage {
         MavMessage::SYSTEM_TIME(SYSTEM_TIME_DATA {
-            time_unix_usec: self.epoch_us + (self.aircraft.t * 1e6) as u64,
+            time_unix_usec: if self.has_fix() {
+                self.epoch_us + (self.aircraft.t * 1e6) as u64
+            } else {
+                0
+            },
             time_boot_ms: self.boot_ms(),
         })
     }
@@ -508,7 +529,11 @@ impl Vehicle {
             epv: 120,
             vel: (gs * 100.0).round() as u16,
             cog: ((cog * 100.0).round() as u16) % 36000,
-            fix_type: GpsFixType::GPS_FIX_TYPE_3D_FIX,
+            fix_type: if self.has_fix() {
+                GpsFixType::GPS_FIX_TYPE_3D_FIX
+            } else {
+                GpsFixType::GPS_FIX_TYPE_NO_FIX
+            },
             satellites_visible: 14,
             alt_ellipsoid: (g.alt_m * 1000.0).round() as i32,
             h_acc: 500,

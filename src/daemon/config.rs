@@ -2,8 +2,9 @@
 //!
 //! ```toml
 //! system_id = 1                        # the vehicle's MAVLink system id (1..=255)
-//! autopilot = "127.0.0.1:14560"        # the autopilot's MAVLink 2 UDP endpoint
-//! bind = "0.0.0.0:0"                   # optional: local address of the autopilot link
+//! autopilot = "udpout:127.0.0.1:14560" # the autopilot: udpout:HOST:PORT (or HOST:PORT),
+//!                                      # udpin:ADDR:PORT, tcp:HOST:PORT, serial:DEVICE:BAUD
+//! bind = "0.0.0.0:0"                   # optional: local address of a udpout autopilot link
 //! origin = [40.2338, -111.6585, 1387.0] # local frame origin: latitude, longitude (deg), altitude (m)
 //! state_dir = "run"                    # optional: where the runtime files go (default: the
 //!                                      # current directory; `--state-dir` overrides)
@@ -33,6 +34,7 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
+use crate::daemon::endpoint::Endpoint;
 use crate::daemon::params::CoopParams;
 use crate::geodesy::Geodetic;
 
@@ -91,7 +93,7 @@ pub struct Team {
 pub struct DaemonConfig {
     pub file: String,
     pub system_id: u8,
-    pub autopilot: SocketAddr,
+    pub autopilot: Endpoint,
     pub bind: SocketAddr,
     pub origin: Geodetic,
     /// Where the runtime files go.
@@ -140,7 +142,11 @@ impl DaemonConfig {
                 )
             })
         };
-        let autopilot = addr(&raw.autopilot, "autopilot")?;
+        let autopilot: Endpoint = raw
+            .autopilot
+            .get_ref()
+            .parse()
+            .map_err(|e| err(raw.autopilot.span().start, format!("autopilot: {e}")))?;
         let bind = match &raw.bind {
             Some(b) => addr(b, "bind")?,
             None => SocketAddr::from(([0, 0, 0, 0], 0)),

@@ -6,7 +6,10 @@
 //! with the `runtime` feature, [`run`] is the tokio shell that only executes their effects:
 //! it owns the sockets, the clock, the planning thread pool, the files and the tlog.
 
+#[cfg(feature = "runtime")]
+pub mod aplink;
 pub mod config;
+pub mod endpoint;
 pub mod flight;
 pub mod geojson;
 pub mod heartbeat;

@@ -12,6 +12,7 @@ use std::net::SocketAddr;
 
 use crate::daemon::COMPONENT;
 use crate::daemon::config::DaemonConfig;
+use crate::daemon::endpoint::Gate;
 use crate::daemon::flight::{Flight, FlightConfig, Out, PlanJob};
 use crate::daemon::heartbeat::{self, LinkEvent, LinkWatch};
 use crate::daemon::param_server::{ParamOut, ParamServer};
@@ -81,6 +82,9 @@ fn log(severity: MavSeverity, text: &str) {
 
 pub struct Node {
     system_id: u8,
+    /// Which datagrams on the autopilot link are the autopilot's.
+    gate: Gate,
+    foreign: u64,
     watch: LinkWatch,
     sync: Sync,
     params: ParamServer,
@@ -92,6 +96,8 @@ pub struct Node {
     heard_at: BTreeMap<u8, SocketAddr>,
     ap_seq: u8,
     team_seq: u8,
+    /// The latest wall time handed in.
+    now: f64,
     text_id: u16,
     bad_frames: u64,
     has_geojson: bool,
@@ -121,6 +127,8 @@ impl Node {
         );
         Node {
             system_id: cfg.system_id,
+            gate: Gate::of(&cfg.autopilot),
+            foreign: 0,
             watch: LinkWatch::default(),
             sync: Sync::new(cfg.system_id, COMPONENT),
             params: ParamServer::new(cfg.system_id, params),
@@ -131,6 +139,7 @@ impl Node {
             heard_at: BTreeMap::new(),
             ap_seq: 0,
             team_seq: 0,
+            now: 0.0,
             text_id: 0,
             bad_frames: 0,
             has_geojson: cfg.geojson.is_some(),
@@ -206,6 +215,12 @@ impl Node {
                         fx.push(Effect::Write(FileKind::GeoJson, text));
                     }
                 }
+                Out::RefreshStores => {
+                    let now = self.now;
+                    let out = self.sync.refresh(now);
+                    self.sync_out(now, out, fx);
+                }
+                Out::InMission(b) => self.sync.set_fast(self.now, b),
             }
         }
     }
@@ -234,14 +249,52 @@ impl Node {
                 heartbeat::LINK_TIMEOUT_S
             ),
         }
+        if e == LinkEvent::Lost {
+            self.gate.unlink();
+        }
         let out = self.sync.on_link(now, e == LinkEvent::Up);
         self.sync_out(now, out, fx);
     }
 
-    /// A datagram from the autopilot link.
-    pub fn on_autopilot(&mut self, now: f64, datagram: &[u8]) -> Vec<Effect> {
+    /// Where to answer the autopilot on a UDP link (the udpin peer once linked).
+    pub fn autopilot_peer(&self) -> Option<SocketAddr> {
+        self.gate.peer()
+    }
+
+    /// A datagram (or, on a stream, a frame) from the autopilot link, sent from `from` (None
+    /// on a stream). Only the autopilot's endpoint is listened to: a datagram from any other
+    /// address is counted and dropped, whatever it claims to be.
+    pub fn on_autopilot(
+        &mut self,
+        now: f64,
+        from: Option<SocketAddr>,
+        datagram: &[u8],
+    ) -> Vec<Effect> {
+        self.now = now;
         let mut fx = Vec::new();
-        for f in mavframe::frames(datagram) {
+        let frames = mavframe::frames(datagram);
+        let heartbeat = frames
+            .iter()
+            .flatten()
+            .any(|f| f.msgid == 0 && f.sysid == self.system_id && f.compid == 1);
+        let was = self.gate.peer();
+        if !self.gate.admit(from, heartbeat) {
+            self.foreign += 1;
+            if self.foreign.is_power_of_two() {
+                tracing::warn!(
+                    "ignored {} datagram(s) on the autopilot link not from the autopilot's endpoint (latest from {})",
+                    self.foreign,
+                    from.map_or("?".into(), |a| a.to_string())
+                );
+            }
+            return fx;
+        }
+        if was.is_none() {
+            if let (Some(a), Gate::Learn(_)) = (self.gate.peer(), &self.gate) {
+                tracing::info!("autopilot link: answering the autopilot at {a}");
+            }
+        }
+        for f in frames {
             match f {
                 Ok(frame) => self.on_frame(now, &frame, &mut fx),
                 Err(e) => self.bad_frame(&e),
@@ -312,6 +365,7 @@ impl Node {
     /// A datagram from the team link, sent from `from` (kept: the address a teammate is
     /// answered at, and, with the frame's signature bytes, what MAVLink 2 signing will check).
     pub fn on_team(&mut self, now: f64, from: SocketAddr, datagram: &[u8]) -> Vec<Effect> {
+        self.now = now;
         let mut fx = Vec::new();
         for f in mavframe::frames(datagram) {
             match f {
@@ -336,6 +390,7 @@ impl Node {
         id: u64,
         result: Result<Candidates, PlanError>,
     ) -> Vec<Effect> {
+        self.now = now;
         let mut fx = Vec::new();
         let out = self.flight.on_planned(now, id, result);
         self.flight_out(out, &mut fx);
@@ -344,6 +399,7 @@ impl Node {
 
     /// Time passing (wall s); call at 20 Hz or faster.
     pub fn tick(&mut self, now: f64) -> Vec<Effect> {
+        self.now = now;
         let mut fx = Vec::new();
         let (beat, ev) = self.watch.tick(now);
         if beat {

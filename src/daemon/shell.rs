@@ -10,6 +10,7 @@ use tokio::net::UdpSocket;
 use tokio::sync::mpsc;
 
 use crate::daemon::COMPONENT;
+use crate::daemon::aplink::{ApLink, Incoming};
 use crate::daemon::config::DaemonConfig;
 use crate::daemon::link::{self, TlogTx};
 use crate::daemon::node::{Effect, FileKind, Node};
@@ -29,6 +30,11 @@ pub enum DaemonError {
     Bind {
         what: &'static str,
         addr: SocketAddr,
+        source: std::io::Error,
+    },
+    #[error("cannot open the autopilot link {endpoint}: {source}")]
+    Link {
+        endpoint: String,
         source: std::io::Error,
     },
     #[error("{0}")]
@@ -62,7 +68,12 @@ pub async fn run(cfg: DaemonConfig) -> Result<(), DaemonError> {
         }
         None => (None, None),
     };
-    let ap = bind("autopilot link", cfg.bind).await?;
+    let mut ap = ApLink::open(&cfg.autopilot, cfg.bind)
+        .await
+        .map_err(|source| DaemonError::Link {
+            endpoint: cfg.autopilot.to_string(),
+            source,
+        })?;
     let team = match &cfg.team {
         Some(t) => Some(bind("team link", t.bind).await?),
         None => None,
@@ -87,18 +98,26 @@ pub async fn run(cfg: DaemonConfig) -> Result<(), DaemonError> {
     tokio::pin!(shutdown);
     let mut exec = Executor {
         cfg: &cfg,
-        ap: &ap,
         team: team.as_ref(),
         tlog: &tlog,
         plan_tx: &plan_tx,
     };
     loop {
         let fx = tokio::select! {
-            r = ap.recv_from(&mut ap_buf), if Instant::now() >= ap_paused => match r {
-                Ok((n, _)) => {
+            r = ap.recv(&mut ap_buf), if Instant::now() >= ap_paused => match r {
+                Ok(Incoming::Datagram(from, n)) => {
                     link::record(&tlog, &ap_buf[..n]);
-                    node.on_autopilot(now(), &ap_buf[..n])
+                    node.on_autopilot(now(), Some(from), &ap_buf[..n])
                 }
+                Ok(Incoming::Frames(frames)) => {
+                    let mut fx = Vec::new();
+                    for f in frames {
+                        link::record(&tlog, &f);
+                        fx.extend(node.on_autopilot(now(), None, &f));
+                    }
+                    fx
+                }
+                Ok(Incoming::Nothing) => Vec::new(),
                 Err(e) => {
                     tracing::debug!("autopilot link receive error: {e}");
                     ap_paused = Instant::now() + RECV_PAUSE;
@@ -120,7 +139,7 @@ pub async fn run(cfg: DaemonConfig) -> Result<(), DaemonError> {
             _ = tick.tick() => node.tick(now()),
             _ = &mut shutdown => break,
         };
-        exec.run(fx).await;
+        exec.run(fx, &mut ap, node.autopilot_peer()).await;
     }
     tracing::info!("shutting down");
     drop(tlog);
@@ -140,7 +159,6 @@ async fn recv(sock: Option<&UdpSocket>, buf: &mut [u8]) -> std::io::Result<(usiz
 
 struct Executor<'a> {
     cfg: &'a DaemonConfig,
-    ap: &'a UdpSocket,
     team: Option<&'a UdpSocket>,
     tlog: &'a Option<TlogTx>,
     plan_tx: &'a mpsc::Sender<Planned>,
@@ -149,14 +167,12 @@ struct Executor<'a> {
 impl Executor<'_> {
     /// Executes the node's effects in order. Send errors are logged, never fatal (a peer may
     /// simply not be up yet).
-    async fn run(&mut self, fx: Vec<Effect>) {
+    async fn run(&mut self, fx: Vec<Effect>, ap: &mut ApLink, peer: Option<SocketAddr>) {
         for e in fx {
             match e {
                 Effect::Autopilot(bytes) => {
                     link::record(self.tlog, &bytes);
-                    if let Err(e) = self.ap.send_to(&bytes, self.cfg.autopilot).await {
-                        tracing::debug!("send to the autopilot failed: {e}");
-                    }
+                    ap.send(&bytes, peer).await;
                 }
                 Effect::Team(addrs, bytes) => {
                     let Some(sock) = self.team else { continue };

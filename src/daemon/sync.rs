@@ -1,8 +1,17 @@
-//! Keeping the mission and the fence in step with the autopilot: downloaded at start, after a
-//! link loss, and whenever MISSION_CURRENT's `mission_id` / `fence_id` change, one download
-//! at a time ([`crate::daemon::mission_client`] runs each), a failed one retried after 2 s.
-//! The stores are published once both are in; "in sync" says the stores held are the ones
-//! the autopilot reports now (MISSION_START is refused until they are).
+//! Keeping the mission and the fence in step with the autopilot, one download at a time
+//! ([`crate::daemon::mission_client`] runs each), a failed one retried after 2 s. The stores
+//! are published once both are in; "in sync" says the stores held are the ones the autopilot
+//! has now (MISSION_START waits for it).
+//!
+//! Two ways to notice a change, per store:
+//! - **ids**: where the autopilot fills MISSION_CURRENT's `mission_id` / `fence_id` (the
+//!   project's SITL, PX4), a store is downloaded again whenever its id changes;
+//! - **polling**: where they are 0 (ArduPilot), the store is downloaded again on request (the
+//!   flight asks at MISSION_START), when MISSION_CURRENT's `total` changes (the mission), and
+//!   periodically: the fence every [`FENCE_POLL_S`] in a mission (a pop-up threat must be in the
+//!   plan within 3 s), but never more than [`POLL_ITEMS_PER_S`] items a second (a bound on the
+//!   link's bytes), and both every [`IDLE_POLL_S`] otherwise. A store that reads back the same
+//!   is not published again; its id is a digest of its items.
 //!
 //! Pure: wall time is an argument; messages to send and the stores come out.
 
@@ -17,16 +26,27 @@ use MavMissionType::{MAV_MISSION_TYPE_FENCE as FENCE, MAV_MISSION_TYPE_MISSION a
 
 /// A failed download is tried again after this long (wall s).
 pub const RETRY_S: f64 = 2.0;
+/// Polled, the fence is read again this often in a mission (wall s)...
+pub const FENCE_POLL_S: f64 = 2.0;
+/// ...and no faster than this many items a second on average (a fence of 37 items, the paper
+/// field, costs about 2.4 kB each 2 s; one of 200, each 10 s).
+pub const POLL_ITEMS_PER_S: f64 = 20.0;
+/// Polled, both stores are read again this often outside a mission (wall s).
+pub const IDLE_POLL_S: f64 = 10.0;
 
 /// The autopilot's mission and fence as last downloaded.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Stores {
     pub mission: Vec<MISSION_ITEM_INT_DATA>,
     pub fence: Vec<MISSION_ITEM_INT_DATA>,
+    /// The autopilot's opaque ids, or (polled) digests of the items.
     pub mission_id: u32,
     pub fence_id: u32,
     /// The autopilot is ArduPilot: seq 0 of the mission is home.
     pub skip_home: bool,
+    /// The stores are polled (the autopilot gives no ids): the flight asks for a fresh read at
+    /// MISSION_START.
+    pub polled: bool,
 }
 
 // Outputs live for an instant between handling and sending (see ParamOut).
@@ -36,12 +56,30 @@ pub enum SyncOut {
     Send(MavMessage),
     /// New stores (different from the last published).
     Stores(Arc<Stores>),
-    /// Whether the stores held are those the autopilot reports.
+    /// Whether the stores held are those the autopilot has.
     InSync(bool),
 }
 
 fn idx(k: MavMissionType) -> usize {
     usize::from(k == FENCE)
+}
+
+/// A digest of a store's items (never 0), standing in for an opaque id.
+fn digest(items: &[MISSION_ITEM_INT_DATA]) -> u32 {
+    use sha2::Digest as _;
+    let mut h = sha2::Sha256::new();
+    for it in items {
+        h.update(it.seq.to_le_bytes());
+        h.update((it.command as u32).to_le_bytes());
+        h.update([it.frame as u8]);
+        for p in [it.param1, it.param2, it.param3, it.param4, it.z] {
+            h.update(p.to_le_bytes());
+        }
+        h.update(it.x.to_le_bytes());
+        h.update(it.y.to_le_bytes());
+    }
+    let d = h.finalize();
+    u32::from_le_bytes([d[0], d[1], d[2], d[3]]).max(1)
 }
 
 #[derive(Debug, Clone)]
@@ -51,10 +89,21 @@ pub struct Sync {
     me: (u8, u8),
     /// Per kind (mission, fence): the id of the store as downloaded and its items.
     have: [Option<(u32, Vec<MISSION_ITEM_INT_DATA>)>; 2],
-    /// The ids last reported by MISSION_CURRENT.
+    /// The ids last reported by MISSION_CURRENT (0: none, poll).
     reported: [Option<u32>; 2],
-    active: Option<(Downloader, u32)>,
+    /// The download in progress: its downloader, the id reported when it began, and the
+    /// refresh generation it answers.
+    active: Option<(Downloader, u32, u64)>,
     retry_at: [f64; 2],
+    /// Polling: when each store is read again, refresh requests (generation asked, answered).
+    poll_at: [f64; 2],
+    asked: [u64; 2],
+    answered: [u64; 2],
+    /// MISSION_CURRENT's `total` when the mission was last read.
+    total: Option<u16>,
+    total_seen: Option<u16>,
+    /// In a mission: the fence is polled fast.
+    fast: bool,
     skip_home: bool,
     link_up: bool,
     published: Option<Arc<Stores>>,
@@ -70,6 +119,12 @@ impl Sync {
             reported: [None, None],
             active: None,
             retry_at: [0.0; 2],
+            poll_at: [0.0; 2],
+            asked: [0; 2],
+            answered: [0; 2],
+            total: None,
+            total_seen: None,
+            fast: false,
             skip_home: true,
             link_up: false,
             published: None,
@@ -79,6 +134,11 @@ impl Sync {
 
     pub fn in_sync(&self) -> bool {
         self.in_sync
+    }
+
+    /// Whether store `i` is polled (the autopilot reports no id for it).
+    fn polled(&self, i: usize) -> bool {
+        self.reported[i] == Some(0)
     }
 
     /// The link came up or was lost; after a loss the stores may have changed unseen, so they
@@ -93,6 +153,27 @@ impl Sync {
         out
     }
 
+    /// Asks for both stores to be read again now (polled stores; with ids they are known to be
+    /// current). Until they are, the stores are not in sync.
+    pub fn refresh(&mut self, now: f64) -> Vec<SyncOut> {
+        for i in 0..2 {
+            if self.polled(i) {
+                self.asked[i] += 1;
+            }
+        }
+        let mut out = Vec::new();
+        self.advance(now, &mut out);
+        out
+    }
+
+    /// In a mission the fence is polled fast (a pop-up threat must be planned round promptly).
+    pub fn set_fast(&mut self, now: f64, fast: bool) {
+        if fast && !self.fast {
+            self.poll_at[1] = self.poll_at[1].min(now + FENCE_POLL_S);
+        }
+        self.fast = fast;
+    }
+
     /// A frame from the autopilot (the caller checks the sender); `msg` is its parsed form.
     pub fn on_frame(&mut self, now: f64, frame: &Frame, msg: Option<&MavMessage>) -> Vec<SyncOut> {
         let mut events = Vec::new();
@@ -102,9 +183,10 @@ impl Sync {
             }
             Some(MavMessage::MISSION_CURRENT(c)) => {
                 self.reported = [Some(c.mission_id), Some(c.fence_id)];
+                self.total_seen = Some(c.total);
             }
             Some(m) => {
-                if let Some((d, _)) = &mut self.active {
+                if let Some((d, _, _)) = &mut self.active {
                     let targeted = m.target_system_id() == Some(self.me.0)
                         && m.target_component_id() == Some(self.me.1);
                     if targeted {
@@ -113,7 +195,7 @@ impl Sync {
                 }
             }
             None => {
-                if let (Some((d, _)), Some((seq, cmd, _)), Some(t)) = (
+                if let (Some((d, _, _)), Some((seq, cmd, _)), Some(t)) = (
                     &mut self.active,
                     frame.raw_mission_item(),
                     frame.raw_target(),
@@ -133,7 +215,7 @@ impl Sync {
     /// Time passing: the download's timeouts, and the next download when one is due.
     pub fn tick(&mut self, now: f64) -> Vec<SyncOut> {
         let events = match &mut self.active {
-            Some((d, _)) => d.on_tick(now),
+            Some((d, _, _)) => d.on_tick(now),
             None => Vec::new(),
         };
         let mut out = Vec::new();
@@ -142,23 +224,49 @@ impl Sync {
         out
     }
 
+    fn poll_period(&self, i: usize) -> f64 {
+        let n = self.have[i].as_ref().map_or(0, |h| h.1.len()) as f64;
+        let base = if i == 1 && self.fast {
+            FENCE_POLL_S
+        } else {
+            IDLE_POLL_S
+        };
+        base.max(n / POLL_ITEMS_PER_S)
+    }
+
     fn apply(&mut self, now: f64, events: Vec<Event>, out: &mut Vec<SyncOut>) {
         for e in events {
             match e {
                 Event::Send(m) => out.push(SyncOut::Send(*m)),
                 Event::Done(dl) => {
-                    let want = self.active.as_ref().map_or(0, |a| a.1);
+                    let (want, generation) = self.active.as_ref().map_or((0, 0), |a| (a.1, a.2));
+                    let i = idx(dl.kind);
                     let id = if dl.opaque_id != 0 {
                         dl.opaque_id
-                    } else {
+                    } else if want != 0 {
                         want
+                    } else {
+                        digest(&dl.items)
                     };
-                    tracing::info!(
+                    tracing::debug!(
                         "downloaded {:?}: {} items (id {id})",
                         dl.kind,
                         dl.items.len()
                     );
-                    self.have[idx(dl.kind)] = Some((id, dl.items));
+                    if i == 0 {
+                        self.total = self.total_seen;
+                    }
+                    self.answered[i] = self.answered[i].max(generation);
+                    self.poll_at[i] = now + self.poll_period(i);
+                    let changed = self.have[i].as_ref().is_none_or(|h| h.1 != dl.items);
+                    if changed {
+                        tracing::info!(
+                            "downloaded {:?}: {} items (id {id})",
+                            dl.kind,
+                            dl.items.len()
+                        );
+                    }
+                    self.have[i] = Some((id, dl.items));
                     self.active = None;
                     if let [Some((mid, m)), Some((fid, fe))] = &self.have {
                         let s = Stores {
@@ -167,6 +275,7 @@ impl Sync {
                             mission_id: *mid,
                             fence_id: *fid,
                             skip_home: self.skip_home,
+                            polled: self.polled(0) || self.polled(1),
                         };
                         if self.published.as_deref() != Some(&s) {
                             let s = Arc::new(s);
@@ -177,7 +286,7 @@ impl Sync {
                 }
                 Event::Failed(why) => {
                     tracing::warn!("download failed: {why}; retrying in {RETRY_S} s");
-                    if let Some((d, _)) = &self.active {
+                    if let Some((d, _, _)) = &self.active {
                         self.retry_at[idx(d.kind())] = now + RETRY_S;
                     }
                     self.active = None;
@@ -186,15 +295,28 @@ impl Sync {
         }
     }
 
-    /// Updates "in sync" and starts the next download needed: never downloaded, or the
-    /// reported id changed.
+    /// Whether store `i` must be read (again).
+    fn due(&self, now: f64, i: usize) -> bool {
+        match (&self.have[i], self.reported[i]) {
+            (None, Some(_)) => true,
+            (Some(_), Some(0)) => {
+                now >= self.poll_at[i]
+                    || self.asked[i] > self.answered[i]
+                    || (i == 0 && self.total_seen != self.total)
+            }
+            (Some((id, _)), Some(r)) => *id != r,
+            _ => false,
+        }
+    }
+
+    /// Updates "in sync" and starts the next download needed.
     fn advance(&mut self, now: f64, out: &mut Vec<SyncOut>) {
-        let synced = self.active.is_none()
-            && self
-                .have
-                .iter()
-                .zip(self.reported)
-                .all(|(h, r)| matches!((h, r), (Some((id, _)), Some(r)) if *id == r));
+        let current = |i: usize| match (&self.have[i], self.reported[i]) {
+            (Some(_), Some(0)) => self.asked[i] <= self.answered[i],
+            (Some((id, _)), Some(r)) => *id == r,
+            _ => false,
+        };
+        let synced = self.active.is_none() && current(0) && current(1);
         if synced != self.in_sync {
             self.in_sync = synced;
             out.push(SyncOut::InSync(synced));
@@ -204,18 +326,15 @@ impl Sync {
         }
         for kind in [MISSION, FENCE] {
             let i = idx(kind);
-            let stale = match (&self.have[i], self.reported[i]) {
-                (None, Some(_)) => true,
-                (Some((id, _)), Some(r)) => *id != r,
-                _ => false,
-            };
-            if stale && now >= self.retry_at[i] {
+            if self.due(now, i) && now >= self.retry_at[i] {
                 let (d, first) = Downloader::start(kind, self.autopilot, now);
-                self.active = Some((d, self.reported[i].unwrap_or(0)));
+                let want = self.reported[i].unwrap_or(0);
+                self.active = Some((d, want, self.asked[i]));
                 if let Event::Send(m) = first {
                     out.push(SyncOut::Send(*m));
                 }
-                if self.in_sync {
+                let ids_changed = self.reported[i] != Some(0);
+                if self.in_sync && (ids_changed || self.asked[i] > self.answered[i]) {
                     self.in_sync = false;
                     out.push(SyncOut::InSync(false));
                 }
@@ -226,25 +345,30 @@ impl Sync {
 }
 
 #[cfg(test)]
-mod tests {
+pub(super) mod tests {
     use super::*;
     use crate::dialect::cotiming::*;
     use crate::mavframe::{encode, frames};
 
-    fn frame(m: &MavMessage) -> Frame {
+    pub fn frame(m: &MavMessage) -> Frame {
         frames(&encode(1, 1, 0, m)).remove(0).unwrap()
     }
 
     fn current(mission_id: u32, fence_id: u32) -> MavMessage {
+        current_with_total(mission_id, fence_id, 0)
+    }
+
+    pub fn current_with_total(mission_id: u32, fence_id: u32, total: u16) -> MavMessage {
         MavMessage::MISSION_CURRENT(MISSION_CURRENT_DATA {
             mission_id,
             fence_id,
+            total,
             ..Default::default()
         })
     }
 
     /// An autopilot that answers every request at once from its stores.
-    fn serve(
+    pub fn serve(
         s: &mut Sync,
         now: f64,
         out: Vec<SyncOut>,
@@ -286,7 +410,7 @@ mod tests {
         all
     }
 
-    fn item(seq: u16, kind: MavMissionType) -> MISSION_ITEM_INT_DATA {
+    pub fn item(seq: u16, kind: MavMissionType) -> MISSION_ITEM_INT_DATA {
         MISSION_ITEM_INT_DATA {
             seq,
             command: MavCmd::MAV_CMD_NAV_WAYPOINT,
@@ -361,5 +485,77 @@ mod tests {
         // 6 tries of 1.5 s, a 2 s pause, 6 more, ...: more than one download was started.
         assert!(lists > 6, "{lists}");
         assert!(!s.in_sync());
+    }
+}
+
+#[cfg(test)]
+mod poll_tests {
+    use super::tests::{current_with_total, frame, item, serve};
+    use super::*;
+
+    fn stores_of(all: &[SyncOut]) -> Vec<Arc<Stores>> {
+        all.iter()
+            .filter_map(|o| match o {
+                SyncOut::Stores(s) => Some(s.clone()),
+                _ => None,
+            })
+            .collect()
+    }
+
+    fn lists(all: &[SyncOut]) -> usize {
+        all.iter()
+            .filter(|o| matches!(o, SyncOut::Send(MavMessage::MISSION_REQUEST_LIST(_))))
+            .count()
+    }
+
+    /// An autopilot without ids (ArduPilot): read at start, again on request (MISSION_START),
+    /// when the mission's total changes, and, in a mission, the fence every 2 s; a store read
+    /// back unchanged is not published again.
+    #[test]
+    fn without_ids_the_stores_are_polled() {
+        let mut s = Sync::new(1, 191);
+        let mut stores = [
+            vec![item(0, MISSION), item(1, MISSION)],
+            vec![item(0, FENCE)],
+        ];
+        s.on_link(0.0, true);
+        let cur = current_with_total(0, 0, 1);
+        let out = s.on_frame(0.0, &frame(&cur), Some(&cur));
+        let all = serve(&mut s, 0.0, out, &stores, [0, 0]);
+        let first = stores_of(&all);
+        assert_eq!(first.len(), 1);
+        assert!(first[0].polled && first[0].mission_id != 0 && first[0].fence_id != 0);
+        assert!(s.in_sync());
+        // MISSION_START asks for a fresh read: out of sync until both are in, nothing new.
+        let out = s.refresh(1.0);
+        assert!(out.contains(&SyncOut::InSync(false)));
+        let all = serve(&mut s, 1.0, out, &stores, [0, 0]);
+        let out = s.tick(1.0);
+        let all2 = serve(&mut s, 1.0, out, &stores, [0, 0]);
+        assert_eq!(lists(&all) + lists(&all2), 2);
+        assert!(stores_of(&all).is_empty() && stores_of(&all2).is_empty());
+        assert!(s.in_sync());
+        // In a mission the fence is read every 2 s; a circle added shows at the next read.
+        s.set_fast(1.0, true);
+        let out = s.tick(2.0);
+        assert_eq!(lists(&serve(&mut s, 2.0, out, &stores, [0, 0])), 0);
+        stores[1].push(item(1, FENCE));
+        let out = s.tick(3.1);
+        let all = serve(&mut s, 3.1, out, &stores, [0, 0]);
+        assert_eq!(lists(&all), 1);
+        let got = stores_of(&all);
+        assert_eq!(got.len(), 1);
+        assert_eq!(got[0].fence.len(), 2);
+        assert_ne!(got[0].fence_id, first[0].fence_id);
+        assert!(
+            s.in_sync(),
+            "a periodic read does not take the stores out of sync"
+        );
+        // A new mission: MISSION_CURRENT's total changes, the mission is read again.
+        stores[0].push(item(2, MISSION));
+        let cur = current_with_total(0, 0, 2);
+        let out = s.on_frame(3.5, &frame(&cur), Some(&cur));
+        let all = serve(&mut s, 3.5, out, &stores, [0, 0]);
+        assert_eq!(stores_of(&all)[0].mission.len(), 3);
     }
 }

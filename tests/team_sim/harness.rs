@@ -86,6 +86,8 @@ impl Net {
 #[derive(Default)]
 pub struct Seen {
     pub texts: Vec<(f64, String)>,
+    /// COMMAND_ACKs the daemon sent to the GCS: (time, command, result).
+    pub acks: Vec<(f64, MavCmd, MavResult)>,
     pub status: Option<COOP_STATUS_DATA>,
     pub team_frames: u64,
     pub team_bytes: u64,
@@ -109,6 +111,11 @@ pub struct Sim {
     /// Last state file text written by each daemon (for restarts).
     pub state_files: Vec<String>,
     pub params_files: Vec<String>,
+}
+
+/// Vehicle `i`'s MAVLink endpoint (0-based), as its daemon's `autopilot` names it.
+fn ap_addr(i: usize) -> SocketAddr {
+    SocketAddr::from(([127, 0, 0, 1], 14_560 + 10 * i as u16))
 }
 
 fn addr(i: usize) -> SocketAddr {
@@ -360,8 +367,15 @@ impl Sim {
     fn deliver_to_node(&mut self, i: usize, bytes: &[u8]) {
         let t = self.t;
         if let Some(n) = &mut self.nodes[i] {
-            let fx = n.on_autopilot(t, bytes);
+            let fx = n.on_autopilot(t, Some(ap_addr(i)), bytes);
             self.effects(i, fx);
+        }
+    }
+
+    /// The vehicles report no opaque ids for their stores, as ArduPilot does.
+    pub fn without_ids(&mut self) {
+        for v in &mut self.vehicles {
+            v.missions.report_ids = false;
         }
     }
 
@@ -394,7 +408,7 @@ impl Sim {
                                 if let Some(n) = &mut self.nodes[i] {
                                     let mut all = Vec::new();
                                     for r in replies {
-                                        all.extend(n.on_autopilot(t, &r));
+                                        all.extend(n.on_autopilot(t, Some(ap_addr(i)), &r));
                                     }
                                     work.push((i, all));
                                 }
@@ -473,6 +487,9 @@ impl Sim {
                 _ => {}
             }
         }
+        if let (Some(MavMessage::COMMAND_ACK(a)), Some((255, _))) = (&parsed, target) {
+            self.seen[i].acks.push((self.t, a.command, a.result));
+        }
         if !local {
             return Vec::new();
         }
@@ -511,7 +528,11 @@ impl Sim {
             if let Some(n) = &mut self.nodes[i] {
                 let mut fx = Vec::new();
                 for m in msgs {
-                    fx.extend(n.on_autopilot(t, &mavframe::encode(sysid, 1, 0, &m)));
+                    fx.extend(n.on_autopilot(
+                        t,
+                        Some(ap_addr(i)),
+                        &mavframe::encode(sysid, 1, 0, &m),
+                    ));
                 }
                 self.effects(i, fx);
             }
@@ -557,7 +578,7 @@ impl Sim {
                 if let Some(node) = &mut self.nodes[i] {
                     let mut fx = node.tick(t);
                     for r in replies {
-                        fx.extend(node.on_autopilot(t, &r));
+                        fx.extend(node.on_autopilot(t, Some(ap_addr(i)), &r));
                     }
                     self.effects(i, fx);
                 }

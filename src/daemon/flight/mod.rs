@@ -48,6 +48,8 @@ pub const RETRY_FAST_S: f64 = 3.0;
 /// Telemetry older than this (wall s) is stale: the UAV cannot plan from it (it keeps its plan
 /// and time in a round) nor join a mission.
 pub const TEL_STALE_S: f64 = 2.0;
+/// A MISSION_START waiting for the stores to be read again fails after this long (wall s).
+pub const START_REFRESH_S: f64 = 10.0;
 /// How long a hold lasts at most (vehicle s): far longer than any agreement.
 pub const HOLD_S: f64 = 1800.0;
 /// Airspeed kept in hand beyond the wind when narrowing the planning speeds (m/s).
@@ -95,6 +97,10 @@ pub enum Out {
     SaveState(String),
     /// The GeoJSON file's new text.
     SaveGeoJson(String),
+    /// Read the mission and fence again now (polled stores, at MISSION_START).
+    RefreshStores,
+    /// In a mission (the fence is polled fast) or not.
+    InMission(bool),
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -182,6 +188,11 @@ pub struct Flight {
     /// Wall time of the latest telemetry, and whether it is older than TEL_STALE_S.
     tel_wall: f64,
     tel_stale: bool,
+    /// A MISSION_START answered IN_PROGRESS while the stores are read again: who asked, and
+    /// when (wall s).
+    start_pending: Option<((u8, u8), f64)>,
+    /// Told the shell whether a mission is in progress.
+    said_in_mission: bool,
 }
 
 impl Flight {
@@ -232,6 +243,8 @@ impl Flight {
             round_when_synced: false,
             tel_wall: f64::NEG_INFINITY,
             tel_stale: false,
+            start_pending: None,
+            said_in_mission: false,
         }
     }
 
@@ -456,6 +469,11 @@ impl Flight {
         if in_sync && std::mem::take(&mut self.round_when_synced) && self.in_mission() {
             self.new_round(now, &mut out);
         }
+        if in_sync {
+            if let Some((from, _)) = self.start_pending.take() {
+                self.mission_start_now(now, from, &mut out);
+            }
+        }
         self.try_resume(now, &mut out);
         out
     }
@@ -507,6 +525,26 @@ impl Flight {
     /// Time passing (wall): the team's heartbeat, re-sends and membership.
     pub fn tick(&mut self, now: f64) -> Vec<Out> {
         let mut out = Vec::new();
+        if let Some((from, since)) = self.start_pending {
+            if now - since > START_REFRESH_S {
+                self.start_pending = None;
+                self.ack(
+                    &mut out,
+                    from,
+                    MavCmd::MAV_CMD_MISSION_START,
+                    MavResult::MAV_RESULT_FAILED,
+                );
+                self.say(
+                    &mut out,
+                    MavSeverity::MAV_SEVERITY_WARNING,
+                    format!("mission start failed: the mission and fence could not be read again in {START_REFRESH_S:.0} s"),
+                );
+            }
+        }
+        if self.in_mission() != self.said_in_mission {
+            self.said_in_mission = self.in_mission();
+            out.push(Out::InMission(self.said_in_mission));
+        }
         let stale = self.tel.is_some() && now - self.tel_wall > TEL_STALE_S;
         if stale != self.tel_stale {
             self.tel_stale = stale;

@@ -41,8 +41,8 @@ impl Flight {
             );
             return;
         }
-        self.ack(out, from, command, MavResult::MAV_RESULT_ACCEPTED);
         if let Mission::Active { arrived: false, .. } = self.mission {
+            self.ack(out, from, command, MavResult::MAV_RESULT_ACCEPTED);
             self.say(
                 out,
                 MavSeverity::MAV_SEVERITY_INFO,
@@ -54,6 +54,39 @@ impl Flight {
             );
             return;
         }
+        // An autopilot that gives no ids for its stores (ArduPilot): they are read again first,
+        // so a mission uploaded a moment ago is the one flown; the final answer follows.
+        if self.stores.as_ref().is_some_and(|s| s.polled) {
+            if self.start_pending.is_none() {
+                self.start_pending = Some((from, now));
+                self.ack(out, from, command, MavResult::MAV_RESULT_IN_PROGRESS);
+                self.say(
+                    out,
+                    MavSeverity::MAV_SEVERITY_INFO,
+                    "mission start: reading the mission and fence again".into(),
+                );
+                out.push(Out::RefreshStores);
+            } else {
+                self.ack(out, from, command, MavResult::MAV_RESULT_IN_PROGRESS);
+            }
+            return;
+        }
+        self.mission_start_now(now, from, out);
+    }
+
+    /// The start itself, with the stores known to be the autopilot's.
+    pub(super) fn mission_start_now(&mut self, now: f64, from: (u8, u8), out: &mut Vec<Out>) {
+        let command = MavCmd::MAV_CMD_MISSION_START;
+        if self.world.is_none() {
+            self.ack(out, from, command, MavResult::MAV_RESULT_DENIED);
+            self.say(
+                out,
+                MavSeverity::MAV_SEVERITY_WARNING,
+                "mission start refused: no usable mission target (see earlier errors)".into(),
+            );
+            return;
+        }
+        self.ack(out, from, command, MavResult::MAV_RESULT_ACCEPTED);
         let Some(tel) = self.tel else { return };
         if !tel.absolute && !self.clock_warned {
             self.clock_warned = true;

@@ -66,6 +66,7 @@ fn stores() -> Arc<Stores> {
         mission_id: 1,
         fence_id: 1,
         skip_home: true,
+        polled: false,
     })
 }
 
