@@ -411,3 +411,47 @@ fn without_ids_new_missions_and_pop_up_threats_are_still_seen() {
     }
     fly_to_the_end(&mut sim, &sc, "without ids");
 }
+
+/// A forged far-future position report changes nothing: from another socket it is not even
+/// read; through the autopilot's own address (as a router forwards a GCS's frame) the clock
+/// guard takes it for a clock fault, not for the end of the mission.
+#[test]
+fn forged_position_reports_change_nothing() {
+    use cotiming::daemon::pilot::Phase;
+    use cotiming::dialect::cotiming::{GLOBAL_POSITION_INT_DATA, MavCmd, MavMessage};
+    let (mut sim, sc) = paper_sim("simultaneous", Net::new(1, 0.0, 0.0, 0.01));
+    sim.command(0, MavCmd::MAV_CMD_MISSION_START);
+    assert!(sim.run_until(30.0, |s| agreements(s).len() == 3));
+    sim.run_for(30.0);
+    let before = same_agreement(&sim);
+    let forged = |boot_ms| {
+        MavMessage::GLOBAL_POSITION_INT(GLOBAL_POSITION_INT_DATA {
+            time_boot_ms: boot_ms,
+            lat: 402_000_000,
+            lon: -1_116_000_000,
+            ..Default::default()
+        })
+    };
+    let stranger = Some(std::net::SocketAddr::from(([127, 0, 0, 1], 5555)));
+    for boot_ms in [u32::MAX, 1_000_000_000] {
+        sim.inject(1, stranger, &forged(boot_ms));
+        sim.inject(1, None, &forged(boot_ms));
+        sim.run_for(1.0);
+    }
+    assert!(matches!(
+        sim.node(1).flight().pilot().phase(),
+        Phase::Flying
+    ));
+    assert!(
+        sim.seen[1]
+            .texts
+            .iter()
+            .any(|(_, t)| t.starts_with("vehicle clock jumped")),
+        "{}",
+        sim.texts()
+    );
+    assert!(!sim.seen[1].texts.iter().any(|(_, t)| t.contains("missed")));
+    let after = same_agreement(&sim);
+    assert_eq!((after.round, after.digest), (before.round, before.digest));
+    fly_to_the_end(&mut sim, &sc, "forged frames");
+}

@@ -24,6 +24,7 @@ pub mod planner;
 pub mod resume;
 #[cfg(feature = "runtime")]
 mod shell;
+pub mod streams;
 pub mod sync;
 pub mod telemetry;
 pub mod tracker;

@@ -19,8 +19,9 @@ use crate::daemon::param_server::{ParamOut, ParamServer};
 use crate::daemon::params::CoopParams;
 use crate::daemon::planner::{Candidates, PlanError};
 use crate::daemon::resume::Resume;
+use crate::daemon::streams::Streams;
 use crate::daemon::sync::{Sync, SyncOut};
-use crate::daemon::telemetry::TelemetryState;
+use crate::daemon::telemetry::{ClockGuard, TelemetryState, Verdict};
 use crate::dialect::cotiming::*;
 use crate::geodesy::LocalFrame;
 use crate::mavframe::{self, Frame};
@@ -87,8 +88,10 @@ pub struct Node {
     foreign: u64,
     watch: LinkWatch,
     sync: Sync,
+    streams: Streams,
     params: ParamServer,
     telemetry: TelemetryState,
+    clock: ClockGuard,
     flight: Flight,
     peers: Vec<SocketAddr>,
     team_link: bool,
@@ -131,8 +134,10 @@ impl Node {
             foreign: 0,
             watch: LinkWatch::default(),
             sync: Sync::new(cfg.system_id, COMPONENT),
+            streams: Streams::new(cfg.system_id),
             params: ParamServer::new(cfg.system_id, params),
             telemetry: TelemetryState::new(frame),
+            clock: ClockGuard::default(),
             flight,
             peers: cfg.team.as_ref().map_or(Vec::new(), |t| t.peers.clone()),
             team_link: cfg.team.is_some(),
@@ -251,6 +256,10 @@ impl Node {
         }
         if e == LinkEvent::Lost {
             self.gate.unlink();
+        } else {
+            for m in self.streams.on_link_up() {
+                self.send_autopilot(&m, fx);
+            }
         }
         let out = self.sync.on_link(now, e == LinkEvent::Up);
         self.sync_out(now, out, fx);
@@ -321,8 +330,27 @@ impl Node {
             }
             if let Some(m) = &msg {
                 if let Some(tel) = self.telemetry.on_message(m) {
-                    let out = self.flight.on_telemetry(now, tel);
-                    self.flight_out(out, fx);
+                    match self.clock.check(now, tel.m.t) {
+                        Verdict::Ok => {
+                            for r in self.streams.on_position(tel.m.t) {
+                                self.send_autopilot(&r, fx);
+                            }
+                            let out = self.flight.on_telemetry(now, tel);
+                            self.flight_out(out, fx);
+                        }
+                        Verdict::Ignored { jump, first } => {
+                            if first {
+                                let text = format!(
+                                    "vehicle clock jumped by {jump:+.1} s: position reports ignored until it is consistent"
+                                );
+                                self.say(MavSeverity::MAV_SEVERITY_WARNING, &text, fx);
+                            }
+                        }
+                        Verdict::Reset { jump } => {
+                            let out = self.flight.on_clock_reset(now, tel, jump);
+                            self.flight_out(out, fx);
+                        }
+                    }
                 }
             }
             if matches!(frame.msgid, 0 | 42 | 44 | 47 | 73) {
@@ -331,8 +359,14 @@ impl Node {
             }
             if let Some(MavMessage::COMMAND_ACK(a)) = &msg {
                 if a.target_system == self.system_id && a.target_component == COMPONENT {
-                    let out = self.flight.on_ack(now, a);
-                    self.flight_out(out, fx);
+                    if a.command == MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL {
+                        if let Some(text) = self.streams.on_ack(a) {
+                            tracing::info!("{text}");
+                        }
+                    } else {
+                        let out = self.flight.on_ack(now, a);
+                        self.flight_out(out, fx);
+                    }
                 }
             }
         }

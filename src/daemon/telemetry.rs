@@ -125,3 +125,137 @@ mod tests {
         assert_eq!(tel.m.t, 12.0);
     }
 }
+
+/// What [`ClockGuard::check`] makes of a sample's vehicle time.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Verdict {
+    /// In step with the samples before.
+    Ok,
+    /// A jump (by `jump` s; forward, back, a `time_boot_ms` wrap, a forged frame): the sample
+    /// is not used. `first`: the first of this fault.
+    Ignored { jump: f64, first: bool },
+    /// The new time has held for [`CLOCK_SETTLE`] samples in a row: it is the clock now.
+    Reset { jump: f64 },
+}
+
+/// Samples in a row in step with each other after a jump before the new time is believed.
+pub const CLOCK_SETTLE: u32 = 5;
+
+/// Watches the vehicle clock of the position reports: a report whose time does not follow from
+/// the previous one (at the vehicle's clock rate against the wall clock) is a clock fault, never
+/// the end of a mission. Pure: wall time is an argument.
+#[derive(Debug, Clone)]
+pub struct ClockGuard {
+    last: Option<(f64, f64)>,
+    rate: f64,
+    rate_sample: Option<(f64, f64)>,
+    /// After a jump: the first sample at the new time and how many since agree with it.
+    candidate: Option<(f64, f64, u32)>,
+}
+
+impl Default for ClockGuard {
+    fn default() -> Self {
+        ClockGuard {
+            last: None,
+            rate: 1.0,
+            rate_sample: None,
+            candidate: None,
+        }
+    }
+}
+
+impl ClockGuard {
+    fn in_step(&self, from: (f64, f64), t: f64, wall: f64) -> bool {
+        let dv = t - from.0;
+        let expect = self.rate * (wall - from.1).max(0.0);
+        dv >= -0.5 && dv <= 2.0 + 3.0 * expect
+    }
+
+    /// The sample at vehicle time `t`, received at wall time `wall`.
+    pub fn check(&mut self, wall: f64, t: f64) -> Verdict {
+        let Some(last) = self.last else {
+            self.last = Some((t, wall));
+            return Verdict::Ok;
+        };
+        if self.in_step(last, t, wall) {
+            self.candidate = None;
+            self.last = Some((t, wall));
+            match self.rate_sample {
+                Some((v, w)) if wall - w >= 0.5 => {
+                    let r = (t - v) / (wall - w);
+                    if r.is_finite() && r > 0.0 {
+                        self.rate = 0.5 * self.rate + 0.5 * r;
+                    }
+                    self.rate_sample = Some((t, wall));
+                }
+                None => self.rate_sample = Some((t, wall)),
+                _ => {}
+            }
+            return Verdict::Ok;
+        }
+        let jump = t - last.0;
+        match self.candidate {
+            Some((ct, cw, n)) if self.in_step((ct, cw), t, wall) && t >= ct => {
+                if n + 1 >= CLOCK_SETTLE {
+                    self.candidate = None;
+                    self.last = Some((t, wall));
+                    self.rate_sample = Some((t, wall));
+                    Verdict::Reset { jump }
+                } else {
+                    self.candidate = Some((ct, cw, n + 1));
+                    Verdict::Ignored { jump, first: false }
+                }
+            }
+            _ => {
+                let first = self.candidate.is_none();
+                self.candidate = Some((t, wall, 1));
+                Verdict::Ignored { jump, first }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod guard_tests {
+    use super::*;
+
+    #[test]
+    fn a_forged_or_wrapped_time_is_ignored_and_a_lasting_one_believed() {
+        let mut g = ClockGuard::default();
+        // 10 Hz samples at speedup 20 (0.1 s of vehicle time every 5 ms of wall time).
+        let mut wall = 0.0;
+        let mut t = 1000.0;
+        for _ in 0..100 {
+            assert_eq!(g.check(wall, t), Verdict::Ok);
+            wall += 0.005;
+            t += 0.1;
+        }
+        // One forged sample far ahead: ignored; the next ordinary one is fine.
+        assert!(
+            matches!(g.check(wall, t + 4.0e6), Verdict::Ignored { jump, first: true } if jump > 3.9e6)
+        );
+        wall += 0.005;
+        t += 0.1;
+        assert_eq!(g.check(wall, t), Verdict::Ok);
+        // Backwards (a wrap of time_boot_ms, a rebooted autopilot): ignored until it lasts.
+        let mut verdicts = Vec::new();
+        let mut tb = 5.0;
+        for _ in 0..6 {
+            wall += 0.005;
+            tb += 0.1;
+            verdicts.push(g.check(wall, tb));
+        }
+        assert!(matches!(verdicts[0], Verdict::Ignored { first: true, .. }));
+        assert!(
+            verdicts[1..4]
+                .iter()
+                .all(|v| matches!(v, Verdict::Ignored { first: false, .. }))
+        );
+        assert!(matches!(verdicts[4], Verdict::Reset { jump } if jump < -1000.0));
+        assert_eq!(verdicts[5], Verdict::Ok);
+        // A link gap of 2 s of wall time at 20x: 40 s of vehicle time is in step.
+        wall += 2.0;
+        tb += 40.0;
+        assert_eq!(g.check(wall, tb), Verdict::Ok);
+    }
+}

@@ -379,6 +379,18 @@ impl Sim {
         }
     }
 
+    /// A frame that claims to be from UAV `i`'s autopilot, sent to its daemon from `from`
+    /// (another socket, or the autopilot's own address as a router would forward it).
+    pub fn inject(&mut self, i: usize, from: Option<SocketAddr>, m: &MavMessage) {
+        let bytes = mavframe::encode(i as u8 + 1, 1, 0, m);
+        let t = self.t;
+        let from = from.or(Some(ap_addr(i)));
+        if let Some(n) = &mut self.nodes[i] {
+            let fx = n.on_autopilot(t, from, &bytes);
+            self.effects(i, fx);
+        }
+    }
+
     /// Kills UAV `i`'s daemon (its autopilot flies on with the last setpoints).
     pub fn kill(&mut self, i: usize) {
         self.nodes[i] = None;

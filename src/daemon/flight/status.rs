@@ -1,5 +1,17 @@
 //! What the daemon tells the ground station about its mission: COOP_STATUS at 1 Hz of vehicle
-//! time and on every change, with the plan, the tracking errors and the team's round.
+//! time and on every change, with the plan, the tracking errors and the team's round; and the
+//! key figures again as NAMED_VALUE_FLOAT, which an ArduPilot autopilot routes to its ground
+//! stations (it drops the private dialect's COOP_STATUS):
+//!
+//! | name | value |
+//! |---|---|
+//! | `CT_STATE` | COOP_STATE (0 idle, 1 planning, 2 flying, 3 arrived, 4 missed, 5 paused) |
+//! | `CT_ARRIVE` | planned arrival, vehicle boot time (s) |
+//! | `CT_TS` | the team's Ts, vehicle boot time (s) |
+//! | `CT_ALONG`, `CT_CROSS` | along- and cross-track error (m) |
+//! | `CT_ERR` | arrival error (s), once arrived |
+//! | `CT_ROUND` | agreement round of the plan flown |
+//! | `CT_TEAM` | its members (bit i-1 for system id i) |
 
 use super::*;
 
@@ -51,6 +63,33 @@ impl Flight {
             m.round = p.round;
             m.members = p.members;
         }
+        let boot = |us: u64| {
+            if us == 0 {
+                f32::NAN
+            } else {
+                (us as f64 * 1e-6 - tel.clock_offset) as f32
+            }
+        };
+        let named = [
+            ("CT_STATE", m.state as u8 as f32),
+            ("CT_ARRIVE", boot(m.arrival_unix_usec)),
+            ("CT_TS", boot(m.ts_unix_usec)),
+            ("CT_ALONG", m.along_track_error),
+            ("CT_CROSS", m.cross_track_error),
+            ("CT_ERR", m.arrival_error),
+            ("CT_ROUND", m.round as f32),
+            ("CT_TEAM", m.members as f32),
+        ];
         self.send(out, MavMessage::COOP_STATUS(m));
+        for (name, value) in named {
+            self.send(
+                out,
+                MavMessage::NAMED_VALUE_FLOAT(NAMED_VALUE_FLOAT_DATA {
+                    time_boot_ms: tel.boot_ms,
+                    name: name.into(),
+                    value,
+                }),
+            );
+        }
     }
 }

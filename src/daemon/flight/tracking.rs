@@ -4,6 +4,25 @@
 use super::*;
 
 impl Flight {
+    /// The vehicle clock jumped by `jump` and has held at the new time: it is the clock now.
+    /// The plan's times no longer mean what they did, so in a mission the aircraft holds its
+    /// course and the team re-agrees from here.
+    pub fn on_clock_reset(&mut self, now: f64, tel: Telemetry, jump: f64) -> Vec<Out> {
+        let mut out = Vec::new();
+        self.say(
+            &mut out,
+            MavSeverity::MAV_SEVERITY_WARNING,
+            format!("vehicle clock jumped by {jump:+.1} s and held: taken as the clock now"),
+        );
+        self.tel = Some(tel);
+        self.tel_wall = now;
+        if self.in_mission() && !matches!(self.mission, Mission::Active { arrived: true, .. }) {
+            self.hold_here(&tel.m);
+            self.new_round(now, &mut out);
+        }
+        out
+    }
+
     /// A measurement: tracking, arrival, the clock rate, falling behind, retries.
     pub fn on_telemetry(&mut self, now: f64, tel: Telemetry) -> Vec<Out> {
         let mut out = Vec::new();
