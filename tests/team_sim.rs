@@ -138,6 +138,29 @@ fn fly_to_the_end(sim: &mut Sim, sc: &cotiming::scenario::Scenario, label: &str)
         );
         errors.push(err);
     }
+    // At the arrival each asked for LOITER (COOP_END 0) and circles the target.
+    sim.run_for(60.0);
+    for i in ids(a.members) {
+        let v = &sim.vehicles[i as usize - 1];
+        assert_eq!(
+            v.mode(),
+            12,
+            "{label} UAV {i} after the arrival\n{}",
+            sim.texts()
+        );
+        let p = v.aircraft.state.pos;
+        let d = (V2::new(p.x, p.y) - sim.target).norm();
+        assert!(
+            d < 300.0,
+            "{label} UAV {i} loiters {d:.0} m from the target"
+        );
+        let said = &sim.seen[i as usize - 1].texts;
+        assert!(
+            said.iter().any(|(_, t)| t == "after the arrival: LOITER"),
+            "{}",
+            sim.texts()
+        );
+    }
     Flown { errors }
 }
 

@@ -109,6 +109,8 @@ pub struct Vehicle {
     /// Simulated time of the GPS fix: before it SYSTEM_TIME has no unix time (0) and
     /// GPS_RAW_INT no fix, as on ArduPilot.
     pub gps_fix_at: f64,
+    /// LOITER and RTL: the circle flown (north, east of its centre, m).
+    loiter: Option<(f64, f64)>,
     /// Physics steps taken: the streams' clock, exact in integers.
     steps: u64,
     streams: Vec<Stream>,
@@ -219,6 +221,7 @@ impl Vehicle {
             params,
             epoch_us,
             gps_fix_at: 0.0,
+            loiter: None,
             steps: 0,
             streams: DEFAULT_STREAMS
                 .iter()
@@ -263,8 +266,37 @@ impl Vehicle {
 
     /// One physics step.
     pub fn step(&mut self) {
+        if let Some(c) = self.loiter {
+            self.orbit(c);
+        }
         self.aircraft.step();
         self.steps += 1;
+    }
+
+    /// LOITER and RTL guidance: the course of a vector field that converges on the circle
+    /// round `c` (clockwise, as ArduPlane's positive loiter radius), with the circle's turn
+    /// rate fed forward once near it (Beard & McLain, ch. 10). The radius is WP_LOITER_RAD, or
+    /// the tightest circle the bank limit holds at this speed with a 20% margin if that is
+    /// wider.
+    fn orbit(&mut self, c: (f64, f64)) {
+        let s = &self.aircraft.state;
+        let (dn, de) = (s.pos.x - c.0, s.pos.y - c.1);
+        let d = (dn * dn + de * de).sqrt();
+        let v = s.vel_ned();
+        let vg = (v.x * v.x + v.y * v.y).sqrt().max(1.0);
+        let g = self.aircraft.airframe.mass.gravity;
+        let bank = self.aircraft.autopilot.roll_limit().max(0.1);
+        let tightest = 1.2 * vg * vg / (g * bank.tan());
+        let rho = (self.params.get("WP_LOITER_RAD").unwrap_or(60.0) as f64).max(tightest);
+        let phi = de.atan2(dn);
+        let k = 2.0;
+        let course = phi + std::f64::consts::FRAC_PI_2 + (k * (d - rho) / rho).atan();
+        self.aircraft.commands.course = cotiming::geom::wrap_pi(course);
+        self.aircraft.commands.course_rate = if (d - rho).abs() < 0.5 * rho {
+            vg / rho
+        } else {
+            0.0
+        };
     }
 
     /// Telemetry due now (the streams at their rates in simulated time), after the replies
@@ -837,15 +869,27 @@ impl Vehicle {
                     MAV_RESULT_DENIED
                 } else {
                     match p[1] as u32 {
-                        m @ (mode::GUIDED | mode::CRUISE) if p[1].fract() == 0.0 => {
+                        m @ (mode::GUIDED | mode::CRUISE | mode::LOITER | mode::RTL)
+                            if p[1].fract() == 0.0 =>
+                        {
                             if m != self.mode {
                                 self.mode = m;
                                 self.hold_current();
+                                let pos = self.aircraft.state.pos;
+                                self.loiter = match m {
+                                    mode::LOITER => Some((pos.x, pos.y)),
+                                    mode::RTL => {
+                                        let h = self.frame.to_ned(&self.home);
+                                        Some((h[0], h[1]))
+                                    }
+                                    _ => None,
+                                };
                                 self.pending.push(self.heartbeat());
-                                let name = if m == mode::GUIDED {
-                                    "GUIDED"
-                                } else {
-                                    "CRUISE"
+                                let name = match m {
+                                    mode::GUIDED => "GUIDED",
+                                    mode::CRUISE => "CRUISE",
+                                    mode::LOITER => "LOITER",
+                                    _ => "RTL",
                                 };
                                 self.pending.push(text(
                                     MavSeverity::MAV_SEVERITY_INFO,
@@ -1136,6 +1180,59 @@ mod tests {
 
     fn send(v: &mut Vehicle, m: &MavMessage) -> Out {
         v.handle(GCS, &frame(m), 0.0)
+    }
+
+    /// LOITER circles where it was entered, RTL flies home and circles there, each on a
+    /// circle the bank limit can hold; both answer as ArduPlane does.
+    #[test]
+    fn loiter_and_rtl_fly_circles() {
+        let g = MavFrame::MAV_FRAME_GLOBAL;
+        let mut v = vehicle();
+        v.run(5.0);
+        let entry = v.aircraft.state.pos;
+        let out = send(
+            &mut v,
+            &cmd_int(MavCmd::MAV_CMD_DO_SET_MODE, g, [1.0, 12.0, 0.0, 0.0], 0.0),
+        );
+        assert_eq!(result(&out), Some(MavResult::MAV_RESULT_ACCEPTED));
+        assert_eq!(v.mode(), mode::LOITER);
+        // Guided setpoints are refused outside GUIDED.
+        let out = send(
+            &mut v,
+            &cmd_int(
+                MavCmd::MAV_CMD_GUIDED_CHANGE_HEADING,
+                g,
+                [0.0, 90.0, 1.0, 0.0],
+                0.0,
+            ),
+        );
+        assert_eq!(result(&out), Some(MavResult::MAV_RESULT_FAILED));
+        v.run(120.0);
+        // At 25 m/s and 30 degrees the tightest circle is 110 m: flown at 1.2 x, 132 m.
+        let mut r = Vec::new();
+        for _ in 0..60 {
+            v.run(1.0);
+            let p = v.aircraft.state.pos;
+            r.push(((p.x - entry.x).powi(2) + (p.y - entry.y).powi(2)).sqrt());
+        }
+        let (lo, hi) = r
+            .iter()
+            .fold((f64::MAX, 0.0f64), |(a, b), &x| (a.min(x), b.max(x)));
+        eprintln!("LOITER: {lo:.0} .. {hi:.0} m from where it was entered");
+        assert!(lo > 110.0 && hi < 160.0, "{lo} {hi}");
+        // RTL: home is at the start (0, 0).
+        let mut w = vehicle();
+        w.run(60.0);
+        let out = send(
+            &mut w,
+            &cmd_int(MavCmd::MAV_CMD_DO_SET_MODE, g, [1.0, 11.0, 0.0, 0.0], 0.0),
+        );
+        assert_eq!(result(&out), Some(MavResult::MAV_RESULT_ACCEPTED));
+        w.run(240.0);
+        let p = w.aircraft.state.pos;
+        let d = (p.x * p.x + p.y * p.y).sqrt();
+        assert!(d < 160.0, "RTL: {d:.0} m from home");
+        assert_eq!(w.mode(), mode::RTL);
     }
 
     #[test]

@@ -40,7 +40,7 @@ const fn spec(
 }
 
 /// Every parameter, in index order (PARAM_VALUE's param_index).
-pub const SPECS: [Spec; 13] = [
+pub const SPECS: [Spec; 14] = [
     spec(
         "COOP_TIMING",
         0.0,
@@ -145,6 +145,14 @@ pub const SPECS: [Spec; 13] = [
         false,
         "acceptance radius at the target when the mission item gives none (m)",
     ),
+    spec(
+        "COOP_END",
+        0.0,
+        0.0,
+        2.0,
+        true,
+        "at the arrival: 0 LOITER at the target, 1 RTL, 2 AUTO (the autopilot's mission)",
+    ),
 ];
 
 /// The values, in `SPECS` order.
@@ -167,6 +175,7 @@ pub const TURN_RATE: usize = 9;
 pub const TEAM: usize = 10;
 pub const TS_MIN: usize = 11;
 pub const ACC_RAD: usize = 12;
+pub const END: usize = 13;
 
 /// Why a value was refused: said back to the GCS as STATUSTEXT.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

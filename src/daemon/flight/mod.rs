@@ -50,6 +50,9 @@ pub const RETRY_FAST_S: f64 = 3.0;
 pub const TEL_STALE_S: f64 = 2.0;
 /// A MISSION_START waiting for the stores to be read again fails after this long (wall s).
 pub const START_REFRESH_S: f64 = 10.0;
+/// The end-of-mission mode is asked for this many times, this far apart (vehicle s).
+pub const END_TRIES: u32 = 3;
+pub const END_RETRY_S: f64 = 2.0;
 /// How long a hold lasts at most (vehicle s): far longer than any agreement.
 pub const HOLD_S: f64 = 1800.0;
 /// Airspeed kept in hand beyond the wind when narrowing the planning speeds (m/s).
@@ -193,6 +196,9 @@ pub struct Flight {
     start_pending: Option<((u8, u8), f64)>,
     /// Told the shell whether a mission is in progress.
     said_in_mission: bool,
+    /// The end-of-mission mode asked for and not yet seen: (mode, name, tries, next try at,
+    /// vehicle s).
+    end: Option<(u32, &'static str, u32, f64)>,
 }
 
 impl Flight {
@@ -245,6 +251,7 @@ impl Flight {
             tel_stale: false,
             start_pending: None,
             said_in_mission: false,
+            end: None,
         }
     }
 

@@ -104,6 +104,7 @@ impl Flight {
             }
         }
         self.check_behind(now, &tel, &mut out);
+        self.check_end(&tel, &mut out);
         if self.retry_at.is_some_and(|t| tel.m.t >= t) {
             self.retry_at = None;
             if self.in_mission() {
@@ -117,6 +118,61 @@ impl Flight {
         out
     }
 
+    /// The end-of-mission action (COOP_END): the mode asked for, again if refused or not seen
+    /// in the heartbeat, at most END_TRIES times.
+    fn end_action(&mut self, out: &mut Vec<Out>, retry: bool) {
+        let Some(now) = self.now_v() else { return };
+        if !retry {
+            let (mode, name) = match self.params.get(params::END) as u32 {
+                0 => (12, "LOITER"),
+                1 => (11, "RTL"),
+                _ => (10, "AUTO"),
+            };
+            self.end = Some((mode, name, 0, now));
+        }
+        let Some((mode, name, tries, _)) = self.end else {
+            return;
+        };
+        if tries >= END_TRIES {
+            self.say(
+                out,
+                MavSeverity::MAV_SEVERITY_ERROR,
+                format!("the autopilot did not take {name} after the arrival: it keeps its last setpoints"),
+            );
+            self.end = None;
+            return;
+        }
+        self.end = Some((mode, name, tries + 1, now + END_RETRY_S));
+        self.send(
+            out,
+            MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+                param1: 1.0, // MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+                param2: mode as f32,
+                command: MavCmd::MAV_CMD_DO_SET_MODE,
+                target_system: self.cfg.system_id,
+                target_component: 1,
+                ..Default::default()
+            }),
+        );
+    }
+
+    /// The end action seen through (the mode in the heartbeat), or due again.
+    fn check_end(&mut self, tel: &Telemetry, out: &mut Vec<Out>) {
+        let Some((mode, name, _, next)) = self.end else {
+            return;
+        };
+        if tel.mode == Some(mode) {
+            self.end = None;
+            self.say(
+                out,
+                MavSeverity::MAV_SEVERITY_INFO,
+                format!("after the arrival: {name}"),
+            );
+        } else if tel.m.t >= next {
+            self.end_action(out, true);
+        }
+    }
+
     /// The arrival is behind this member: its part of any later round is fixed.
     pub(super) fn arrived(&mut self, out: &mut Vec<Out>) {
         if let Mission::Active { ts_min, .. } = self.mission {
@@ -126,6 +182,7 @@ impl Flight {
             };
         }
         self.team.set_arrived(true);
+        self.end_action(out, false);
         out.push(Out::SaveState(Resume::to_text(None)));
         self.status(out);
     }
@@ -190,6 +247,17 @@ impl Flight {
     pub fn on_ack(&mut self, _now: f64, a: &COMMAND_ACK_DATA) -> Vec<Out> {
         let mut out = Vec::new();
         if a.result == MavResult::MAV_RESULT_ACCEPTED {
+            return out;
+        }
+        if let (MavCmd::MAV_CMD_DO_SET_MODE, Some((_, name, _, _))) = (a.command, self.end) {
+            self.say(
+                &mut out,
+                MavSeverity::MAV_SEVERITY_WARNING,
+                format!(
+                    "the autopilot refused {name} after the arrival ({:?})",
+                    a.result
+                ),
+            );
             return out;
         }
         let now = self.now_v().unwrap_or(0.0);
