@@ -13,7 +13,17 @@ fn main() {
                 panic!("generating the MAVLink dialect from {}: {e}", xml.display())
             });
     mavlink_bindgen::emit_cargo_build_messages(&bindings);
-    for f in ["common.xml", "standard.xml", "minimal.xml"] {
+    for f in [
+        "ardupilotmega.xml",
+        "common.xml",
+        "standard.xml",
+        "minimal.xml",
+        "uAvionix.xml",
+        "icarous.xml",
+        "loweheiser.xml",
+        "cubepilot.xml",
+        "csAirLink.xml",
+    ] {
         println!("cargo:rerun-if-changed={}", dir.join(f).display());
     }
     println!("cargo:rerun-if-changed=build.rs");

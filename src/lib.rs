@@ -3,6 +3,7 @@
 //!
 //! The planning core is pure: no IO, no clocks, no threads. Time is an argument.
 
+pub mod atmosphere;
 pub mod cf;
 pub mod cm;
 pub mod daemon;

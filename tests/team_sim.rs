@@ -478,3 +478,45 @@ fn forged_position_reports_change_nothing() {
     assert_eq!((after.round, after.digest), (before.round, before.digest));
     fly_to_the_end(&mut sim, &sc, "forged frames");
 }
+
+/// In 6 m/s of wind with light turbulence: the autopilot's own wind estimate (WIND) and true
+/// airspeed from EAS at altitude keep every arrival within 1.0 s.
+#[test]
+fn in_six_metres_a_second_of_wind_the_team_still_arrives_on_time() {
+    use cotiming_sitl::model::V3;
+    use cotiming_sitl::wind::{Dryden, Wind};
+    let sc = scenario("tight");
+    let mut common = common_params(&sc);
+    common.push(("COOP_TURN_RATE", 10.0));
+    let mut sim = Sim::new_in_wind(
+        &sc,
+        &common,
+        &timing_params(&sc),
+        Net::new(9, 0.0, 0.0, 0.01),
+        |i| Wind::new(V3::new(3.0, -5.2, 0.0), Some(Dryden::LIGHT), 40 + i as u64),
+    );
+    sim.upload_mission(sc.uavs[0].vehicle.target);
+    let area = (V2::zeros(), V2::new(5000.0, 5000.0));
+    let threats: Vec<(V2, f64)> = sc.threats.iter().map(|&h| (h, KEEP_OUT_M)).collect();
+    let fence = sim.fence_items(area, &threats);
+    for i in 0..3 {
+        sim.upload_fence(i, &fence);
+    }
+    assert!(sim.run_until(10.0, |s| {
+        (0..3).all(|i| s.node(i).flight().team().view() == 0b111)
+    }));
+    sim.command(
+        0,
+        cotiming::dialect::cotiming::MavCmd::MAV_CMD_MISSION_START,
+    );
+    assert!(
+        sim.run_until(30.0, |s| agreements(s).len() == 3),
+        "{}",
+        sim.texts()
+    );
+    let flown = fly_to_the_end(&mut sim, &sc, "6 m/s wind");
+    println!(
+        "6 m/s wind, light turbulence: worst arrival error {:.2} s",
+        flown.errors.iter().fold(0.0f64, |m, e| m.max(e.abs()))
+    );
+}

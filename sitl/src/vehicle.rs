@@ -111,6 +111,9 @@ pub struct Vehicle {
     pub gps_fix_at: f64,
     /// LOITER and RTL: the circle flown (north, east of its centre, m).
     loiter: Option<(f64, f64)>,
+    /// The airspeed held, as equivalent airspeed (what airspeed commands and VFR_HUD speak, as
+    /// on ArduPilot); the model flies its true airspeed at the altitude's ISA density.
+    eas_cmd: f64,
     /// Physics steps taken: the streams' clock, exact in integers.
     steps: u64,
     streams: Vec<Stream>,
@@ -222,6 +225,8 @@ impl Vehicle {
             epoch_us,
             gps_fix_at: 0.0,
             loiter: None,
+            eas_cmd: start.airspeed
+                * cotiming::atmosphere::eas_per_tas(origin.alt_m + start.altitude),
             steps: 0,
             streams: DEFAULT_STREAMS
                 .iter()
@@ -264,11 +269,17 @@ impl Vehicle {
         self.frame.to_geodetic([p.x, p.y, p.z])
     }
 
+    /// EAS per unit of TAS at the aircraft's altitude.
+    fn eas_per_tas(&self) -> f64 {
+        cotiming::atmosphere::eas_per_tas(self.frame.origin().alt_m - self.aircraft.state.pos.z)
+    }
+
     /// One physics step.
     pub fn step(&mut self) {
         if let Some(c) = self.loiter {
             self.orbit(c);
         }
+        self.aircraft.commands.airspeed = self.eas_cmd / self.eas_per_tas();
         self.aircraft.step();
         self.steps += 1;
     }
@@ -467,6 +478,18 @@ impl Vehicle {
         };
     }
 
+    /// ArduPilot's WIND: the steady wind (an estimate that does not follow the gusts), the
+    /// direction it comes from.
+    fn wind_estimate(&self) -> MavMessage {
+        let w = self.aircraft.wind.steady_ned;
+        let from = (-w.y).atan2(-w.x).to_degrees().rem_euclid(360.0);
+        MavMessage::WIND(WIND_DATA {
+            direction: from as f32,
+            speed: (w.x * w.x + w.y * w.y).sqrt() as f32,
+            speed_z: -w.z as f32,
+        })
+    }
+
     fn has_fix(&self) -> bool {
         self.aircraft.t >= self.gps_fix_at
     }
@@ -541,7 +564,7 @@ impl Vehicle {
     fn vfr_hud(&self, k: &Kinematics) -> MavMessage {
         let (g, v, gs, psi) = (&k.geo, k.v, k.ground_speed, k.euler.2);
         MavMessage::VFR_HUD(VFR_HUD_DATA {
-            airspeed: self.aircraft.loads.air.va as f32,
+            airspeed: (self.aircraft.loads.air.va * self.eas_per_tas()) as f32,
             groundspeed: gs as f32,
             alt: g.alt_m as f32,
             climb: -v.z as f32,
@@ -814,7 +837,7 @@ impl Vehicle {
                 } else if !(p[1] >= lo && p[1] <= hi) {
                     MAV_RESULT_FAILED
                 } else {
-                    self.aircraft.commands.airspeed = p[1];
+                    self.eas_cmd = p[1];
                     MAV_RESULT_ACCEPTED
                 }
             }
@@ -908,11 +931,11 @@ impl Vehicle {
                     MAV_RESULT_FAILED
                 } else if p[0] == 0.0 && p[1] == -2.0 {
                     let trim = self.params.get("TRIM_ARSPD_CM").unwrap_or(2500.0) as f64 / 100.0;
-                    self.aircraft.commands.airspeed = trim;
+                    self.eas_cmd = trim;
                     MAV_RESULT_ACCEPTED
                 } else if (p[0] == 0.0 || p[0] == 1.0) && p[1] >= lo && p[1] <= hi {
                     // Groundspeed requests are flown as airspeed (no wind compensation here).
-                    self.aircraft.commands.airspeed = p[1];
+                    self.eas_cmd = p[1];
                     MAV_RESULT_ACCEPTED
                 } else if p[2] > 0.0 && p[2] <= 100.0 {
                     // A throttle request: accepted, the airspeed loop keeps flying the throttle.
@@ -996,6 +1019,7 @@ impl Vehicle {
             (33, Some(k)) => self.global_position_int(k),
             (42, _) => self.mission_current(),
             (74, Some(k)) => self.vfr_hud(k),
+            (168, _) => self.wind_estimate(),
             (148, _) => self.autopilot_version(),
             (242, _) => self.home_position(),
             (300, _) => self.protocol_version(),
@@ -1030,7 +1054,7 @@ impl Vehicle {
             if speed.is_finite() && speed > 0.5 {
                 let (lo, hi) = self.airspeed_limits();
                 self.aircraft.commands.course = vy.atan2(vx);
-                self.aircraft.commands.airspeed = speed.clamp(lo, hi);
+                self.eas_cmd = (speed * self.eas_per_tas()).clamp(lo, hi);
             }
         }
         out
@@ -1386,7 +1410,11 @@ mod tests {
             let out = send(&mut v, &cmd_int(cmd, g, p, z));
             assert_eq!(result(&out), Some(want), "{cmd:?} {p:?} {z}");
         }
-        assert_eq!(v.aircraft.commands.airspeed, 22.0);
+        // 22 m/s EAS, flown as true airspeed at the vehicle's 1,500 m.
+        assert_eq!(v.eas_cmd, 22.0);
+        v.step();
+        let tas = 22.0 / cotiming::atmosphere::eas_per_tas(1500.0);
+        assert!((v.aircraft.commands.airspeed - tas).abs() < 1e-6);
         // Relative altitude 150 m above home (at the origin's height): 150 m above the origin.
         assert!((v.aircraft.commands.altitude - 150.0).abs() < 1e-6);
         // A frame the altitude command does not take.

@@ -89,6 +89,16 @@ impl Pilot {
         self.tracker.wind()
     }
 
+    /// Air data for the next measurements (see [`Tracker::set_air`]).
+    pub fn set_air(&mut self, eas_per_tas: f64, wind: Option<V2>) {
+        self.tracker.set_air(eas_per_tas, wind);
+    }
+
+    /// EAS per unit of TAS now.
+    pub fn eas_per_tas(&self) -> f64 {
+        self.tracker.eas_per_tas()
+    }
+
     pub fn phase(&self) -> Phase {
         self.phase
     }

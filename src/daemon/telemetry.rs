@@ -1,6 +1,11 @@
 //! The vehicle's state as the daemon sees it, assembled from the autopilot's telemetry:
 //! SYSTEM_TIME for the clock, GLOBAL_POSITION_INT for position and ground velocity, ATTITUDE
-//! for the heading, VFR_HUD for the airspeed, HEARTBEAT for the mode.
+//! for the heading, VFR_HUD for the airspeed, HEARTBEAT for the mode, and WIND (ArduPilot's
+//! own estimate) where the autopilot sends it.
+//!
+//! Air data: `VFR_HUD.airspeed` is an equivalent airspeed (ArduPilot; the project's SITL
+//! reports the same); it becomes true airspeed with the ISA density at the aircraft's
+//! altitude, and the factor goes along so airspeed commands go back as EAS.
 //!
 //! The clock: plans and the team use absolute time, the vehicle's unix time. SYSTEM_TIME gives
 //! the offset between its `time_unix_usec` and `time_boot_ms`; without a unix time (0, as on
@@ -24,7 +29,15 @@ pub struct Telemetry {
     /// The clock is the vehicle's unix time (not boot time standing in).
     pub absolute: bool,
     pub mode: Option<u32>,
+    /// EAS per unit of TAS at the aircraft's altitude (what `m.airspeed` was divided by).
+    pub eas_per_tas: f64,
+    /// The autopilot's wind estimate (north, east, m/s, the way it blows), when it sends a
+    /// fresh one.
+    pub wind: Option<V2>,
 }
+
+/// A WIND older than this many position reports is not used.
+const WIND_FRESH_REPORTS: u32 = 30;
 
 #[derive(Debug, Clone)]
 pub struct TelemetryState {
@@ -33,6 +46,8 @@ pub struct TelemetryState {
     yaw: f64,
     airspeed: f64,
     mode: Option<u32>,
+    wind: Option<V2>,
+    since_wind: u32,
 }
 
 impl TelemetryState {
@@ -43,6 +58,8 @@ impl TelemetryState {
             yaw: f64::NAN,
             airspeed: f64::NAN,
             mode: None,
+            wind: None,
+            since_wind: 0,
         }
     }
 
@@ -60,6 +77,15 @@ impl TelemetryState {
             MavMessage::ATTITUDE(a) if a.yaw.is_finite() => self.yaw = a.yaw as f64,
             MavMessage::VFR_HUD(v) if v.airspeed.is_finite() => self.airspeed = v.airspeed as f64,
             MavMessage::HEARTBEAT(h) => self.mode = Some(h.custom_mode),
+            MavMessage::WIND(w)
+                if w.direction.is_finite() && w.speed.is_finite() && w.speed.abs() < 100.0 =>
+            {
+                // `direction` is where the wind comes from: it blows the other way.
+                let d = (w.direction as f64).to_radians();
+                let s = w.speed as f64;
+                self.wind = Some(V2::new(-s * d.cos(), -s * d.sin()));
+                self.since_wind = 0;
+            }
             MavMessage::GLOBAL_POSITION_INT(g) => {
                 let (off, absolute) = self.offset?;
                 let geo = Geodetic::new(
@@ -69,18 +95,22 @@ impl TelemetryState {
                 )
                 .ok()?;
                 let [n, e, _] = self.frame.to_ned(&geo);
+                let eas_per_tas = crate::atmosphere::eas_per_tas(geo.alt_m);
+                self.since_wind = self.since_wind.saturating_add(1);
                 return Some(Telemetry {
                     m: Measured {
                         t: off + g.time_boot_ms as f64 * 1e-3,
                         pos: V2::new(n, e),
                         vel: V2::new(g.vx as f64 * 0.01, g.vy as f64 * 0.01),
                         yaw: self.yaw,
-                        airspeed: self.airspeed,
+                        airspeed: self.airspeed / eas_per_tas,
                     },
                     boot_ms: g.time_boot_ms,
                     clock_offset: off,
                     absolute,
                     mode: self.mode,
+                    eas_per_tas,
+                    wind: self.wind.filter(|_| self.since_wind <= WIND_FRESH_REPORTS),
                 });
             }
             _ => {}

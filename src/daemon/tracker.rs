@@ -4,8 +4,10 @@
 //! Along-track error (ahead of or behind the reference) changes the ground speed asked for;
 //! cross-track error bends the course towards the path (a vector field that approaches at
 //! up to `approach` and is tangent on it); a wind estimate (ground velocity minus air velocity,
-//! low-passed) turns the ground velocity wanted into an airspeed, so wind does not become
-//! arrival-time error. Pure: time comes with the measurement.
+//! low-passed; the autopilot's own estimate instead when it sends one) turns the ground
+//! velocity wanted into an airspeed, so wind does not become arrival-time error. Airspeeds are
+//! true inside and equivalent (EAS) on the way out, as autopilots take them. Pure: time comes
+//! with the measurement.
 
 use crate::dts::Reference;
 use crate::geom::{V2, unit, wrap_pi};
@@ -25,7 +27,7 @@ pub struct TrackerConfig {
     pub lead: f64,
     /// Time constant of the wind estimate (s).
     pub wind_tau: f64,
-    /// Airspeed limits of the autopilot (m/s).
+    /// Airspeed limits of the autopilot (m/s, EAS).
     pub airspeed_min: f64,
     pub airspeed_max: f64,
 }
@@ -56,7 +58,7 @@ pub struct Measured {
     pub vel: V2,
     /// Heading of the nose (rad).
     pub yaw: f64,
-    /// Airspeed (m/s).
+    /// True airspeed (m/s).
     pub airspeed: f64,
 }
 
@@ -75,6 +77,7 @@ impl Measured {
 pub struct Setpoint {
     /// Course over ground (rad, wrapped to [0, 2 pi)).
     pub course: f64,
+    /// Airspeed to command (m/s, EAS, within the autopilot's limits).
     pub airspeed: f64,
     /// Metres ahead of the reference along it (negative: behind).
     pub along: f64,
@@ -88,6 +91,9 @@ pub struct Tracker {
     cfg: TrackerConfig,
     wind: Option<V2>,
     last_t: f64,
+    /// EAS per unit of TAS now, and the autopilot's wind estimate if it sends one.
+    eas_per_tas: f64,
+    autopilot_wind: Option<V2>,
 }
 
 impl Tracker {
@@ -96,7 +102,24 @@ impl Tracker {
             cfg,
             wind: None,
             last_t: f64::NAN,
+            eas_per_tas: 1.0,
+            autopilot_wind: None,
         }
+    }
+
+    /// The air data that comes with the next measurements: EAS per unit of TAS at the
+    /// aircraft's altitude, and the autopilot's wind estimate (used instead of the tracker's
+    /// own while it comes).
+    pub fn set_air(&mut self, eas_per_tas: f64, wind: Option<V2>) {
+        if eas_per_tas.is_finite() && eas_per_tas > 0.1 && eas_per_tas <= 1.5 {
+            self.eas_per_tas = eas_per_tas;
+        }
+        self.autopilot_wind = wind.filter(|w| w.x.is_finite() && w.y.is_finite());
+    }
+
+    /// EAS per unit of TAS now.
+    pub fn eas_per_tas(&self) -> f64 {
+        self.eas_per_tas
     }
 
     pub fn wind(&self) -> V2 {
@@ -105,6 +128,11 @@ impl Tracker {
 
     /// Folds a measurement into the wind estimate (call for every measurement, tracking or not).
     pub fn observe(&mut self, m: &Measured) {
+        if let Some(w) = self.autopilot_wind {
+            self.wind = Some(w);
+            self.last_t = m.t;
+            return;
+        }
         if !(m.airspeed.is_finite()
             && m.yaw.is_finite()
             && m.vel.x.is_finite()
@@ -141,7 +169,7 @@ impl Tracker {
         let air = unit(course) * ground - self.wind();
         Setpoint {
             course: wrap_pi(course).rem_euclid(std::f64::consts::TAU),
-            airspeed: air.norm().clamp(c.airspeed_min, c.airspeed_max),
+            airspeed: (air.norm() * self.eas_per_tas).clamp(c.airspeed_min, c.airspeed_max),
             along,
             cross,
             wind: self.wind(),

@@ -1,12 +1,15 @@
 <?xml version="1.0"?>
-<!-- The cotiming MAVLink dialect: common.xml (which already carries ArduPilot's
-     MAV_CMD_GUIDED_CHANGE_SPEED/ALTITUDE/HEADING, 43000-43002) plus the team messages of the
-     cooperative-timing daemons in the private id range 45000-45099.
+<!-- The cotiming MAVLink dialect: ardupilotmega.xml (common.xml, which carries ArduPilot's
+     MAV_CMD_GUIDED_CHANGE_SPEED/ALTITUDE/HEADING, 43000-43002, and ArduPilot's own messages
+     such as WIND, 168, so that the daemon reads an ArduPilot autopilot's estimates and its
+     tlog keeps every frame decodable) plus the team messages of the cooperative-timing
+     daemons in the private id range 45000-45099.
      Generated into Rust at build time by mavlink-bindgen (build.rs) and into Python by
-     pymavlink's mavgen for the scripted tests. common.xml, standard.xml and minimal.xml are
-     the MAVLink project's definitions as shipped with mavlink 0.21 (COPYING.mavlink). -->
+     pymavlink's mavgen for the scripted tests. ardupilotmega.xml and the files it includes
+     (common, standard, minimal, uAvionix, icarous, loweheiser, cubepilot, csAirLink) are the
+     MAVLink project's definitions as shipped with mavlink 0.21 (COPYING.mavlink). -->
 <mavlink>
-  <include>common.xml</include>
+  <include>ardupilotmega.xml</include>
   <dialect>45</dialect>
   <enums>
     <enum name="COOP_STATE">

@@ -181,6 +181,17 @@ impl Sim {
         params: &[Vec<(&str, f64)>],
         net: Net,
     ) -> Sim {
+        Sim::new_in_wind(sc, common, params, net, |_| Wind::calm())
+    }
+
+    /// [`Sim::new`] with each vehicle's wind (`wind(i)` for vehicle `i`).
+    pub fn new_in_wind(
+        sc: &Scenario,
+        common: &[(&str, f64)],
+        params: &[Vec<(&str, f64)>],
+        net: Net,
+        wind: impl Fn(usize) -> Wind,
+    ) -> Sim {
         let n = sc.uavs.len();
         let origin = match Geodetic::new(ORIGIN[0], ORIGIN[1], ORIGIN[2]) {
             Ok(g) => g,
@@ -203,7 +214,7 @@ impl Sim {
                 Airframe::aerosonde(),
                 origin,
                 start,
-                Wind::calm(),
+                wind(i),
                 &Design::default(),
                 EPOCH_US,
                 1.0,

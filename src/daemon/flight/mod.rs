@@ -352,7 +352,12 @@ impl Flight {
     /// margin (a plan the aircraft cannot fly in this wind would be a lie). When that leaves
     /// no speeds, the parameters are used as set.
     fn planning_params(&self) -> CoopParams {
-        planning_params(&self.params, &self.cfg.airframe, self.pilot.wind())
+        planning_params(
+            &self.params,
+            &self.cfg.airframe,
+            self.pilot.wind(),
+            self.pilot.eas_per_tas(),
+        )
     }
 
     /// The world from the stores and parameters, with teammates' reported threats; a problem
@@ -658,14 +663,18 @@ const BEHIND_FOR_S: f64 = 3.0;
 /// ...and not more often than this (vehicle s).
 const BEHIND_GAP_S: f64 = 20.0;
 
-/// The planning speeds narrowed for the wind (see [`Flight::planning_params`]).
-pub fn planning_params(p: &CoopParams, af: &Airframe, wind: V2) -> CoopParams {
+/// The planning speeds narrowed for the wind (see [`Flight::planning_params`]): ground
+/// speeds every leg heading can be flown at, from downwind at the slowest true airspeed to
+/// upwind at the fastest (the airframe's limits are EAS: `eas_per_tas` converts them), with
+/// [`WIND_MARGIN`] each side.
+pub fn planning_params(p: &CoopParams, af: &Airframe, wind: V2, eas_per_tas: f64) -> CoopParams {
     let w = wind.norm();
-    if !w.is_finite() {
+    if !(w.is_finite() && eas_per_tas.is_finite() && eas_per_tas > 0.0) {
         return *p;
     }
-    let lo = p.get(params::V_MIN).max(af.airspeed_min + w + WIND_MARGIN);
-    let hi = p.get(params::V_MAX).min(af.airspeed_max - w - WIND_MARGIN);
+    let (tas_min, tas_max) = (af.airspeed_min / eas_per_tas, af.airspeed_max / eas_per_tas);
+    let lo = p.get(params::V_MIN).max(tas_min + w + WIND_MARGIN);
+    let hi = p.get(params::V_MAX).min(tas_max - w - WIND_MARGIN);
     let mut q = *p;
     if lo <= hi {
         q.values[params::V_MIN] = lo as f32;

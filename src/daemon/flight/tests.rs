@@ -83,6 +83,8 @@ fn tel(t: f64, pos: V2, heading: f64, absolute: bool) -> Telemetry {
         clock_offset: if absolute { T0 } else { 0.0 },
         absolute,
         mode: Some(GUIDED),
+        eas_per_tas: 1.0,
+        wind: None,
     }
 }
 
@@ -415,4 +417,26 @@ fn a_round_without_fresh_telemetry_keeps_the_plan_and_its_time() {
     p.set("COOP_KAPPA", 0.7).unwrap();
     let out = f.on_params(5.2, p, params::KAPPA);
     assert_eq!(jobs(&out).len(), 1);
+}
+
+/// Planning speeds: as set in calm air; narrowed so that every leg heading can be flown in the
+/// wind (downwind at the slowest true airspeed, upwind at the fastest), with the airframe's EAS
+/// limits turned into true airspeed at altitude; as set when the wind leaves nothing.
+#[test]
+fn planning_speeds_leave_room_for_the_wind() {
+    let af = Airframe {
+        airspeed_min: 15.0,
+        airspeed_max: 35.0,
+        roll_limit: 0.5,
+    };
+    let p = CoopParams::default(); // 20..28 m/s
+    assert_eq!(planning_params(&p, &af, V2::zeros(), 1.0), p);
+    let windy = planning_params(&p, &af, V2::new(3.0, 4.0), 1.0); // 5 m/s
+    assert_eq!(windy.get(params::V_MIN), 21.0);
+    assert_eq!(windy.get(params::V_MAX), 28.0);
+    // At 1,487 m (EAS = 0.93 TAS), 15 EAS is 16.1 TAS: 22.1 m/s over the ground downwind.
+    let high = planning_params(&p, &af, V2::new(3.0, 4.0), 0.93);
+    assert!((high.get(params::V_MIN) - (15.0 / 0.93 + 6.0)).abs() < 1e-5);
+    let gale = planning_params(&p, &af, V2::new(0.0, 15.0), 1.0); // nothing left: as set
+    assert_eq!(gale, p);
 }

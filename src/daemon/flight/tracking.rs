@@ -37,6 +37,7 @@ impl Flight {
         if first {
             self.update_ready();
         }
+        self.pilot.set_air(tel.eas_per_tas, tel.wind);
         let actions = self.pilot.on_measurement(&tel.m);
         if tel.mode == Some(GUIDED) {
             self.saw_guided = true;
