@@ -501,7 +501,8 @@ class Changes(unittest.TestCase):
             print("daemon 3 killed: UAVs 1, 2 re-agreed %.2f s of wall time later (dropped after 2.5 s of silence), Ts moved %+.2f s"
                   % (took, again["ts"] - first["ts"]))
             self.assertLess(took, 3.0, "the others must have re-agreed within 3 s of the kill")
-            self.assertTrue(any("UAV 3 lost" in t for t in w.texts[0]), w.texts[0])
+            # Said to the ground station (by either; a STATUSTEXT can be lost on UDP).
+            self.assertTrue(any("UAV 3 lost" in t for t in w.texts[0] + w.texts[1]), w.texts[:2])
             ok = w.until(lambda w: all(w.status[i].state == mav.COOP_STATE_ARRIVED for i in (0, 1)), 600 / SPEEDUP + 60)
             self.assertTrue(ok, "%s\n%s" % (w.summary(), run.outputs()))
             w.until(lambda w: False, 0.5)
