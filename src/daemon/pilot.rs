@@ -8,8 +8,11 @@ use crate::daemon::planner::Plan;
 use crate::daemon::tracker::{Measured, Setpoint, Tracker, TrackerConfig};
 use crate::geom::{V2, wrap_pi};
 
-/// Setpoints go out at least this often (vehicle time, s).
+/// Setpoints go out at least this often (vehicle time, s)...
 pub const SETPOINT_PERIOD: f64 = 0.2;
+/// ...give or take the jitter of the telemetry that carries them (a real autopilot's 10 Hz
+/// reports come 95-105 ms apart: without this, every third report instead of every second).
+pub const SETPOINT_SLACK: f64 = 0.03;
 
 /// The measured arrival.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -220,7 +223,7 @@ impl Pilot {
         let due = match self.last_sent {
             None => true,
             Some((t0, s)) => {
-                t - t0 >= SETPOINT_PERIOD - 1e-6
+                t - t0 >= SETPOINT_PERIOD - SETPOINT_SLACK
                     || wrap_pi(sp.course - s.course).abs() > 5f64.to_radians()
                     || (sp.airspeed - s.airspeed).abs() > 1.0
             }

@@ -16,29 +16,23 @@ impl Flight {
     /// a repeated start changes nothing).
     pub(super) fn mission_start(&mut self, now: f64, from: (u8, u8), out: &mut Vec<Out>) {
         let command = MavCmd::MAV_CMD_MISSION_START;
-        let why = match self.tel {
-            None => Some((MavResult::MAV_RESULT_TEMPORARILY_REJECTED, "no telemetry from the vehicle yet".to_string())),
-            Some(_) if self.stores.is_none() || !self.in_sync => Some((
-                MavResult::MAV_RESULT_TEMPORARILY_REJECTED,
-                "mission and fence still downloading".to_string(),
-            )),
-            Some(_) if self.world.is_none() => Some((
-                MavResult::MAV_RESULT_DENIED,
-                "no usable mission target (see earlier errors)".to_string(),
-            )),
-            Some(t) if !t.absolute && !self.team.solo() => Some((
-                MavResult::MAV_RESULT_DENIED,
-                "no absolute clock: the vehicle's SYSTEM_TIME has no unix time (no GPS fix?), and a team mission compares times".to_string(),
-            )),
-            Some(_) => None,
+        let polled = self.stores.as_ref().is_some_and(|s| s.polled);
+        let why = if self.tel.is_none() {
+            Some("no telemetry from the vehicle yet")
+        } else if self.stores.is_none() || (!self.in_sync && !polled) {
+            Some("mission and fence still downloading")
+        } else {
+            None
         };
-        if let Some((result, text)) = why {
-            self.ack(out, from, command, result);
-            self.say(
+        if let Some(text) = why {
+            self.ack(
                 out,
-                MavSeverity::MAV_SEVERITY_WARNING,
-                format!("mission start refused: {text}"),
+                from,
+                command,
+                MavResult::MAV_RESULT_TEMPORARILY_REJECTED,
             );
+            let text = format!("mission start refused: {text}");
+            self.say(out, MavSeverity::MAV_SEVERITY_WARNING, text);
             return;
         }
         if let Mission::Active { arrived: false, .. } = self.mission {
@@ -56,34 +50,37 @@ impl Flight {
         }
         // An autopilot that gives no ids for its stores (ArduPilot): they are read again first,
         // so a mission uploaded a moment ago is the one flown; the final answer follows.
-        if self.stores.as_ref().is_some_and(|s| s.polled) {
+        if polled {
             if self.start_pending.is_none() {
                 self.start_pending = Some((from, now));
-                self.ack(out, from, command, MavResult::MAV_RESULT_IN_PROGRESS);
                 self.say(
                     out,
                     MavSeverity::MAV_SEVERITY_INFO,
                     "mission start: reading the mission and fence again".into(),
                 );
                 out.push(Out::RefreshStores);
-            } else {
-                self.ack(out, from, command, MavResult::MAV_RESULT_IN_PROGRESS);
             }
+            self.ack(out, from, command, MavResult::MAV_RESULT_IN_PROGRESS);
             return;
         }
         self.mission_start_now(now, from, out);
     }
 
-    /// The start itself, with the stores known to be the autopilot's.
+    /// The start itself, with the stores known to be the autopilot's: refused (DENIED, with the
+    /// reason) without a usable target or, in a team, an absolute clock.
     pub(super) fn mission_start_now(&mut self, now: f64, from: (u8, u8), out: &mut Vec<Out>) {
         let command = MavCmd::MAV_CMD_MISSION_START;
-        if self.world.is_none() {
+        let why = match self.tel {
+            _ if self.world.is_none() => Some("no usable mission target (see earlier errors)"),
+            Some(t) if !t.absolute && !self.team.solo() => Some(
+                "no absolute clock: the vehicle's SYSTEM_TIME has no unix time (no GPS fix?), and a team mission compares times",
+            ),
+            _ => None,
+        };
+        if let Some(text) = why {
             self.ack(out, from, command, MavResult::MAV_RESULT_DENIED);
-            self.say(
-                out,
-                MavSeverity::MAV_SEVERITY_WARNING,
-                "mission start refused: no usable mission target (see earlier errors)".into(),
-            );
+            let text = format!("mission start refused: {text}");
+            self.say(out, MavSeverity::MAV_SEVERITY_WARNING, text);
             return;
         }
         self.ack(out, from, command, MavResult::MAV_RESULT_ACCEPTED);
