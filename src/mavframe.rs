@@ -292,12 +292,22 @@ pub fn encode_unknown_command_ack(
     payload[2] = result;
     payload[8] = target.0;
     payload[9] = target.1;
+    encode_raw(sysid, compid, seq, 77, &payload)
+}
+
+/// A MAVLink 2 frame of message `msgid` around `payload` as given (trailing zeros dropped),
+/// for payloads the typed messages cannot hold: enum values outside the dialect, as real
+/// clients and hostile peers send them.
+pub fn encode_raw(sysid: u8, compid: u8, seq: u8, msgid: u32, payload: &[u8]) -> Vec<u8> {
+    let payload = &payload[..payload.len().min(255)];
     let mut n = payload.len();
     while n > 1 && payload[n - 1] == 0 {
         n -= 1; // MAVLink 2 drops trailing zero bytes
     }
-    let msgid = 77u32;
-    let mut out = vec![STX_V2, n as u8, 0, 0, seq, sysid, compid, msgid as u8, 0, 0];
+    let id = msgid.to_le_bytes();
+    let mut out = vec![
+        STX_V2, n as u8, 0, 0, seq, sysid, compid, id[0], id[1], id[2],
+    ];
     out.extend_from_slice(&payload[..n]);
     let crc = mavlink_core::calculate_crc(&out[1..10 + n], MavMessage::extra_crc(msgid));
     out.extend_from_slice(&crc.to_le_bytes());

@@ -125,13 +125,13 @@ class Daemon:
     """A running `cotiming daemon` for vehicle `sysid` of a Sitl, with its files in `workdir`
     (kept across restarts, as on a companion computer); use as a context manager."""
 
-    def __init__(self, sitl, sysid=1, workdir=None, params=None, extra_config=""):
+    def __init__(self, sitl, sysid=1, workdir=None, params=None, extra_config="", autopilot=None):
         self.sysid = sysid
         self.workdir = workdir or tempfile.mkdtemp(prefix="cotiming-daemon-")
         self.config = os.path.join(self.workdir, "uav%d.toml" % sysid)
         lines = [
             "system_id = %d" % sysid,
-            'autopilot = "127.0.0.1:%d"' % sitl.port(sysid),
+            'autopilot = "%s"' % (autopilot or "127.0.0.1:%d" % sitl.port(sysid)),
             'bind = "127.0.0.1:0"',
             "origin = [40.2338, -111.6585, 1387.0]",
             'params_file = "uav%d.params"' % sysid,

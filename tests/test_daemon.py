@@ -5,6 +5,7 @@ over MAVLink as a GCS would: upload a mission and a fence, set COOP_* parameters
 Run: python3 tests/test_daemon.py (after `cargo build --release`); tests/run does both.
 """
 
+import contextlib
 import json
 import math
 import os
@@ -168,14 +169,19 @@ def cpu_seconds(pid):
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def fly_mission(testcase, speedup, extra=(), fence=FENCE, during=None, result=None):
+def fly_mission(testcase, speedup, extra=(), fence=FENCE, during=None, result=None, link=None):
     """Uploads, starts and follows the mission to its end; returns (flight, daemon output).
-    `result` (a dict), if given, gets the daemon's CPU use in flight and its tlog path."""
+    `result` (a dict), if given, gets the daemon's CPU use in flight and its tlog path.
+    `link(sitl)`, if given, opens the daemon's autopilot link: a context manager with the
+    daemon's `endpoint` (default: udpout straight to the SITL)."""
     wall_per_sim = 1.0 / speedup
-    with Sitl(speedup=str(speedup), extra=extra) as sitl:
-        d = Daemon(sitl, params=PARAMS).start()
+    with Sitl(speedup=str(speedup), extra=extra) as sitl, (link(sitl) if link else contextlib.nullcontext()) as bridge:
+        d = Daemon(sitl, params=PARAMS, autopilot=bridge.endpoint if bridge else None).start()
         try:
             gcs = connect(sitl.port(1))
+            # The daemon is on the link once its heartbeat comes through the autopilot.
+            heard = wait_for(gcs, "HEARTBEAT", lambda m: (m.get_srcSystem(), m.get_srcComponent()) == COMPANION, timeout=10)
+            testcase.assertIsNotNone(heard, "the daemon's heartbeat through the autopilot:\n" + d.output())
             testcase.assertEqual(upload(gcs, items(MISSION), mav.MAV_MISSION_TYPE_MISSION).type, mav.MAV_MISSION_ACCEPTED)
             testcase.assertEqual(upload(gcs, items(fence, True), mav.MAV_MISSION_TYPE_FENCE).type, mav.MAV_MISSION_ACCEPTED)
             pv = set_param(gcs, "COOP_KAPPA", 0.9)

@@ -234,14 +234,14 @@ class Commands(unittest.TestCase):
                 names[p.param_id] = p.param_value
                 if len(names) == p.param_count:
                     break
-            self.assertIn("ARSPD_FBW_MAX", names)
+            self.assertIn("AIRSPEED_MAX", names)
             self.assertEqual(names["SYSID_THISMAV"], 1)
             drain(c)
-            c.mav.param_set_send(1, 1, b"ARSPD_FBW_MAX", float("nan"), mav.MAV_PARAM_TYPE_REAL32)
-            p = wait_for(c, "PARAM_VALUE", lambda p: p.param_id == "ARSPD_FBW_MAX", timeout=3)
-            self.assertEqual(p.param_value, names["ARSPD_FBW_MAX"], "the old value is echoed")
-            c.mav.param_set_send(1, 1, b"ARSPD_FBW_MAX", 31.0, mav.MAV_PARAM_TYPE_REAL32)
-            p = wait_for(c, "PARAM_VALUE", lambda p: p.param_id == "ARSPD_FBW_MAX", timeout=3)
+            c.mav.param_set_send(1, 1, b"AIRSPEED_MAX", float("nan"), mav.MAV_PARAM_TYPE_REAL32)
+            p = wait_for(c, "PARAM_VALUE", lambda p: p.param_id == "AIRSPEED_MAX", timeout=3)
+            self.assertEqual(p.param_value, names["AIRSPEED_MAX"], "the old value is echoed")
+            c.mav.param_set_send(1, 1, b"AIRSPEED_MAX", 31.0, mav.MAV_PARAM_TYPE_REAL32)
+            p = wait_for(c, "PARAM_VALUE", lambda p: p.param_id == "AIRSPEED_MAX", timeout=3)
             self.assertEqual(p.param_value, 31.0)
             self.assertEqual(command_int(c, mav.MAV_CMD_GUIDED_CHANGE_SPEED, 0, 32).result, mav.MAV_RESULT_FAILED)
 

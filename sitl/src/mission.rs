@@ -239,14 +239,21 @@ impl MissionServer {
         &self.stores[kind as usize].items
     }
 
-    /// The list's opaque id (changes on every accepted upload or clear; 0 before any).
-    /// The list's opaque id as reported (0 when ids are not reported).
+    /// The list's opaque id as reported: it changes on every accepted upload or clear, 0 before
+    /// any or when ids are not reported.
     pub fn id(&self, kind: Kind) -> u32 {
         if self.report_ids {
             self.stores[kind as usize].id
         } else {
             0
         }
+    }
+
+    /// Stores a list as an accepted upload would (tests that need a list without the protocol).
+    #[cfg(test)]
+    pub fn store(&mut self, kind: Kind, items: Vec<Item>) {
+        let id = self.new_id();
+        self.stores[kind as usize] = Store { items, id };
     }
 
     pub fn busy(&self, kind: Kind) -> bool {

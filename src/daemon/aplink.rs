@@ -126,8 +126,14 @@ impl ApLink {
                     Ok(Incoming::Nothing)
                 }
                 Some(s) => match s.read(buf).await {
-                    Ok(0) | Err(_) => {
+                    Ok(0) => {
                         tracing::warn!("autopilot link: {} closed; reconnecting", self.ep);
+                        *stream = None;
+                        *next_try = Instant::now() + RECONNECT;
+                        Ok(Incoming::Nothing)
+                    }
+                    Err(e) => {
+                        tracing::warn!("autopilot link: {} failed ({e}); reconnecting", self.ep);
                         *stream = None;
                         *next_try = Instant::now() + RECONNECT;
                         Ok(Incoming::Nothing)
@@ -152,7 +158,8 @@ impl ApLink {
                 stream, next_try, ..
             } => {
                 if let Some(s) = stream {
-                    if s.write_all(bytes).await.is_err() {
+                    if let Err(e) = s.write_all(bytes).await {
+                        tracing::warn!("autopilot link: {} failed ({e}); reconnecting", self.ep);
                         *stream = None;
                         *next_try = Instant::now() + RECONNECT;
                     }

@@ -17,7 +17,7 @@
 //! bind = "0.0.0.0:14600"               # the team link's own UDP socket
 //! peers = ["127.0.0.1:14601"]          # teammates' team sockets
 //! [airframe]                           # optional; these are the defaults
-//! airspeed_min = 15.0                  # m/s, the autopilot's limits (ARSPD_FBW_MIN/MAX)
+//! airspeed_min = 15.0                  # m/s, the autopilot's limits (AIRSPEED_MIN/MAX)
 //! airspeed_max = 35.0
 //! roll_limit_deg = 30.0
 //! [params]                             # optional: defaults for COOP_* before the params file
