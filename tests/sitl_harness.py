@@ -263,6 +263,19 @@ def write(name, text):
     return p
 
 
+def items(text, fence=False):
+    """Mission or fence items from QGC WPL text, as MAVProxy's loaders read them."""
+    from pymavlink import mavwp
+
+    if fence:
+        f = mavwp.MissionItemProtocol_Fence()
+        f.load(write("fence.txt", text))
+        return [f.item(i) for i in range(f.count())]
+    wp = mavwp.MAVWPLoader()
+    wp.load(write("mission.txt", text))
+    return [wp.wp(i) for i in range(wp.count())]
+
+
 def upload(conn, items, mission_type, legacy=False, target=(1, 1)):
     """Uploads loader items as a GCS would; returns the final MISSION_ACK (or None)."""
     drain(conn)

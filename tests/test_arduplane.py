@@ -33,12 +33,12 @@ import unittest
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 from sitl_harness import (  # noqa: E402
-    COTIMING, ROOT, Daemon, drain, load_dialect, set_param, start_mission, upload, terminate, wait_for, write,
+    COTIMING, ROOT, Daemon, drain, load_dialect, items, set_param, start_mission, upload, terminate, wait_for, write,
 )
 
 mav = load_dialect()
 
-from pymavlink import mavutil, mavwp  # noqa: E402
+from pymavlink import mavutil  # noqa: E402
 
 SPEEDUP = 5
 # ArduPlane's SITL home (CMAC, Canberra).
@@ -84,16 +84,6 @@ def fence_text(threats):
         lat, lon = geo(n, e)
         lines.append("%d\t0\t0\t5004\t%g\t0\t0\t0\t%.7f\t%.7f\t0\t1" % (len(lines) - 1, r, lat, lon))
     return "\n".join(lines) + "\n"
-
-
-def items(text, fence=False):
-    if fence:
-        f = mavwp.MissionItemProtocol_Fence()
-        f.load(write("fence.txt", text))
-        return [f.item(i) for i in range(f.count())]
-    wp = mavwp.MAVWPLoader()
-    wp.load(write("mission.txt", text))
-    return [wp.wp(i) for i in range(wp.count())]
 
 
 def free_udp_port():

@@ -17,12 +17,12 @@ import unittest
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 from sitl_harness import (  # noqa: E402
-    Daemon, Sitl, connect, drain, load_dialect, set_param, start_mission, upload, wait_for, write,
+    Daemon, Sitl, connect, drain, load_dialect, set_param, items, start_mission, upload, wait_for, write,
 )
 
 mav = load_dialect()
 
-from pymavlink import mavutil, mavwp  # noqa: E402
+from pymavlink import mavutil  # noqa: E402
 
 ORIGIN = (40.2338, -111.6585)
 COMPANION = (1, 191)
@@ -79,16 +79,6 @@ def local(lat, lon):
     n = math.radians(lat - ORIGIN[0]) * R_EARTH
     e = math.radians(lon - ORIGIN[1]) * R_EARTH * math.cos(math.radians(ORIGIN[0]))
     return n, e
-
-
-def items(text, fence=False):
-    if fence:
-        f = mavwp.MissionItemProtocol_Fence()
-        f.load(write("fence.txt", text))
-        return [f.item(i) for i in range(f.count())]
-    wp = mavwp.MAVWPLoader()
-    wp.load(write("mission.txt", text))
-    return [wp.wp(i) for i in range(wp.count())]
 
 
 class Flight:

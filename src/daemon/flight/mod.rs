@@ -308,6 +308,17 @@ impl Flight {
         );
     }
 
+    /// Asks for the target's altitude, in the frame its mission item gives it.
+    fn target_altitude(&self, out: &mut Vec<Out>, target: &crate::daemon::world::Target) {
+        self.command_int(
+            out,
+            MavCmd::MAV_CMD_GUIDED_CHANGE_ALTITUDE,
+            target.alt_frame,
+            [0.0; 4],
+            target.alt as f32,
+        );
+    }
+
     fn set_guided(&self, out: &mut Vec<Out>) {
         self.send(
             out,
@@ -613,13 +624,7 @@ impl Flight {
                     hold: false,
                 });
                 self.set_guided(out);
-                self.command_int(
-                    out,
-                    MavCmd::MAV_CMD_GUIDED_CHANGE_ALTITUDE,
-                    w.target.alt_frame,
-                    [0.0; 4],
-                    w.target.alt as f32,
-                );
+                self.target_altitude(out, &w.target);
                 if stores.mission_id != r.mission_id || stores.fence_id != r.fence_id {
                     self.say(
                         out,

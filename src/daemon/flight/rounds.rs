@@ -602,13 +602,7 @@ impl Flight {
             self.set_guided(out);
         }
         self.saw_guided = false;
-        self.command_int(
-            out,
-            MavCmd::MAV_CMD_GUIDED_CHANGE_ALTITUDE,
-            w.target.alt_frame,
-            [0.0; 4],
-            w.target.alt as f32,
-        );
+        self.target_altitude(out, &w.target);
         let kind = if first { "planned" } else { "replanned" };
         let offset = self.tel.map_or(0.0, |t| t.clock_offset);
         let since = self.tel.map_or(t0, |t| t.m.t) - t0;
