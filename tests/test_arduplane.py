@@ -125,6 +125,10 @@ class ArduPlane:
         if self.gcs.wait_heartbeat(timeout=60) is None:
             raise RuntimeError("ArduPlane did not start")
         self.gcs.target_system, self.gcs.target_component = 1, 1
+        # The arrival is judged from the positions the ground station sees: 10 Hz of them, as
+        # the daemon has (ArduPlane streams a few Hz to a GCS by default).
+        self.gcs.mav.command_long_send(1, 1, mav.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+                                       mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 100_000, 0, 0, 0, 0, 0)
         return self
 
     def __exit__(self, *exc):
@@ -268,7 +272,7 @@ def tlog_rates(path, since_boot, until_boot):
                  "(build it from https://github.com/ArduPilot/ardupilot: "
                  "./waf configure --board sitl && ./waf plane)")
 class RealArduPlane(unittest.TestCase):
-    def fly(self, wind=None, popup=False, forge=False):
+    def fly(self, wind=None, popup=False, forge=False, threats=THREATS):
         with ArduPlane(arduplane(), wind=wind) as ap:
             ap.take_off(self)
             cfg = ('[airframe]\nairspeed_min = 10.0\nairspeed_max = 30.0\nroll_limit_deg = 45.0\n')
@@ -294,7 +298,7 @@ class RealArduPlane(unittest.TestCase):
                 # The mission and fence come after the daemon started (ArduPlane gives no ids).
                 self.assertEqual(upload(ap.gcs, items(mission_text()), mav.MAV_MISSION_TYPE_MISSION).type,
                                  mav.MAV_MISSION_ACCEPTED)
-                self.assertEqual(upload(ap.gcs, items(fence_text(THREATS), True), mav.MAV_MISSION_TYPE_FENCE).type,
+                self.assertEqual(upload(ap.gcs, items(fence_text(threats), True), mav.MAV_MISSION_TYPE_FENCE).type,
                                  mav.MAV_MISSION_ACCEPTED)
                 pv = set_param(ap.gcs, "COOP_TURN_RATE", 10.0, sysid=1, tries=5)
                 self.assertIsNotNone(pv, "PARAM_SET to component 191 through ArduPlane")
@@ -324,7 +328,7 @@ class RealArduPlane(unittest.TestCase):
                     n, e = track[int(0.55 * len(track))]
                     result["popup"] = (n, e)
                     before = len(w.texts)
-                    a = upload(ap.gcs, items(fence_text(THREATS + [(n, e, 120)]), True), mav.MAV_MISSION_TYPE_FENCE)
+                    a = upload(ap.gcs, items(fence_text(threats + [(n, e, 120)]), True), mav.MAV_MISSION_TYPE_FENCE)
                     self.assertEqual(a.type, mav.MAV_MISSION_ACCEPTED)
                     t_up = time.time()
                     ok = w.until(lambda w: any(t.startswith("replanned") for t in w.texts[before:]), 15)
@@ -366,6 +370,13 @@ class RealArduPlane(unittest.TestCase):
 
     def test_six_metres_a_second_of_wind(self):
         self.fly(wind=(6.0, 240.0))
+
+    def test_wind_and_a_u_turn_just_before_the_target(self):
+        # One more threat on the direct way: the path goes round and comes back to the target
+        # through a left turn of about 100 degrees 15-20 s before it: the case that arrived
+        # 1-3 s early while the tracker followed a point moving at constant ground speed with a
+        # fixed course lead.
+        self.fly(wind=(6.0, 240.0), threats=[(1756, 615, 80)] + THREATS)
 
 
 if __name__ == "__main__":

@@ -17,6 +17,7 @@ pub mod heartbeat;
 pub mod link;
 pub mod mission_client;
 pub mod node;
+pub mod pacing;
 pub mod param_server;
 pub mod params;
 pub mod pilot;

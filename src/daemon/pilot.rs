@@ -4,12 +4,14 @@
 //!
 //! Pure: measurements in, actions out.
 
+use crate::daemon::pacing::Pacing;
 use crate::daemon::planner::Plan;
 use crate::daemon::tracker::{Measured, Setpoint, Tracker, TrackerConfig};
 use crate::geom::{V2, wrap_pi};
 
-/// Setpoints go out at least this often (vehicle time, s)...
-pub const SETPOINT_PERIOD: f64 = 0.2;
+/// Setpoints go out at least this often (vehicle time, s): a little more than 5 Hz, so that
+/// 5 Hz holds over any window, its ends included...
+pub const SETPOINT_PERIOD: f64 = 0.19;
 /// ...give or take the jitter of the telemetry that carries them (a real autopilot's 10 Hz
 /// reports come 95-105 ms apart: without this, every third report instead of every second).
 pub const SETPOINT_SLACK: f64 = 0.03;
@@ -61,11 +63,15 @@ pub struct Flown {
 pub struct Pilot {
     tracker: Tracker,
     flown: Option<Flown>,
+    /// The flown plan's path prepared for pacing.
+    pacing: Option<Pacing>,
     /// A re-plan that starts later on the flown path (its t0), taken over when that time comes.
     pending: Option<Flown>,
     last_t: f64,
     phase: Phase,
     last_sent: Option<(f64, Setpoint)>,
+    /// When the next periodic setpoint is due (vehicle s).
+    next_due: f64,
     last: Option<Setpoint>,
     /// Previous measurement and its distance to the target, for the closest approach.
     prev: Option<(Measured, f64)>,
@@ -77,10 +83,12 @@ impl Pilot {
         Pilot {
             tracker: Tracker::new(cfg),
             flown: None,
+            pacing: None,
             pending: None,
             last_t: f64::NEG_INFINITY,
             phase: Phase::Idle,
             last_sent: None,
+            next_due: f64::NEG_INFINITY,
             last: None,
             prev: None,
             closest: f64::INFINITY,
@@ -131,6 +139,8 @@ impl Pilot {
     }
 
     fn take(&mut self, f: Flown) {
+        self.pacing = (!f.hold).then(|| Pacing::new(&f.plan.path));
+        self.tracker.new_path();
         self.flown = Some(f);
         self.phase = Phase::Flying;
         self.last_sent = None;
@@ -201,6 +211,12 @@ impl Pilot {
             });
             return out;
         }
+        if tau <= end {
+            if let Some(pc) = &self.pacing {
+                let sp = self.tracker.follow(pc, tau.max(0.0), m);
+                return self.send(m.t, sp, out);
+            }
+        }
         // Past the end the reference runs on along the last heading, so a late aircraft is
         // still pulled through the target.
         let mut r = f.plan.path.sample(tau.clamp(0.0, end));
@@ -220,15 +236,26 @@ impl Pilot {
     /// `sp` goes out when due: at least every SETPOINT_PERIOD, at once on a large change.
     fn send(&mut self, t: f64, sp: Setpoint, mut out: Vec<Action>) -> Vec<Action> {
         self.last = Some(sp);
+        let periodic = t >= self.next_due - SETPOINT_SLACK;
         let due = match self.last_sent {
             None => true,
-            Some((t0, s)) => {
-                t - t0 >= SETPOINT_PERIOD - SETPOINT_SLACK
+            Some((_, s)) => {
+                periodic
                     || wrap_pi(sp.course - s.course).abs() > 5f64.to_radians()
                     || (sp.airspeed - s.airspeed).abs() > 1.0
             }
         };
         if due {
+            // The periodic sends keep to a grid of SETPOINT_PERIOD, not to the last send: with
+            // jittery telemetry a period counted from each send would average a little longer.
+            if periodic || self.last_sent.is_none() {
+                self.next_due = if t - self.next_due > SETPOINT_PERIOD {
+                    t + SETPOINT_PERIOD
+                } else {
+                    self.next_due + SETPOINT_PERIOD
+                };
+            }
+            self.tracker.commanded(sp.course);
             self.last_sent = Some((t, sp));
             out.push(Action::Setpoint(sp));
         }
@@ -308,6 +335,38 @@ mod tests {
     }
 
     /// A re-plan that starts later on the path waits for its time.
+    /// Telemetry 60-140 ms apart (10 Hz with jitter): periodic setpoints still average at
+    /// least 5 Hz, because the period is kept on a grid and not counted from each send.
+    #[test]
+    fn setpoints_keep_5_hz_over_jittery_telemetry() {
+        let f = flown();
+        let t0 = f.plan.t0;
+        let mut p = Pilot::new(TrackerConfig::default());
+        p.fly(f.clone());
+        let (mut tau, mut seed, mut sent) = (0.0, 12345u64, 0usize);
+        while tau < 200.0 {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            tau += 0.06 + 0.08 * ((seed >> 33) as f64 / (1u64 << 31) as f64);
+            let r = f.plan.path.sample(tau);
+            let m = Measured {
+                t: t0 + tau,
+                pos: r.pos,
+                vel: unit(r.heading) * r.speed,
+                yaw: r.heading,
+                airspeed: r.speed,
+            };
+            sent += p
+                .on_measurement(&m)
+                .iter()
+                .filter(|a| matches!(a, Action::Setpoint(_)))
+                .count();
+        }
+        let rate = sent as f64 / tau;
+        assert!((5.0..5.6).contains(&rate), "{rate} Hz");
+    }
+
     #[test]
     fn a_spliced_plan_takes_over_at_its_start() {
         let f = flown();

@@ -55,8 +55,12 @@ pub const END_TRIES: u32 = 3;
 pub const END_RETRY_S: f64 = 2.0;
 /// How long a hold lasts at most (vehicle s): far longer than any agreement.
 pub const HOLD_S: f64 = 1800.0;
-/// Airspeed kept in hand beyond the wind when narrowing the planning speeds (m/s).
-pub const WIND_MARGIN: f64 = 1.0;
+/// Airspeed kept in hand beyond the wind when narrowing the planning speeds (m/s): the
+/// pacing needs room to slow down and speed up, and a real autopilot's energy controller
+/// does not reach its limits promptly, least of all in a turn (ArduPlane SITL with
+/// AIRSPEED_MIN 10 held 13-14 m/s in turns when asked for 10). Each m/s costs the team
+/// timing flexibility: at 2.5 the 6 m/s team sequence in tests/team_sim.rs no longer fits.
+pub const WIND_MARGIN: f64 = 2.0;
 
 /// What the daemon is configured as, for the flight.
 #[derive(Debug, Clone)]

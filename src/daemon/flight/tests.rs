@@ -432,11 +432,11 @@ fn planning_speeds_leave_room_for_the_wind() {
     let p = CoopParams::default(); // 20..28 m/s
     assert_eq!(planning_params(&p, &af, V2::zeros(), 1.0), p);
     let windy = planning_params(&p, &af, V2::new(3.0, 4.0), 1.0); // 5 m/s
-    assert_eq!(windy.get(params::V_MIN), 21.0);
-    assert_eq!(windy.get(params::V_MAX), 28.0);
-    // At 1,487 m (EAS = 0.93 TAS), 15 EAS is 16.1 TAS: 22.1 m/s over the ground downwind.
+    assert_eq!(windy.get(params::V_MIN), 15.0 + 5.0 + WIND_MARGIN);
+    assert_eq!(windy.get(params::V_MAX), 35.0 - 5.0 - WIND_MARGIN);
+    // At 1,487 m (EAS = 0.93 TAS), 15 EAS is 16.1 TAS: 23.6 m/s over the ground downwind.
     let high = planning_params(&p, &af, V2::new(3.0, 4.0), 0.93);
-    assert!((high.get(params::V_MIN) - (15.0 / 0.93 + 6.0)).abs() < 1e-5);
+    assert!((high.get(params::V_MIN) - (15.0 / 0.93 + 5.0 + WIND_MARGIN)).abs() < 1e-5);
     let gale = planning_params(&p, &af, V2::new(0.0, 15.0), 1.0); // nothing left: as set
     assert_eq!(gale, p);
 }
