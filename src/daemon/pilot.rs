@@ -65,6 +65,8 @@ pub struct Pilot {
     flown: Option<Flown>,
     /// The flown plan's path prepared for pacing.
     pacing: Option<Pacing>,
+    /// The last plan flown that was not a hold: what a failed re-agreement goes back to.
+    last_plan: Option<Flown>,
     /// A re-plan that starts later on the flown path (its t0), taken over when that time comes.
     pending: Option<Flown>,
     last_t: f64,
@@ -84,6 +86,7 @@ impl Pilot {
             tracker: Tracker::new(cfg),
             flown: None,
             pacing: None,
+            last_plan: None,
             pending: None,
             last_t: f64::NEG_INFINITY,
             phase: Phase::Idle,
@@ -138,7 +141,28 @@ impl Pilot {
         self.take(f);
     }
 
+    /// Back from a hold to the last plan that was not one (a re-agreement failed): its id,
+    /// or `None` when the hold is all there is.
+    pub fn back_to_last_plan(&mut self) -> Option<u16> {
+        if !self.flown.as_ref().is_some_and(|f| f.hold) {
+            return None;
+        }
+        let f = self.last_plan.clone()?;
+        let id = f.id;
+        self.pending = None;
+        self.take(f);
+        Some(id)
+    }
+
+    /// A new mission: no plan of an earlier one is gone back to.
+    pub fn forget_last_plan(&mut self) {
+        self.last_plan = None;
+    }
+
     fn take(&mut self, f: Flown) {
+        if !f.hold {
+            self.last_plan = Some(f.clone());
+        }
         self.pacing = (!f.hold).then(|| Pacing::new(&f.plan.path));
         self.tracker.new_path();
         self.flown = Some(f);
@@ -151,6 +175,7 @@ impl Pilot {
     /// Stops tracking (the mission was cleared); the autopilot keeps its last setpoints.
     pub fn stop(&mut self) {
         self.flown = None;
+        self.last_plan = None;
         self.pending = None;
         self.phase = Phase::Idle;
     }

@@ -98,6 +98,7 @@ impl Flight {
         self.retry_at = None;
         self.begin(&tel);
         self.update_ready();
+        self.pilot.forget_last_plan();
         self.hold_here(&tel.m);
         self.set_guided(out);
         let mut ev = Vec::new();
@@ -542,6 +543,22 @@ impl Flight {
             MavSeverity::MAV_SEVERITY_ERROR,
             format!("{who}timing cannot be met: {error}"),
         );
+        let back = if flown_plan(&self.pilot).is_none() && self.in_mission() {
+            // Holding for a re-agreement that failed: the last good plan flies on.
+            self.pilot.back_to_last_plan()
+        } else {
+            None
+        };
+        if let Some(id) = back {
+            self.say(
+                out,
+                MavSeverity::MAV_SEVERITY_WARNING,
+                format!("back to plan {id} from the hold; trying again in {RETRY_S:.0} s"),
+            );
+            self.retry_at = self.now_v().map(|t| t + RETRY_S);
+            self.status(out);
+            return;
+        }
         match flown_plan(&self.pilot).map(|_| self.plan_id) {
             None => {
                 self.say(

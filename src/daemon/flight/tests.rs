@@ -329,6 +329,44 @@ fn falling_behind_beyond_the_speed_range_makes_the_team_re_agree() {
     assert!((j.start.pos - stuck.m.pos).norm() < 25.0 * (j.start.t - when) + 1.0);
 }
 
+/// A re-agreement whose planning fails (here: no path from the hold) leaves the UAV on the
+/// last good plan, not on the hold and not out of the mission; it tries again later.
+#[test]
+fn a_failed_re_agreement_goes_back_to_the_last_good_plan() {
+    let mut f = flight(&[]);
+    ready(&mut f, T0, true);
+    let first_out = start(&mut f, 0.0);
+    settle(&mut f, 0.0, first_out);
+    let plan = f.pilot().latest().unwrap().clone();
+    assert!(!plan.hold);
+    let mut t = plan.plan.t0;
+    let stuck = along(&f, t + 20.0, 0.0);
+    let mut job = None;
+    while t < plan.plan.t0 + 300.0 && job.is_none() {
+        let mut m = stuck;
+        m.m.t = t + 20.0;
+        job = jobs(&f.on_telemetry(0.0, m)).pop();
+        t += 0.1;
+    }
+    let j = job.expect("re-agreed");
+    assert!(f.pilot().latest().unwrap().hold, "held for the round");
+    let why = crate::wpp::WppError::BadParams("no walk can be flown (a test)");
+    let out = f.on_planned(0.0, j.id, Err(PlanError::Wpp(why)));
+    let said = texts(&out);
+    assert!(
+        said.iter()
+            .any(|x| x.contains(&format!("back to plan {}", plan.id))),
+        "{said:?}"
+    );
+    assert!(
+        !said.iter().any(|x| x.contains("mission not started")),
+        "{said:?}"
+    );
+    let now = f.pilot().latest().unwrap();
+    assert!(!now.hold && now.id == plan.id && f.pilot().phase() == Phase::Flying);
+    assert!(f.in_mission());
+}
+
 #[test]
 fn someone_else_changing_the_mode_pauses_the_mission_and_leaves_the_team() {
     let mut f = flight(&[]);
