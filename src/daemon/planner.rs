@@ -401,11 +401,12 @@ mod tests {
         let late = plan_alone(&w, &q, 1, &start, None).unwrap();
         assert!((late.arrival - first.arrival).abs() < 1e-6);
         assert!((late.ts - (late.arrival - 40.0)).abs() < 1e-6);
-        // COOP_TS_MIN bounds Ts (not the arrival): with DELTA 40, Ts >= t0 + 270 puts the
-        // arrival at t0 + 310 at the earliest.
-        let bounded = plan_alone(&w, &q, 1, &start, Some(1000.0 + 270.0)).unwrap();
-        assert!(bounded.ts >= 1270.0 - 1e-6, "Ts {}", bounded.ts);
-        assert!(bounded.arrival >= 1310.0 - 1e-6);
+        // COOP_TS_MIN bounds Ts (not the arrival): with DELTA 40, Ts at least 5 s later than the
+        // optimum puts the arrival at least 45 s after it.
+        let ts_min = late.ts + 5.0;
+        let bounded = plan_alone(&w, &q, 1, &start, Some(ts_min)).unwrap();
+        assert!(bounded.ts >= ts_min - 1e-6, "Ts {}", bounded.ts);
+        assert!(bounded.arrival >= ts_min + 40.0 - 1e-6);
         // Re-planned half-way from the flown path: starts exactly there.
         let from = splice(
             &first,
@@ -423,7 +424,12 @@ mod tests {
         assert_eq!(twice.path.prims(), again.path.prims());
         // A pop-up keep-out on the path ahead: the re-plan avoids it.
         let mut popped = w.clone();
-        let ahead = first.path.sample(0.6 * first.path.duration()).pos;
+        // 700 m down the path from the re-plan point: room for the entry turn (radius
+        // v_max / c, 200 m here) before it.
+        let ahead = first
+            .path
+            .sample(0.5 * first.path.duration() + 700.0 / first.speed)
+            .pos;
         popped.threats.push(ahead);
         popped.keep_out.push((ahead, 120.0));
         let s = splice(

@@ -15,6 +15,7 @@
 //! cost found is below the next walk's lower bound, no walk not yet seen can be better: the
 //! answer is exactly the one an all-exact search would give.
 
+pub mod merge;
 pub mod voronoi;
 pub mod walks;
 
@@ -65,7 +66,8 @@ pub struct Candidate {
     pub length: f64,
     /// Exposure `I` of the route (m^-3).
     pub exposure: f64,
-    /// The walk's cost at the search speed, by which candidates are ranked.
+    /// The route's cost at the search speed, by which candidates are ranked (the walk's cost
+    /// when the route is the walk as it stands).
     pub search_cost: f64,
     /// Speeds at which the smoother can fly it, within the UAV's limits.
     pub v_lo: f64,
@@ -285,6 +287,7 @@ impl Planner {
         params: &SearchParams,
     ) -> Result<(Vec<Candidate>, SearchStats), WppError> {
         let w = params.weights;
+        let vs = params.search_speed.unwrap_or(0.5 * (veh.v_min + veh.v_max));
         // The entry turn depends only on a walk's first vertex: work it out once per vertex.
         let mut entries: std::collections::HashMap<u32, Option<Option<V2>>> = Default::default();
         let mut keep_out_cache = crate::dts::KeepOutCache::default();
@@ -307,21 +310,28 @@ impl Planner {
                     &walk.vertices,
                     entry,
                     &me.keep_out,
+                    me.graph.area(),
                     &mut keep_out_cache,
                 )
             },
-            |me, _, walk, exposures, cost, (route, v_hi)| {
+            |me, _, walk, exposures, _cost, (route, v_hi, merged)| {
                 me.candidate(
                     veh,
                     route,
                     v_hi,
-                    walk.vertices.len(),
+                    (!merged).then_some(walk.vertices.len()),
                     exposures,
-                    cost.cost,
+                    vs,
                     w,
                 )
             },
         )
+        .map(|(mut c, stats)| {
+            // Ranked by what is flown: a merged route may cost a little more or less than its
+            // walk (stable, so equal costs keep the walks' order).
+            c.sort_by(|a, b| a.search_cost.total_cmp(&b.search_cost));
+            (c, stats)
+        })
     }
 
     /// The k cheapest walks of the graph for `veh`, best first, whether flyable or not (the
@@ -454,30 +464,42 @@ impl Planner {
         Ok((found.into_iter().map(|(_, _, c)| c).collect(), stats))
     }
 
-    /// The candidate for a flyable route made from a walk of `n` vertices.
+    /// The candidate for a flyable route: made from a walk of `n` vertices as it stands (`Some(n)`:
+    /// the exposures of the walk's inner edges are reused), or with short legs merged (`None`:
+    /// every leg of the route is summed afresh). Its search cost is the route's own.
     #[allow(clippy::too_many_arguments)]
     fn candidate(
         &self,
         veh: &Vehicle,
         route: Route,
         v_hi: f64,
-        n: usize,
+        walk_len: Option<usize>,
         exposures: &[f64],
-        search_cost: f64,
+        vs: f64,
         w: CostWeights,
     ) -> Option<Candidate> {
-        // Exposure: graph edges strictly inside the walk are exact already; the first and the
-        // last segments of the route are recomputed for the exact start, entry point and target.
         let wp = route.waypoints();
-        let first_inner = wp.len() - (n - 1); // index of the walk's second vertex in the route
         let mut exposure = 0.0;
-        for s in wp[..=first_inner].windows(2) {
-            exposure += self.field.exposure(s[0], s[1]);
+        match walk_len {
+            // Graph edges strictly inside the walk are exact already; the first and the last
+            // segments of the route are recomputed for the exact start, entry point and target.
+            Some(n) => {
+                let first_inner = wp.len() - (n - 1); // the walk's second vertex in the route
+                for s in wp[..=first_inner].windows(2) {
+                    exposure += self.field.exposure(s[0], s[1]);
+                }
+                if n >= 3 {
+                    exposure += exposures[1..n - 2].iter().sum::<f64>();
+                    exposure += self.field.exposure(wp[wp.len() - 2], wp[wp.len() - 1]);
+                }
+            }
+            None => {
+                for s in wp.windows(2) {
+                    exposure += self.field.exposure(s[0], s[1]);
+                }
+            }
         }
-        if n >= 3 {
-            exposure += exposures[1..n - 2].iter().sum::<f64>();
-            exposure += self.field.exposure(wp[wp.len() - 2], wp[wp.len() - 1]);
-        }
+        let search_cost = w.cost(route.length(), exposure, vs);
         let length = route.length();
         let piece = Piece::for_path(length, exposure, veh.v_min, v_hi, &w)?;
         Some(Candidate {
@@ -534,16 +556,21 @@ impl Planner {
     }
 }
 
-/// The route a walk would be flown on and its highest flyable speed, or the speed it would
-/// allow (negative: not at all) when that is below `v_min`.
+/// The route a walk would be flown on, its highest flyable speed and whether short legs were
+/// merged, or the speed it would allow (negative: not at all) when that is below `v_min`.
+///
+/// The walk as it stands is taken when it can be flown up to `v_max`; otherwise its short legs
+/// are merged for flight up to `v_max` ([`merge::merge_short_legs`], new legs kept out of the
+/// keep-outs and inside the area) and the merged route is taken if it can be flown faster.
 fn flyable_route(
     veh: &Vehicle,
     aug: &Augmented,
     vertices: &[u32],
     entry: Option<Option<V2>>,
     keep_out: &[(V2, f64)],
+    area: Rect,
     keep_out_cache: &mut crate::dts::KeepOutCache,
-) -> Result<(Route, f64), f64> {
+) -> Result<(Route, f64, bool), f64> {
     // The walk's points, with the exact start and target (they may have merged into a vertex
     // within the tolerance).
     let mut pts: Vec<V2> = vertices.iter().map(|&v| aug.points[v as usize]).collect();
@@ -551,17 +578,75 @@ fn flyable_route(
     pts[0] = veh.start;
     pts[n - 1] = veh.target;
     let entry = entry.ok_or(-1.0)?;
-    let route =
-        Route::with_entry_point(veh.start, entry.map(|p| (p, veh.entry_radius())), &pts[1..])
-            .map_err(|_| -1.0)?;
-    let v_hi = route
-        .max_speed(veh.turn_rate)
-        .min(route.keep_out_speed_cached(keep_out, veh.turn_rate, keep_out_cache))
-        .min(veh.v_max);
-    if v_hi < veh.v_min {
-        return Err(v_hi);
+    let fixed = entry.map(|p| (p, veh.entry_radius()));
+    let route = Route::with_entry_point(veh.start, fixed, &pts[1..]).map_err(|_| -1.0)?;
+    let speed = |r: &Route, cache: &mut crate::dts::KeepOutCache| {
+        r.max_speed(veh.turn_rate)
+            .min(r.keep_out_speed_cached(keep_out, veh.turn_rate, cache))
+            .min(approach_speed(r, veh, fixed.is_some()))
+            .min(veh.v_max)
+    };
+    let v_walk = speed(&route, keep_out_cache);
+    let mut best = (route, v_walk, false);
+    if v_walk < veh.v_max {
+        let mut wp = best.0.waypoints().to_vec();
+        // The start, and the entry point when the route has one, stay.
+        let has_entry = fixed.is_some_and(|(p, _)| wp.get(1) == Some(&p) && wp.len() > 2);
+        let first_free = if has_entry { 2 } else { 1 };
+        let clear = |a: V2, b: V2| {
+            area.contains(a)
+                && area.contains(b)
+                && keep_out
+                    .iter()
+                    .all(|&(h, r)| crate::geom::point_segment_distance(h, a, b) >= r)
+        };
+        let removed = merge::merge_short_legs(
+            &mut wp,
+            first_free,
+            Some(veh.entry_radius()),
+            veh.v_max,
+            veh.turn_rate,
+            clear,
+        );
+        if removed > 0 {
+            let rest = &wp[first_free..];
+            if let Ok(merged) = Route::with_entry_point(veh.start, fixed, rest) {
+                let v = speed(&merged, keep_out_cache);
+                if v > v_walk {
+                    best = (merged, v, true);
+                }
+            }
+        }
     }
-    Ok((route, v_hi))
+    if best.1 < veh.v_min {
+        return Err(best.1);
+    }
+    Ok(best)
+}
+
+/// Straight flight (s) the route keeps before the target after its last corner manoeuvre, so
+/// that the tracker has settled on the line when it passes the target: a manoeuvre that ends
+/// at the target itself is flown with the tracker still catching up (34 m off at 28 m/s in the
+/// team simulation before this margin).
+pub const APPROACH_S: f64 = 3.0;
+
+/// The highest speed at which the last leg holds its corner's manoeuvre and [`APPROACH_S`]
+/// of straight flight (`f64::INFINITY` when the route has no corner).
+fn approach_speed(r: &Route, veh: &Vehicle, has_entry: bool) -> f64 {
+    let wp = r.waypoints();
+    let n = wp.len();
+    if n < 3 {
+        return f64::INFINITY;
+    }
+    let len = (wp[n - 1] - wp[n - 2]).norm();
+    let alpha = crate::geom::turn_angle(wp[n - 2] - wp[n - 3], wp[n - 1] - wp[n - 2]);
+    let reach = crate::dts::corner_reach(alpha);
+    if has_entry && n == 3 {
+        // The last corner is the entry turn, of fixed radius.
+        let room = len - veh.entry_radius() * reach;
+        return if room < 0.0 { -1.0 } else { room / APPROACH_S };
+    }
+    len / (reach / veh.turn_rate + APPROACH_S)
 }
 
 struct Extra {
