@@ -30,6 +30,10 @@ pub struct Candidates {
     pub turn_rate: f64,
     /// In cost order: the pieces of the coordination function.
     pub candidates: Vec<Candidate>,
+    /// Walks the search examined, and whether it stopped at its cap before proving these the
+    /// best (then they may not be; said, as `cotiming plan` says it).
+    pub walks: usize,
+    pub truncated: bool,
 }
 
 impl Candidates {
@@ -109,11 +113,13 @@ pub fn candidates(world: &World, p: &CoopParams, at: &Measured) -> Result<Candid
         weights: weights(p),
         search_speed: None,
     };
-    let candidates = planner.plan(&veh, &search)?.0;
+    let (candidates, stats) = planner.plan(&veh, &search)?;
     Ok(Candidates {
         start: *at,
         turn_rate: veh.turn_rate,
         candidates,
+        walks: stats.walks_enumerated,
+        truncated: stats.truncated,
     })
 }
 

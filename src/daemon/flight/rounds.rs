@@ -381,6 +381,17 @@ impl Flight {
             let took = (now - asked).max(0.0);
             self.plan_wall = 0.5 * self.plan_wall + 0.5 * took;
             let ts_min = self.ts_min();
+            if let Some(c) = result.as_ref().ok().filter(|c| c.truncated) {
+                self.say(
+                    &mut out,
+                    MavSeverity::MAV_SEVERITY_WARNING,
+                    format!(
+                        "path search stopped at its cap of {} walks: these {} paths may not be the best",
+                        c.walks,
+                        c.candidates.len()
+                    ),
+                );
+            }
             let Some(work) = &mut self.work else {
                 return out;
             };

@@ -367,6 +367,23 @@ fn a_failed_re_agreement_goes_back_to_the_last_good_plan() {
     assert!(f.in_mission());
 }
 
+/// A path search that stopped at its walk cap is said (as `cotiming plan` notes it), and its
+/// paths are still offered; a complete one is not mentioned.
+#[test]
+fn a_truncated_path_search_is_said() {
+    for truncated in [false, true] {
+        let mut f = flight(&[]);
+        ready(&mut f, T0, true);
+        let out = start(&mut f, 0.0);
+        let j = jobs(&out).pop().expect("a planning job");
+        let mut c = j.run().expect("paths");
+        c.truncated = truncated;
+        let said = texts(&f.on_planned(0.0, j.id, Ok(c)));
+        let warned = said.iter().any(|x| x.contains("stopped at its cap"));
+        assert_eq!(warned, truncated, "{said:?}");
+    }
+}
+
 #[test]
 fn someone_else_changing_the_mode_pauses_the_mission_and_leaves_the_team() {
     let mut f = flight(&[]);
