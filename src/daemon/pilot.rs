@@ -295,6 +295,18 @@ mod tests {
     use crate::daemon::tracker::Measured;
     use crate::geom::unit;
 
+    /// The aircraft exactly on `f`'s path at vehicle time `t`, at the plan's speed.
+    fn on_plan(f: &Flown, t: f64) -> Measured {
+        let r = f.plan.path.sample(t - f.plan.t0);
+        Measured {
+            t,
+            pos: r.pos,
+            vel: unit(r.heading) * r.speed,
+            yaw: r.heading,
+            airspeed: r.speed,
+        }
+    }
+
     fn flown() -> Flown {
         let w = crate::daemon::world::tests::world();
         let p = crate::daemon::params::CoopParams::default();
@@ -330,14 +342,7 @@ mod tests {
         let mut k = 0;
         while arrived.is_none() && k < 100_000 {
             let tau = k as f64 * 0.1 + 0.037;
-            let r = f.plan.path.sample(tau);
-            let m = Measured {
-                t: t0 + tau,
-                pos: r.pos,
-                vel: unit(r.heading) * r.speed,
-                yaw: r.heading,
-                airspeed: r.speed,
-            };
+            let m = on_plan(&f, t0 + tau);
             for a in p.on_measurement(&m) {
                 match a {
                     Action::Setpoint(_) => sent += 1,
@@ -374,14 +379,7 @@ mod tests {
                 .wrapping_mul(6364136223846793005)
                 .wrapping_add(1442695040888963407);
             tau += 0.06 + 0.08 * ((seed >> 33) as f64 / (1u64 << 31) as f64);
-            let r = f.plan.path.sample(tau);
-            let m = Measured {
-                t: t0 + tau,
-                pos: r.pos,
-                vel: unit(r.heading) * r.speed,
-                yaw: r.heading,
-                airspeed: r.speed,
-            };
+            let m = on_plan(&f, t0 + tau);
             sent += p
                 .on_measurement(&m)
                 .iter()
@@ -397,16 +395,7 @@ mod tests {
         let f = flown();
         let mut p = Pilot::new(TrackerConfig::default());
         p.fly(f.clone());
-        let m = |t: f64| {
-            let r = f.plan.path.sample(t - f.plan.t0);
-            Measured {
-                t,
-                pos: r.pos,
-                vel: unit(r.heading) * r.speed,
-                yaw: r.heading,
-                airspeed: r.speed,
-            }
-        };
+        let m = |t: f64| on_plan(&f, t);
         p.on_measurement(&m(110.0));
         let mut later = f.clone();
         later.id = 2;
