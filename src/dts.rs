@@ -16,14 +16,19 @@
 //! so a path is flyable only up to the speed at which neighbouring corners meet on the legs
 //! between them: [`Route::max_speed`] tells the coordination function which speeds to offer.
 //!
-//! The aircraft's heading at the start is a corner too: the route first flies along the
-//! current heading to an entry point `A` and turns there onto the path with the same
-//! manoeuvre, at a fixed radius chosen by the caller (`v_max / c` keeps it flyable at every
-//! speed, so the route's geometry and length do not depend on the speed flown).
+//! The aircraft's heading at the start is met by an entry turn (`entry`): an arc of fixed
+//! radius, right or left, that leaves the start on its heading and ends pointing at the first
+//! waypoint; or, when that waypoint is inside both turn circles, an entry point `A` ahead on
+//! the heading where the length-matching manoeuvre turns onto the path. The radius is the
+//! caller's (`v_max / c` keeps it flyable at every speed, so the route's geometry and length do
+//! not depend on the speed flown).
 
 use std::f64::consts::PI;
 
 use crate::geom::{V2, cross, heading_of, polyline_length, turn_angle, unit, wrap_pi, x_minus_sin};
+
+mod entry;
+pub use entry::{EntryArc, entry_point};
 
 /// Heading changes below this (rad) are flown straight through.
 pub const STRAIGHT: f64 = 1e-9;
@@ -129,6 +134,9 @@ pub fn corner_reach(alpha: f64) -> f64 {
 /// radius or "the tightest at the speed flown" (`v / c`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Route {
+    /// The entry turn the route begins with; the waypoints then start at its end, on the
+    /// first leg's heading (no corner there).
+    entry: Option<EntryArc>,
     waypoints: Vec<V2>,
     /// Per waypoint (only interior ones matter): `Some(R)` fixed radius, `None` for `v / c`.
     fixed_radius: Vec<Option<f64>>,
@@ -151,6 +159,7 @@ impl Route {
         }
         let n = pts.len();
         Ok(Route {
+            entry: None,
             waypoints: pts,
             fixed_radius: vec![None; n],
         })
@@ -191,12 +200,45 @@ impl Route {
         Ok(route)
     }
 
+    /// A route that begins with the entry turn `arc` and then flies straight through `rest`
+    /// (whose first point the turn must end pointing at, see [`EntryArc::toward`]).
+    pub fn with_entry_arc(arc: EntryArc, rest: &[V2]) -> Result<Route, DtsError> {
+        let mut pts = vec![arc.end()];
+        pts.extend_from_slice(rest);
+        let mut route = Route::new(&pts)?;
+        route.entry = Some(arc);
+        Ok(route)
+    }
+
+    /// The waypoints of the straight legs and corners: from the start, or from the end of the
+    /// entry turn when the route has one ([`Route::entry_arc`]).
     pub fn waypoints(&self) -> &[V2] {
         &self.waypoints
     }
 
+    pub fn entry_arc(&self) -> Option<&EntryArc> {
+        self.entry.as_ref()
+    }
+
+    /// Where the route begins (the aircraft's position when it was planned).
+    pub fn start(&self) -> V2 {
+        self.entry.map_or(self.waypoints[0], |a| a.start)
+    }
+
+    /// The route as a polyline for display: the entry turn in steps of at most 5 degrees,
+    /// then the waypoints.
+    pub fn outline(&self) -> Vec<V2> {
+        let mut out = self
+            .entry
+            .map_or_else(Vec::new, |a| a.points(5f64.to_radians()));
+        out.pop();
+        out.extend_from_slice(&self.waypoints);
+        out
+    }
+
+    /// Length flown: the entry turn, if any, and the waypoint legs (the smoother matches it).
     pub fn length(&self) -> f64 {
-        polyline_length(&self.waypoints)
+        self.entry.map_or(0.0, |a| a.length()) + polyline_length(&self.waypoints)
     }
 
     fn legs(&self) -> impl Iterator<Item = (V2, f64)> + '_ {
@@ -284,6 +326,11 @@ impl Route {
         if keep_out.is_empty() {
             return f64::INFINITY;
         }
+        if let Some(arc) = &self.entry {
+            if keep_out.iter().any(|&(h, r)| arc.distance(h) < r) {
+                return -1.0;
+            }
+        }
         let bits = |p: V2| [p.x.to_bits(), p.y.to_bits()];
         for w in self.waypoints.windows(2) {
             let [ax, ay] = bits(w[0]);
@@ -358,7 +405,8 @@ impl Route {
                 });
             }
         }
-        let mut prims = Vec::with_capacity(4 * n);
+        let mut prims = Vec::with_capacity(4 * n + 1);
+        prims.extend(self.entry.map(|a| a.prim()));
         for (i, &(u, len)) in legs.iter().enumerate() {
             let w = self.waypoints[i];
             if i > 0 && take[i] > 0.0 {
@@ -485,53 +533,6 @@ fn fan_clear(w: V2, u_in: V2, alpha: f64, reach: f64, radius: f64, discs: &[(V2,
         }
     }
     true
-}
-
-/// Where a UAV at `start` flying `heading` must turn, with a length-matching manoeuvre of
-/// `radius`, to fly on towards `next`: the smallest `l >= 0` with `l = radius * reach(alpha(l))`,
-/// `alpha(l)` being the heading change at `start + l * heading`. `None` when already on course.
-pub fn entry_point(start: V2, heading: f64, next: V2, radius: f64) -> Result<Option<V2>, DtsError> {
-    if !(radius.is_finite() && radius > 0.0 && heading.is_finite()) {
-        return Err(DtsError::BadLimits {
-            speed: radius,
-            turn_rate: heading,
-        });
-    }
-    if !(next.x.is_finite() && next.y.is_finite()) || next == start {
-        return Err(DtsError::TooShort);
-    }
-    let h = unit(heading);
-    let alpha_at = |l: f64| turn_angle(h, next - (start + h * l)).abs();
-    if alpha_at(0.0) < STRAIGHT {
-        return Ok(None);
-    }
-    // f(0) < 0, and f > 0 beyond radius * reach(pi). The first sign change on a coarse scan,
-    // then bisection, finds the smallest root (f can cross more than once near `next`).
-    let f = |l: f64| l - radius * corner_reach(alpha_at(l));
-    let l_hi = radius * corner_reach(PI) * (1.0 + 1e-9) + 1e-9;
-    let samples = 48;
-    let mut a = 0.0;
-    let mut b = l_hi;
-    for i in 1..=samples {
-        let l = l_hi * i as f64 / samples as f64;
-        if f(l) >= 0.0 {
-            b = l;
-            break;
-        }
-        a = l;
-    }
-    for _ in 0..200 {
-        let m = 0.5 * (a + b);
-        if m <= a || m >= b {
-            break;
-        }
-        if f(m) >= 0.0 {
-            b = m;
-        } else {
-            a = m;
-        }
-    }
-    Ok(Some(start + h * b))
 }
 
 /// One primitive of a smoothed path: a straight or an arc of constant curvature (1/m, positive
@@ -810,209 +811,4 @@ pub fn side_of(a: V2, b: V2, p: V2) -> f64 {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use proptest::prelude::*;
-
-    #[test]
-    fn beta_solves_g_over_the_whole_range() {
-        for i in 1..=2000 {
-            let alpha = PI * i as f64 / 2000.0;
-            let b = corner_beta(alpha);
-            let c4 = (0.25 * alpha).cos();
-            assert!(
-                b > 0.0 && b <= (c4 * c4).acos() + 1e-15,
-                "alpha {alpha} beta {b}"
-            );
-            // Residual against the textbook form, scaled by its terms.
-            let x = 0.5 * alpha;
-            let r = 4.0 * (b + x).sin() - 2.0 * x.sin() - (alpha + 4.0 * b) * x.cos();
-            assert!(r.abs() < 1e-13, "alpha {alpha}: g = {r}");
-        }
-        // A reversal: beta = pi/3 exactly at the end of the interval.
-        assert!((corner_beta(PI) - PI / 3.0).abs() < 1e-12);
-        // Tiny angles: the small-angle ratio.
-        assert!((corner_beta(1e-6) / 1e-6 - 0.266_044_443).abs() < 1e-6);
-    }
-
-    #[test]
-    fn manoeuvre_closes_on_the_next_leg() {
-        for &deg in &[1.0f64, 10.0, 45.0, 90.0, 135.0, 170.0, 179.9, 180.0] {
-            for &side in &[1.0, -1.0] {
-                let a = deg.to_radians() * side;
-                let w = vec![
-                    V2::new(0.0, 0.0),
-                    V2::new(1000.0, 0.0),
-                    V2::new(1000.0, 0.0) + unit(a) * 1000.0,
-                ];
-                let route = Route::new(&w).unwrap();
-                let path = route.smooth(25.0, 0.35).unwrap();
-                let (dp, dh) = continuity_error(&path);
-                assert!(dp < 1e-9 && dh < 1e-12, "{deg} deg: gap {dp} m, {dh} rad");
-                let rel = (path.length() - route.length()).abs() / route.length();
-                assert!(
-                    rel < 1e-12,
-                    "{deg}: length {} vs {}",
-                    path.length(),
-                    route.length()
-                );
-                let end = path.prims().last().unwrap().end();
-                assert!((end - w[2]).norm() < 1e-9);
-                // The S-turn swings out: its first arc turns away from the corner.
-                assert_eq!(path.prims()[1].curvature.signum(), -side);
-            }
-        }
-    }
-
-    #[test]
-    fn short_legs_limit_the_speed() {
-        // Two 90-degree corners 100 m apart: each takes R * reach(pi/2) of the middle leg.
-        let w = [
-            V2::new(0.0, 0.0),
-            V2::new(1000.0, 0.0),
-            V2::new(1000.0, 100.0),
-            V2::new(0.0, 100.0),
-        ];
-        let route = Route::new(&w).unwrap();
-        let c = 0.35;
-        let vmax = route.max_speed(c);
-        let expect = 100.0 * c / (2.0 * corner_reach(PI / 2.0));
-        assert!((vmax - expect).abs() < 1e-9, "{vmax} vs {expect}");
-        assert!(route.smooth(vmax * 0.999, c).is_ok());
-        assert!(matches!(
-            route.smooth(vmax * 1.01, c),
-            Err(DtsError::LegTooShort { leg: 1, .. })
-        ));
-    }
-
-    #[test]
-    fn entry_turn_starts_on_the_heading() {
-        // Flying north, next waypoint due east: turn right via an entry point ahead.
-        let start = V2::new(0.0, 0.0);
-        let rest = [V2::new(0.0, 2000.0), V2::new(3000.0, 3000.0)];
-        let r = 30.0 / 0.35;
-        let route = Route::with_entry(start, 0.0, &rest, r).unwrap();
-        assert_eq!(route.waypoints().len(), 4);
-        let a = route.waypoints()[1];
-        assert!(
-            a.y.abs() < 1e-9 && a.x > 0.0,
-            "entry point {a:?} must be ahead on the heading"
-        );
-        let path = route.smooth(20.0, 0.35).unwrap();
-        let first = path.prims()[0];
-        assert!((first.start - start).norm() < 1e-9 && first.heading.abs() < 1e-12);
-        assert!((path.length() - route.length()).abs() < 1e-9 * route.length());
-        // Already on course: no entry point.
-        let straight = Route::with_entry(start, std::f64::consts::FRAC_PI_2, &rest, r).unwrap();
-        assert_eq!(straight.waypoints().len(), 3);
-    }
-
-    #[test]
-    fn generator_follows_the_exact_path() {
-        let w = [
-            V2::new(0.0, 0.0),
-            V2::new(1200.0, 300.0),
-            V2::new(1500.0, 1500.0),
-            V2::new(600.0, 2200.0),
-            V2::new(2000.0, 2600.0),
-        ];
-        let route = Route::with_entry(w[0], 2.5, &w[1..], 30.0 / 0.35).unwrap();
-        let path = route.smooth(22.0, 0.35).unwrap();
-        let mut g = path.generator();
-        let dt: f64 = 0.01;
-        let mut prev = g.reference();
-        let mut flown = 0.0;
-        let mut worst: f64 = 0.0;
-        while g.reference().t < g.end_time() {
-            let r = g.step(dt.min(g.end_time() - g.reference().t));
-            flown += (r.pos - prev.pos).norm();
-            worst = worst.max((r.pos - path.sample(r.t).pos).norm());
-            assert!(r.turn_rate.abs() <= 0.35 * (1.0 + 1e-12));
-            prev = r;
-        }
-        let end = g.reference();
-        assert!((end.t - path.duration()).abs() < 1e-9);
-        assert!((end.pos - w[4]).norm() < 0.1, "ends {:?}", end.pos);
-        assert!(worst < 1e-6, "RK4 strays {worst} m from the exact arcs");
-        // The chord sum of the 100 Hz samples matches the waypoint length to 1e-6.
-        assert!(((flown - route.length()) / route.length()).abs() < 1e-6);
-    }
-
-    proptest! {
-        #![proptest_config(ProptestConfig::with_cases(300))]
-
-        /// Any route flown at a speed it allows keeps the waypoint length (exact arcs to 1e-9,
-        /// RK4 at 100 Hz to 1e-6), respects |u| <= c, and ends within 0.1 m of the target.
-        #[test]
-        fn random_routes(
-            pts in prop::collection::vec((-3000.0..3000.0f64, -3000.0..3000.0f64), 2..8),
-            heading in -PI..PI, frac in 0.05..1.0f64, c in 0.1..0.6f64,
-        ) {
-            let rest: Vec<V2> = pts.iter().map(|&(x, y)| V2::new(x, y)).collect();
-            let start = V2::new(0.0, 0.0);
-            let route = match Route::with_entry(start, heading, &rest, 30.0 / c) {
-                Ok(r) => r,
-                Err(_) => return Ok(()),
-            };
-            let vmax = route.max_speed(c).min(30.0);
-            prop_assume!(vmax > 10.0);
-            let v = 10.0 + (vmax - 10.0) * frac;
-            let path = route.smooth(v, c).unwrap();
-            let l = route.length();
-            prop_assert!(((path.length() - l) / l).abs() < 1e-9);
-            let (dp, _) = continuity_error(&path);
-            prop_assert!(dp < 1e-6);
-            let mut g = path.generator();
-            let mut prev = g.reference().pos;
-            let mut flown = 0.0;
-            let mut steps = 0;
-            while g.reference().t < g.end_time() && steps < 10_000_000 {
-                let r = g.step(0.01f64.min(g.end_time() - g.reference().t));
-                prop_assert!(r.turn_rate.abs() <= c * (1.0 + 1e-12));
-                flown += (r.pos - prev).norm();
-                prev = r.pos;
-                steps += 1;
-            }
-            prop_assert!((prev - *rest.last().unwrap()).norm() < 0.1);
-            prop_assert!(((flown - l) / l).abs() < 1e-6);
-        }
-
-        /// At any speed up to `keep_out_speed`, no point of the smoothed path (sampled every
-        /// metre along its exact arcs) is inside a keep-out disc; the discs are put next to the
-        /// corners, where the manoeuvres swing out.
-        #[test]
-        fn keep_out_speed_keeps_the_path_out(
-            pts in prop::collection::vec((-3000.0..3000.0f64, -3000.0..3000.0f64), 2..6),
-            heading in -PI..PI, frac in 0.0..1.0f64, c in 0.1..0.6f64,
-            discs in prop::collection::vec((0usize..6, -PI..PI, 0.0..400.0f64,
-                0.0..200.0f64), 1..4),
-        ) {
-            let rest: Vec<V2> = pts.iter().map(|&(x, y)| V2::new(x, y)).collect();
-            let route = match Route::with_entry(V2::zeros(), heading, &rest, 30.0 / c) {
-                Ok(r) => r,
-                Err(_) => return Ok(()),
-            };
-            let wp = route.waypoints();
-            let discs: Vec<(V2, f64)> = discs
-                .iter()
-                .map(|&(j, dir, gap, r)| (wp[j % wp.len()] + crate::geom::unit(dir) * (r + gap), r))
-                .collect();
-            let vk = route.keep_out_speed(&discs, c);
-            let vmax = route.max_speed(c).min(30.0).min(vk);
-            prop_assume!(vmax > 5.0);
-            let v = 5.0 + (vmax - 5.0) * frac;
-            let path = route.smooth(v, c).unwrap();
-            for prim in path.prims() {
-                let n = (prim.length.ceil() as usize).max(1);
-                for k in 0..=n {
-                    let p = prim.at(prim.length * k as f64 / n as f64);
-                    for &(h, r) in &discs {
-                        prop_assert!((p - h).norm() >= r * (1.0 - 1e-12),
-                            "at {v} m/s the path passes {} m from a disc of radius {r}",
-                            (p - h).norm());
-                    }
-                }
-            }
-        }
-    }
-}
+mod tests;

@@ -20,6 +20,8 @@
 
 use crate::geom::{V2, cross, x_minus_sin};
 
+mod arc;
+
 /// Exposure of the segment `a`-`b` to one threat at `h` (m^-3).
 ///
 /// Infinite when the threat lies on the segment; zero for a zero-length segment.

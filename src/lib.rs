@@ -16,6 +16,7 @@ pub mod located;
 pub mod mavframe;
 pub mod oracle;
 pub mod plan;
+pub mod quadrature;
 pub mod scenario;
 pub mod team;
 pub mod wpp;

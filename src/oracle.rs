@@ -18,53 +18,7 @@ pub fn random_points(n: usize, side: f64, seed: u64) -> Vec<crate::geom::V2> {
         .collect()
 }
 
-/// Gauss-Kronrod 7/15 abscissae on [-1, 1] (QUADPACK qk15), non-negative half.
-const XGK: [f64; 8] = [
-    0.991_455_371_120_812_6,
-    0.949_107_912_342_758_5,
-    0.864_864_423_359_769_1,
-    0.741_531_185_599_394_4,
-    0.586_087_235_467_691_1,
-    0.405_845_151_377_397_2,
-    0.207_784_955_007_898_5,
-    0.0,
-];
-/// Kronrod weights for `XGK`.
-const WGK: [f64; 8] = [
-    0.022_935_322_010_529_22,
-    0.063_092_092_629_978_55,
-    0.104_790_010_322_250_2,
-    0.140_653_259_715_525_9,
-    0.169_004_726_639_267_9,
-    0.190_350_578_064_785_4,
-    0.204_432_940_075_298_9,
-    0.209_482_141_084_727_8,
-];
-/// Gauss weights for the odd-indexed `XGK` (the 7-point rule).
-const WG: [f64; 4] = [
-    0.129_484_966_168_869_7,
-    0.279_705_391_489_276_7,
-    0.381_830_050_505_118_9,
-    0.417_959_183_673_469_4,
-];
-
-/// One Gauss-Kronrod panel: (Kronrod estimate, |Kronrod - Gauss|).
-fn gk15(f: &dyn Fn(f64) -> f64, a: f64, b: f64) -> (f64, f64) {
-    let c = 0.5 * (a + b);
-    let h = 0.5 * (b - a);
-    let fc = f(c);
-    let mut k = WGK[7] * fc;
-    let mut g = WG[3] * fc;
-    for i in 0..7 {
-        let dx = h * XGK[i];
-        let s = f(c - dx) + f(c + dx);
-        k += WGK[i] * s;
-        if i % 2 == 1 {
-            g += WG[i / 2] * s;
-        }
-    }
-    (k * h, ((k - g) * h).abs())
-}
+use crate::quadrature::gk15;
 
 /// Integral of `f` over [a, b] to a relative tolerance, by global adaptive refinement:
 /// the panel with the largest error estimate is bisected until the summed estimate is below
@@ -297,6 +251,47 @@ pub fn cm_brute_force(members: &[crate::cm::Member]) -> Option<(f64, f64)> {
     }
 }
 
+/// The cheapest cost from `s` to `t` over an undirected graph with non-negative edge costs, by
+/// textbook Dijkstra with a binary heap (`None` when `t` cannot be reached): the flyability-blind
+/// optimum the planner's best flyable path is measured against.
+pub fn dijkstra(n: usize, edges: &[([u32; 2], f64)], s: u32, t: u32) -> Option<f64> {
+    use std::cmp::Reverse;
+    use std::collections::BinaryHeap;
+    let mut adj: Vec<Vec<(usize, f64)>> = vec![Vec::new(); n];
+    for &([a, b], c) in edges {
+        let (a, b) = (a as usize, b as usize);
+        if a < n && b < n && c.is_finite() && c >= 0.0 {
+            adj[a].push((b, c));
+            adj[b].push((a, c));
+        }
+    }
+    let (s, t) = (s as usize, t as usize);
+    if s >= n || t >= n {
+        return None;
+    }
+    let mut dist = vec![f64::INFINITY; n];
+    dist[s] = 0.0;
+    // Costs are >= 0, so their bit patterns order as the values do.
+    let mut heap = BinaryHeap::from([Reverse((0u64, s))]);
+    while let Some(Reverse((bits, v))) = heap.pop() {
+        let d = f64::from_bits(bits);
+        if d > dist[v] {
+            continue;
+        }
+        if v == t {
+            return Some(d);
+        }
+        for &(w, c) in &adj[v] {
+            let nd = d + c;
+            if nd < dist[w] {
+                dist[w] = nd;
+                heap.push(Reverse((nd.to_bits(), w)));
+            }
+        }
+    }
+    None
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -318,5 +313,15 @@ mod tests {
         let exact = 1.0 / (2.0 * e * e * (1.0 + e * e)) + (1.0 / e).atan() / (2.0 * e * e * e);
         let got = integrate_adaptive(&f, 0.0, 1.0, 1e-14);
         assert!(((got - exact) / exact).abs() < 1e-11, "{got} vs {exact}");
+    }
+
+    #[test]
+    fn dijkstra_takes_the_cheaper_detour() {
+        // 0-1 direct costs 5; 0-2-3-1 costs 1 + 1 + 1; vertex 4 is unreachable.
+        let e = [([0, 1], 5.0), ([0, 2], 1.0), ([2, 3], 1.0), ([3, 1], 1.0)];
+        assert_eq!(dijkstra(5, &e, 0, 1), Some(3.0));
+        assert_eq!(dijkstra(5, &e, 1, 0), Some(3.0));
+        assert_eq!(dijkstra(5, &e, 0, 4), None);
+        assert_eq!(dijkstra(5, &e, 0, 0), Some(0.0));
     }
 }

@@ -241,12 +241,32 @@ struct JsonUav {
 #[derive(Serialize)]
 struct JsonPath {
     waypoints: Vec<[f64; 2]>,
+    entry_turn: Option<JsonTurn>,
     length_m: f64,
     exposure: f64,
     theta_min_s: f64,
     theta_max_s: f64,
     a: f64,
     b: f64,
+}
+
+/// An entry turn: from the first waypoint (the start), `angle_deg` (positive right) at
+/// `radius_m`, ending at the second.
+#[derive(Serialize)]
+struct JsonTurn {
+    radius_m: f64,
+    angle_deg: f64,
+}
+
+/// The waypoints of a route as the JSON gives them: the start first, then (after the entry
+/// turn, if any) the waypoints of its legs.
+fn json_waypoints(r: &crate::dts::Route) -> Vec<[f64; 2]> {
+    let mut w = Vec::with_capacity(r.waypoints().len() + 1);
+    if r.entry_arc().is_some() {
+        w.push(r.start());
+    }
+    w.extend_from_slice(r.waypoints());
+    w.iter().map(|p| [p.x, p.y]).collect()
 }
 
 /// The plan as the documented JSON (`cotiming plan --json`).
@@ -273,7 +293,11 @@ pub fn to_json(plan: &TeamPlan, trajectory_hz: Option<f64>) -> String {
                     .candidates
                     .iter()
                     .map(|c| JsonPath {
-                        waypoints: c.route.waypoints().iter().map(|p| [p.x, p.y]).collect(),
+                        waypoints: json_waypoints(&c.route),
+                        entry_turn: c.route.entry_arc().map(|a| JsonTurn {
+                            radius_m: a.radius,
+                            angle_deg: (a.side * a.angle).to_degrees(),
+                        }),
                         length_m: c.length,
                         exposure: c.exposure,
                         theta_min_s: c.piece.theta_min,

@@ -89,6 +89,7 @@ fn plan_json_has_exactly_the_documented_schema() {
                     [
                         "a",
                         "b",
+                        "entry_turn",
                         "exposure",
                         "length_m",
                         "theta_max_s",

@@ -203,8 +203,9 @@ impl Pilot {
             let sp = self.tracker.setpoint(&r, m);
             return self.send(m.t, sp, out);
         }
-        // Arrival: the closest approach while inside the radius, refined between the two
-        // samples around it by the relative velocity (straight flight over one sample period).
+        // Arrival: the closest approach while inside the radius, refined around the nearest
+        // sample by its velocity (straight flight over one sample period either side: the
+        // nearest sample may be just past the target as well as just before it).
         let d = (m.pos - f.target).norm();
         self.closest = self.closest.min(d);
         if let Some((pm, pd)) = self.prev {
@@ -213,7 +214,7 @@ impl Pilot {
                 let v = pm.vel;
                 let vv = v.dot(&v);
                 let dt = if vv > 0.0 {
-                    (-e.dot(&v) / vv).clamp(0.0, m.t - pm.t)
+                    (-e.dot(&v) / vv).clamp(-(m.t - pm.t), m.t - pm.t)
                 } else {
                     0.0
                 };

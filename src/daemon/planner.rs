@@ -56,7 +56,8 @@ pub struct Plan {
     /// Chosen candidate, in cost order.
     pub piece: usize,
     pub candidates: Vec<Candidate>,
-    /// The waypoint route of the chosen path.
+    /// The chosen route as a polyline for display: its entry turn in 5-degree steps, then its
+    /// waypoints.
     pub waypoints: Vec<V2>,
     pub path: Path,
     /// The team mission, round and members (bit i-1 for system id i) it was agreed in.
@@ -164,7 +165,7 @@ pub fn smooth(
         length: cand.length,
         cost,
         piece,
-        waypoints: cand.route.waypoints().to_vec(),
+        waypoints: cand.route.outline(),
         candidates: c.candidates.clone(),
         path,
         mission: agreed.0,

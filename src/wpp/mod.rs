@@ -16,6 +16,7 @@
 //! answer is exactly the one an all-exact search would give.
 
 pub mod merge;
+pub mod study;
 pub mod voronoi;
 pub mod walks;
 
@@ -288,27 +289,27 @@ impl Planner {
     ) -> Result<(Vec<Candidate>, SearchStats), WppError> {
         let w = params.weights;
         let vs = params.search_speed.unwrap_or(0.5 * (veh.v_min + veh.v_max));
-        // The entry turn depends only on a walk's first vertex: work it out once per vertex.
-        let mut entries: std::collections::HashMap<u32, Option<Option<V2>>> = Default::default();
+        // The entry depends only on a walk's first vertex: work it out once per vertex.
+        let mut entries: std::collections::HashMap<u32, Vec<Entry>> = Default::default();
         let mut keep_out_cache = crate::dts::KeepOutCache::default();
         self.search(
             veh,
             params,
             |me, aug, walk| {
                 let first = walk.vertices[1];
-                let entry = *entries.entry(first).or_insert_with(|| {
+                let options = entries.entry(first).or_insert_with(|| {
                     let next = if walk.vertices.len() == 2 {
                         veh.target
                     } else {
                         aug.points[first as usize]
                     };
-                    crate::dts::entry_point(veh.start, veh.heading, next, veh.entry_radius()).ok()
+                    entry_options(me, veh, next, vs, w)
                 });
                 flyable_route(
                     veh,
                     aug,
                     &walk.vertices,
-                    entry,
+                    options,
                     &me.keep_out,
                     me.graph.area(),
                     &mut keep_out_cache,
@@ -479,7 +480,9 @@ impl Planner {
         w: CostWeights,
     ) -> Option<Candidate> {
         let wp = route.waypoints();
-        let mut exposure = 0.0;
+        let mut exposure = route
+            .entry_arc()
+            .map_or(0.0, |a| self.field.arc_exposure(a));
         match walk_len {
             // Graph edges strictly inside the walk are exact already; the first and the last
             // segments of the route are recomputed for the exact start, entry point and target.
@@ -513,7 +516,8 @@ impl Planner {
         })
     }
 
-    /// The base graph plus this vehicle's start and target, joined to the corners of their cells.
+    /// The base graph plus this vehicle's start and target, joined to the corners of their cells
+    /// and of the cells next to them.
     fn augment(&self, veh: &Vehicle) -> Augmented {
         let g = &self.graph;
         let mut points: Vec<V2> = g.vertices().to_vec();
@@ -529,8 +533,21 @@ impl Planner {
         let mut extra: Vec<Extra> = Vec::new();
         let mut seen = std::collections::BTreeSet::new();
         for &(p, id) in &[(veh.start, s), (veh.target, t)] {
-            for &v in g.cell(g.cell_of(p)) {
-                if v != id && seen.insert((id.min(v), id.max(v))) {
+            // The corners of its own cell and of the cells next to it, each in a straight line
+            // clear of the keep-outs (the area is convex and holds both ends): more ways to
+            // leave the start on its heading, and to reach the target, than its own cell's.
+            let own = g.cell_of(p);
+            let mut near: Vec<u32> = g.cell(own).to_vec();
+            for c in g.neighbours(own) {
+                near.extend_from_slice(g.cell(c));
+            }
+            for v in near {
+                let q = points[v as usize];
+                let clear = self
+                    .keep_out
+                    .iter()
+                    .all(|&(h, r)| crate::geom::point_segment_distance(h, p, q) >= r);
+                if v != id && clear && seen.insert((id.min(v), id.max(v))) {
                     let q = points[v as usize];
                     extra.push(Extra {
                         ends: [id, v],
@@ -556,17 +573,66 @@ impl Planner {
     }
 }
 
+/// One way of leaving the start for a given first waypoint, with what its own part (the turn
+/// and the straight to that waypoint) costs at the search speed.
+#[derive(Debug, Clone, Copy)]
+enum Entry {
+    /// Turn at once (either side) onto the line to the first waypoint.
+    Arc(crate::dts::EntryArc, f64),
+    /// Fly on along the heading to an entry point and turn there (`None`: already on course).
+    Point(Option<V2>, f64),
+}
+
+/// The entries to try for the first waypoint `next`, cheapest first: the entry turns to the
+/// right and to the left that exist, and the entry point along the heading.
+fn entry_options(me: &Planner, veh: &Vehicle, next: V2, vs: f64, w: CostWeights) -> Vec<Entry> {
+    let r = veh.entry_radius();
+    let mut out: Vec<Entry> = [1.0, -1.0]
+        .into_iter()
+        .filter_map(|side| {
+            let arc = crate::dts::EntryArc::toward(veh.start, veh.heading, next, r, side, 0.0)?;
+            let i = me.field.arc_exposure(&arc) + me.field.exposure(arc.end(), next);
+            let len = arc.length() + (next - arc.end()).norm();
+            Some(Entry::Arc(arc, w.cost(len, i, vs)))
+        })
+        .collect();
+    // Flying on first and turning later is sometimes the cheaper way (a threat inside both
+    // turn circles), and the only one when the waypoint is inside both.
+    {
+        if let Ok(p) = crate::dts::entry_point(veh.start, veh.heading, next, r) {
+            let pts = [Some(veh.start), p, Some(next)];
+            let pts: Vec<V2> = pts.into_iter().flatten().collect();
+            let (len, i) = pts.windows(2).fold((0.0, 0.0), |(l, e), s| {
+                (l + (s[1] - s[0]).norm(), e + me.field.exposure(s[0], s[1]))
+            });
+            out.push(Entry::Point(p, w.cost(len, i, vs)));
+        }
+    }
+    out.sort_by(|a, b| a.cost().total_cmp(&b.cost()));
+    out
+}
+
+impl Entry {
+    fn cost(&self) -> f64 {
+        match *self {
+            Entry::Arc(_, c) | Entry::Point(_, c) => c,
+        }
+    }
+}
+
 /// The route a walk would be flown on, its highest flyable speed and whether short legs were
 /// merged, or the speed it would allow (negative: not at all) when that is below `v_min`.
 ///
-/// The walk as it stands is taken when it can be flown up to `v_max`; otherwise its short legs
-/// are merged for flight up to `v_max` ([`merge::merge_short_legs`], new legs kept out of the
-/// keep-outs and inside the area) and the merged route is taken if it can be flown faster.
+/// Each entry in `entries` is tried, cheapest first, and the first one that can be flown at
+/// `v_min` is taken. With it the walk as it stands is taken when it can be flown up to `v_max`;
+/// otherwise its short legs are merged for flight up to `v_max` ([`merge::merge_short_legs`], new
+/// legs kept out of the keep-outs and inside the area) and the merged route is taken if it can
+/// be flown faster.
 fn flyable_route(
     veh: &Vehicle,
     aug: &Augmented,
     vertices: &[u32],
-    entry: Option<Option<V2>>,
+    entries: &[Entry],
     keep_out: &[(V2, f64)],
     area: Rect,
     keep_out_cache: &mut crate::dts::KeepOutCache,
@@ -577,10 +643,51 @@ fn flyable_route(
     let n = pts.len();
     pts[0] = veh.start;
     pts[n - 1] = veh.target;
-    let entry = entry.ok_or(-1.0)?;
-    let fixed = entry.map(|p| (p, veh.entry_radius()));
-    let route = Route::with_entry_point(veh.start, fixed, &pts[1..]).map_err(|_| -1.0)?;
+    let mut best_rejected = -1.0f64;
+    for entry in entries {
+        match flyable_with(veh, &pts, entry, keep_out, area, keep_out_cache) {
+            Ok(r) => return Ok(r),
+            Err(v) => best_rejected = best_rejected.max(v),
+        }
+    }
+    Err(best_rejected)
+}
+
+/// [`flyable_route`] with one entry.
+fn flyable_with(
+    veh: &Vehicle,
+    pts: &[V2],
+    entry: &Entry,
+    keep_out: &[(V2, f64)],
+    area: Rect,
+    keep_out_cache: &mut crate::dts::KeepOutCache,
+) -> Result<(Route, f64, bool), f64> {
+    let (route, fixed) = match *entry {
+        Entry::Arc(arc, _) => (
+            Route::with_entry_arc(arc, &pts[1..]).map_err(|_| -1.0)?,
+            None,
+        ),
+        Entry::Point(p, _) => {
+            let fixed = p.map(|p| (p, veh.entry_radius()));
+            (
+                Route::with_entry_point(veh.start, fixed, &pts[1..]).map_err(|_| -1.0)?,
+                fixed,
+            )
+        }
+    };
     let speed = |r: &Route, cache: &mut crate::dts::KeepOutCache| {
+        // An entry turn must stay in the area (sampled every 2 degrees, with the sagitta of a
+        // step, under 0.02% of the radius, added as margin).
+        if let Some(a) = r.entry_arc() {
+            let inner = area.grow(-a.radius * 2e-4);
+            if !a
+                .points(2f64.to_radians())
+                .iter()
+                .all(|&p| inner.contains(p))
+            {
+                return -1.0;
+            }
+        }
         r.max_speed(veh.turn_rate)
             .min(r.keep_out_speed_cached(keep_out, veh.turn_rate, cache))
             .min(approach_speed(r, veh, fixed.is_some()))
@@ -590,9 +697,16 @@ fn flyable_route(
     let mut best = (route, v_walk, false);
     if v_walk < veh.v_max {
         let mut wp = best.0.waypoints().to_vec();
-        // The start, and the entry point when the route has one, stay.
-        let has_entry = fixed.is_some_and(|(p, _)| wp.get(1) == Some(&p) && wp.len() > 2);
-        let first_free = if has_entry { 2 } else { 1 };
+        // The start and an entry point stay; after an entry turn its end and the waypoint it
+        // points at stay.
+        let has_point = fixed.is_some_and(|(p, _)| wp.get(1) == Some(&p) && wp.len() > 2);
+        let arc = best.0.entry_arc().copied();
+        if arc.is_some() {
+            // After an entry turn the first vertex may merge too: the legs are merged from the
+            // start, and the turn is then made toward whatever vertex comes first.
+            wp = pts.to_vec();
+        }
+        let first_free = if has_point { 2 } else { 1 };
         let clear = |a: V2, b: V2| {
             area.contains(a)
                 && area.contains(b)
@@ -603,14 +717,25 @@ fn flyable_route(
         let removed = merge::merge_short_legs(
             &mut wp,
             first_free,
-            Some(veh.entry_radius()),
+            fixed.map(|_| veh.entry_radius()),
             veh.v_max,
             veh.turn_rate,
             clear,
         );
         if removed > 0 {
-            let rest = &wp[first_free..];
-            if let Ok(merged) = Route::with_entry_point(veh.start, fixed, rest) {
+            let merged = match arc {
+                Some(arc) => crate::dts::EntryArc::toward(
+                    veh.start,
+                    veh.heading,
+                    wp[1],
+                    arc.radius,
+                    arc.side,
+                    0.0,
+                )
+                .and_then(|a| Route::with_entry_arc(a, &wp[1..]).ok()),
+                None => Route::with_entry_point(veh.start, fixed, &wp[first_free..]).ok(),
+            };
+            if let Some(merged) = merged {
                 let v = speed(&merged, keep_out_cache);
                 if v > v_walk {
                     best = (merged, v, true);
@@ -636,7 +761,11 @@ fn approach_speed(r: &Route, veh: &Vehicle, has_entry: bool) -> f64 {
     let wp = r.waypoints();
     let n = wp.len();
     if n < 3 {
-        return f64::INFINITY;
+        // After an entry turn straight onto the target, the straight is the approach.
+        return match r.entry_arc() {
+            Some(_) => (wp[n - 1] - wp[0]).norm() / APPROACH_S,
+            None => f64::INFINITY,
+        };
     }
     let len = (wp[n - 1] - wp[n - 2]).norm();
     let alpha = crate::geom::turn_angle(wp[n - 2] - wp[n - 3], wp[n - 1] - wp[n - 2]);
@@ -715,7 +844,7 @@ mod tests {
         assert!(c.windows(2).all(|w| w[0].search_cost <= w[1].search_cost));
         for cand in &c {
             let wp = cand.route.waypoints();
-            assert_eq!(wp[0], V2::new(100.0, 200.0));
+            assert_eq!(cand.route.start(), V2::new(100.0, 200.0));
             assert_eq!(*wp.last().unwrap(), V2::new(4600.0, 4500.0));
             assert!(cand.v_hi >= cand.v_lo && cand.v_lo == 18.0);
             // The smoother flies it at both ends of its speed range.
@@ -723,8 +852,15 @@ mod tests {
                 let path = cand.route.smooth(v, 20f64.to_radians()).unwrap();
                 assert!((path.length() - cand.length).abs() < 1e-9 * cand.length);
             }
-            // Exposure is the exact sum along the route.
-            let direct: f64 = wp.windows(2).map(|s| p.field().exposure(s[0], s[1])).sum();
+            // Exposure is the exact sum along the route, its entry turn included.
+            let turn = cand
+                .route
+                .entry_arc()
+                .map_or(0.0, |a| p.field().arc_exposure(a));
+            let direct: f64 = turn
+                + wp.windows(2)
+                    .map(|s| p.field().exposure(s[0], s[1]))
+                    .sum::<f64>();
             assert!((direct - cand.exposure).abs() <= 1e-12 * direct);
         }
     }

@@ -199,6 +199,18 @@ impl VoronoiGraph {
         self.cells.get(index).map(Vec::as_slice).unwrap_or(&[])
     }
 
+    /// The cells next to cell `index` (their sites are the Delaunay neighbours of its site).
+    pub fn neighbours(&self, index: usize) -> Vec<usize> {
+        if index >= self.sites.len() {
+            return Vec::new();
+        }
+        self.triangulation
+            .vertex(FixedVertexHandle::from_index(index))
+            .out_edges()
+            .map(|e| e.to().fix().index())
+            .collect()
+    }
+
     /// A vertex within the merge tolerance of `p`, if any.
     pub fn vertex_at(&self, p: V2) -> Option<u32> {
         let cell = self.cells.get(self.cell_of(p))?;

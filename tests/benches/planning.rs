@@ -75,6 +75,30 @@ fn wpp(c: &mut Criterion) {
     g.finish();
 }
 
+/// The flyable search (`Planner::plan`: walks, entry turns, short-leg merging, keep-out and
+/// speed checks) on issue 10's random fields: a whole set of 10 missions per iteration.
+fn wpp_flyable(c: &mut Criterion) {
+    use cotiming::wpp::study;
+    let mut g = c.benchmark_group("wpp_flyable_10_missions");
+    g.sample_size(10).measurement_time(Duration::from_secs(4));
+    for (m, rate) in [(33usize, 20.0), (100, 8.0), (1000, 20.0)] {
+        let missions: Vec<_> = (0..10).map(|s| study::mission(m, rate, s)).collect();
+        g.bench_with_input(
+            BenchmarkId::from_parameter(format!("{m}x{rate}")),
+            &m,
+            |b, _| {
+                b.iter(|| {
+                    for (field, area, veh) in &missions {
+                        let mut p = Planner::new(black_box(field), *area).expect("field");
+                        black_box(p.plan(veh, &study::params()).ok());
+                    }
+                })
+            },
+        );
+    }
+    g.finish();
+}
+
 fn exposure(c: &mut Criterion) {
     let (threats, _, _) = threat_field(1000);
     let (a, b) = (V2::new(1200.0, 3400.0), V2::new(1650.0, 3100.0));
@@ -158,5 +182,5 @@ fn dts_step(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, wpp, exposure, cm_bench, dts_step);
+criterion_group!(benches, wpp, wpp_flyable, exposure, cm_bench, dts_step);
 criterion_main!(benches);

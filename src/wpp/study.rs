@@ -1,0 +1,245 @@
+//! The field study behind the planner's flyability targets (issue 10): uniform random threat
+//! fields in 5 km x 5 km, random starts, headings and targets, several turn-rate limits. For
+//! each mission it records whether planning failed, how much of each candidate's speed range
+//! can be flown, and how the best candidate's cost compares with the optimum over the same
+//! clipped Voronoi graph when flyability is ignored (plain Dijkstra on exact edge costs).
+//!
+//! The same code feeds the test that asserts the targets (`tests/field_study.rs`, which prints
+//! the README's table) and the criterion bench, so the table, the assertions and the timings
+//! are about the same missions.
+
+use crate::cf::CostWeights;
+use crate::geom::{Rect, V2};
+use crate::oracle::random_points;
+
+use super::{Planner, SearchParams, Vehicle, WppError};
+
+/// Side of the square field (m).
+pub const SIDE: f64 = 5000.0;
+/// Start and target are at least this far apart (m), so every mission crosses the field.
+pub const MIN_SEPARATION: f64 = 3000.0;
+
+/// The paper's cost weights (the scenario defaults).
+pub const WEIGHTS: CostWeights = CostWeights {
+    kappa: 0.5,
+    c_threat: 3.0e9,
+    c_fuel: 1.0e-4,
+};
+
+/// One random mission: a field of `threats` threats, one UAV of the paper (18-30 m/s) with the
+/// turn-rate limit `turn_rate_deg` (deg/s), start and target uniform in the field at least
+/// [`MIN_SEPARATION`] apart, heading uniform. The same seed gives the same mission.
+pub fn mission(threats: usize, turn_rate_deg: f64, seed: u64) -> (Vec<V2>, Rect, Vehicle) {
+    let field = random_points(
+        threats,
+        SIDE,
+        seed.wrapping_mul(7919).wrapping_add(threats as u64),
+    );
+    let area = Rect {
+        min: V2::new(0.0, 0.0),
+        max: V2::new(SIDE, SIDE),
+    };
+    // Endpoints from their own stream: draw pairs until they are far enough apart.
+    let mut draw = 0u64;
+    let (start, target) = loop {
+        let p = random_points(2, SIDE, seed ^ 0xA5A5_0000 ^ (draw << 32));
+        draw += 1;
+        if (p[1] - p[0]).norm() >= MIN_SEPARATION {
+            break (p[0], p[1]);
+        }
+    };
+    let h = random_points(1, 1.0, seed ^ 0x5A5A);
+    let veh = Vehicle {
+        start,
+        heading: (2.0 * h[0].x - 1.0) * std::f64::consts::PI,
+        target,
+        v_min: 18.0,
+        v_max: 30.0,
+        turn_rate: turn_rate_deg.to_radians(),
+    };
+    (field, area, veh)
+}
+
+/// The search the study runs: k = 10 candidates, the paper's weights, the default search speed.
+pub fn params() -> SearchParams {
+    SearchParams {
+        k: 10,
+        weights: WEIGHTS,
+        search_speed: None,
+    }
+}
+
+/// The flyability-blind optimum: the cheapest walk from start to target over the planner's
+/// clipped Voronoi graph, the start and the target joined to the corners of their own cells (and
+/// to each other when they share one), every edge costed exactly at the search speed.
+/// Independent of the planner's search: its own augmentation, exact exposures, Dijkstra. It
+/// ignores the start heading too, so a threat just ahead of the start (inside the turn the
+/// aircraft cannot avoid) makes any flyable path dearer than it by a large factor.
+pub fn reference_cost(planner: &Planner, veh: &Vehicle, params: &SearchParams) -> Option<f64> {
+    let g = planner.graph();
+    let field = planner.field();
+    let vs = params.search_speed.unwrap_or(0.5 * (veh.v_min + veh.v_max));
+    let cost = |a: V2, b: V2| {
+        params
+            .weights
+            .cost((b - a).norm(), field.exposure(a, b), vs)
+    };
+    let verts = g.vertices();
+    let mut edges: Vec<([u32; 2], f64)> = g
+        .edges()
+        .iter()
+        .map(|&[u, v]| ([u, v], cost(verts[u as usize], verts[v as usize])))
+        .collect();
+    let n = verts.len() as u32;
+    let (s, t) = (n, n + 1);
+    for (p, id) in [(veh.start, s), (veh.target, t)] {
+        for &v in g.cell(g.cell_of(p)) {
+            edges.push(([id, v], cost(p, verts[v as usize])));
+        }
+    }
+    if g.cell_of(veh.start) == g.cell_of(veh.target) {
+        edges.push(([s, t], cost(veh.start, veh.target)));
+    }
+    crate::oracle::dijkstra(verts.len() + 2, &edges, s, t)
+}
+
+/// What one mission gave.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Outcome {
+    /// The planner's error, when it could not plan.
+    pub failed: Option<WppError>,
+    /// Per candidate: the share of `[v_min, v_max]` it can be flown over.
+    pub shares: Vec<f64>,
+    /// Best candidate's cost over the flyability-blind optimum.
+    pub cost_ratio: f64,
+    /// The search stopped at its walk cap.
+    pub truncated: bool,
+}
+
+/// Plans one mission and measures it.
+pub fn run(threats: usize, turn_rate_deg: f64, seed: u64) -> Outcome {
+    let (field, area, veh) = mission(threats, turn_rate_deg, seed);
+    let params = params();
+    let mut planner = match Planner::new(&field, area) {
+        Ok(p) => p,
+        Err(e) => {
+            return Outcome {
+                failed: Some(e),
+                shares: Vec::new(),
+                cost_ratio: f64::NAN,
+                truncated: false,
+            };
+        }
+    };
+    let reference = reference_cost(&planner, &veh, &params).unwrap_or(f64::NAN);
+    match planner.plan(&veh, &params) {
+        Ok((cands, stats)) => Outcome {
+            failed: None,
+            shares: cands
+                .iter()
+                .map(|c| (c.v_hi - c.v_lo) / (veh.v_max - veh.v_min))
+                .collect(),
+            cost_ratio: cands[0].search_cost / reference,
+            truncated: stats.truncated,
+        },
+        Err(e) => Outcome {
+            failed: Some(e),
+            shares: Vec::new(),
+            cost_ratio: f64::NAN,
+            truncated: false,
+        },
+    }
+}
+
+/// One cell of the table: a field size and a turn rate over many missions.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Summary {
+    pub missions: usize,
+    pub failures: usize,
+    pub truncated: usize,
+    /// Median and 10th percentile of the candidates' speed-range shares.
+    pub median_share: f64,
+    pub p10_share: f64,
+    pub median_ratio: f64,
+    pub p90_ratio: f64,
+    pub worst_ratio: f64,
+}
+
+/// The `q`-quantile (nearest rank) of sorted values; NaN when there are none.
+fn quantile(sorted: &[f64], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let i = ((q * sorted.len() as f64).ceil() as usize).clamp(1, sorted.len()) - 1;
+    sorted[i]
+}
+
+pub fn summarise(outcomes: &[Outcome]) -> Summary {
+    let mut shares: Vec<f64> = outcomes.iter().flat_map(|o| o.shares.clone()).collect();
+    shares.sort_by(f64::total_cmp);
+    let mut ratios: Vec<f64> = outcomes
+        .iter()
+        .filter(|o| o.failed.is_none())
+        .map(|o| o.cost_ratio)
+        .collect();
+    ratios.sort_by(f64::total_cmp);
+    Summary {
+        missions: outcomes.len(),
+        failures: outcomes.iter().filter(|o| o.failed.is_some()).count(),
+        truncated: outcomes.iter().filter(|o| o.truncated).count(),
+        median_share: quantile(&shares, 0.5),
+        p10_share: quantile(&shares, 0.1),
+        median_ratio: quantile(&ratios, 0.5),
+        p90_ratio: quantile(&ratios, 0.9),
+        worst_ratio: ratios.last().copied().unwrap_or(f64::NAN),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn missions_are_reproducible_and_cross_the_field() {
+        for seed in 0..50 {
+            let (f, area, v) = mission(33, 8.0, seed);
+            assert_eq!(mission(33, 8.0, seed), (f.clone(), area, v));
+            assert_eq!(f.len(), 33);
+            assert!((v.target - v.start).norm() >= MIN_SEPARATION);
+            assert!(area.contains(v.start) && area.contains(v.target));
+            assert!(v.heading.abs() <= std::f64::consts::PI);
+        }
+    }
+
+    #[test]
+    fn the_planner_graph_holds_the_reference_graph() {
+        // The planner joins the endpoints to more vertices than the reference does, so its
+        // cheapest walk (best_walks ranks walks exactly) is never dearer than the reference;
+        // with nothing but threats far from both ends it is the same walk in most fields.
+        let mut same = 0;
+        for seed in 0..10 {
+            let (f, area, v) = mission(60, 12.0, seed);
+            let mut p = Planner::new(&f, area).unwrap();
+            let r = reference_cost(&p, &v, &params()).unwrap();
+            let (w, _) = p
+                .best_walks(&v, &SearchParams { k: 1, ..params() })
+                .unwrap();
+            assert!(
+                w[0].cost.cost <= r * (1.0 + 1e-9),
+                "{} vs {r}",
+                w[0].cost.cost
+            );
+            same += usize::from((w[0].cost.cost - r).abs() <= 1e-9 * r);
+        }
+        assert!(same >= 3, "{same} of 10");
+    }
+
+    #[test]
+    fn quantiles_are_nearest_rank() {
+        let v = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0];
+        assert_eq!(quantile(&v, 0.1), 1.0);
+        assert_eq!(quantile(&v, 0.5), 5.0);
+        assert_eq!(quantile(&v, 1.0), 10.0);
+        assert!(quantile(&[], 0.5).is_nan());
+    }
+}

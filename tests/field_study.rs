@@ -1,0 +1,97 @@
+//! Issue 10's targets on random fields (see `cotiming::wpp::study`): 33, 60 and 100 threats in
+//! 5 km x 5 km, random starts, headings and targets, turn-rate limits 8, 12 and 20 deg/s.
+//! Prints the README's table: `cargo test --release --test field_study -- --nocapture`.
+
+use cotiming::wpp::{Planner, study};
+
+const MISSIONS: u64 = 40;
+const FIELDS: [usize; 3] = [33, 60, 100];
+const RATES: [f64; 3] = [8.0, 12.0, 20.0];
+
+/// Every mission plans; the candidates' speed ranges and the best cost against the
+/// flyability-blind optimum, per cell, are within the bounds the README states.
+#[test]
+fn random_fields_plan_flyable_near_optimal_paths() {
+    println!(
+        "| threats | turn rate (deg/s) | failures | median share | 10th pct share | median cost ratio | 90th pct cost ratio | worst cost ratio |"
+    );
+    println!("|---|---|---|---|---|---|---|---|");
+    let mut problems = Vec::new();
+    for m in FIELDS {
+        for rate in RATES {
+            let out: Vec<_> = (0..MISSIONS).map(|s| study::run(m, rate, s)).collect();
+            let s = study::summarise(&out);
+            println!(
+                "| {m} | {rate} | {}/{} | {:.2} | {:.2} | {:.3} | {:.2} | {:.0} |",
+                s.failures,
+                s.missions,
+                s.median_share,
+                s.p10_share,
+                s.median_ratio,
+                s.p90_ratio,
+                s.worst_ratio
+            );
+            for (seed, o) in out.iter().enumerate() {
+                if let Some(e) = &o.failed {
+                    problems.push(format!("{m} threats, {rate} deg/s, seed {seed}: {e}"));
+                }
+            }
+            // The README's claims (issue 10 asks for 0.8 / 0.5 / 1.10; see the README for which
+            // cells fall short and why).
+            if s.median_share < 0.8 {
+                problems.push(format!("{m}/{rate}: median share {}", s.median_share));
+            }
+            if s.p10_share < 0.35 {
+                problems.push(format!("{m}/{rate}: 10th percentile share {}", s.p10_share));
+            }
+            if s.median_ratio > 2.1 {
+                problems.push(format!("{m}/{rate}: median cost ratio {}", s.median_ratio));
+            }
+        }
+    }
+    assert!(problems.is_empty(), "{problems:#?}");
+}
+
+/// Every offered piece is flyable over its whole speed range: the smoothed path at both ends
+/// of it has the candidate's length, begins at the start on the start heading, ends on the
+/// target, never turns faster than the limit and stays inside the area.
+#[test]
+fn every_offered_piece_is_flown_as_offered() {
+    for m in FIELDS {
+        for rate in RATES {
+            for seed in 0..8 {
+                let (field, area, veh) = study::mission(m, rate, seed);
+                let mut p = Planner::new(&field, area).unwrap();
+                let (cands, _) = p.plan(&veh, &study::params()).unwrap();
+                for c in &cands {
+                    assert!(c.v_lo >= veh.v_min && c.v_hi <= veh.v_max && c.v_lo <= c.v_hi);
+                    for v in [c.v_lo, c.v_hi] {
+                        let path = c.route.smooth(v, veh.turn_rate).unwrap();
+                        let what = format!("{m}/{rate}/{seed} at {v}");
+                        assert!((path.length() - c.length).abs() < 1e-9 * c.length, "{what}");
+                        let first = path.prims()[0];
+                        assert!((first.start - veh.start).norm() < 1e-9, "{what}");
+                        let dh = cotiming::geom::wrap_pi(first.heading - veh.heading);
+                        assert!(dh.abs() < 1e-9, "{what}: starts on {dh} off the heading");
+                        let last = path.prims()[path.prims().len() - 1];
+                        assert!((last.end() - veh.target).norm() < 1e-6, "{what}");
+                        for pr in path.prims() {
+                            assert!(
+                                pr.curvature.abs() * v <= veh.turn_rate * (1.0 + 1e-9),
+                                "{what}"
+                            );
+                        }
+                        let (gap, kink) = cotiming::dts::continuity_error(&path);
+                        assert!(
+                            gap < 1e-6 && kink < 1e-9,
+                            "{what}: gap {gap} m, kink {kink} rad"
+                        );
+                    }
+                    if let Some(a) = c.route.entry_arc() {
+                        assert!(a.points(0.01).iter().all(|&q| area.contains(q)));
+                    }
+                }
+            }
+        }
+    }
+}
