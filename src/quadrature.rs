@@ -49,6 +49,23 @@ pub fn gk15(f: &dyn Fn(f64) -> f64, a: f64, b: f64) -> (f64, f64) {
     (k * h, ((k - g) * h).abs())
 }
 
+/// The GK15 rule on [a, b] as 15 `(x, Kronrod weight, Gauss weight)` triples (Gauss weight 0
+/// at the Kronrod-only nodes), scaled to the interval: for integrands that share their nodes
+/// (one arc against many threats), `sum w_k f(x)` is the estimate and `|sum (w_k - w_g) f(x)|`
+/// its error, exactly as [`gk15`] computes them.
+pub fn gk15_nodes(a: f64, b: f64) -> [(f64, f64, f64); 15] {
+    let c = 0.5 * (a + b);
+    let h = 0.5 * (b - a);
+    let mut out = [(c, WGK[7] * h, WG[3] * h); 15];
+    for i in 0..7 {
+        let dx = h * XGK[i];
+        let wg = if i % 2 == 1 { WG[i / 2] * h } else { 0.0 };
+        out[2 * i] = (c - dx, WGK[i] * h, wg);
+        out[2 * i + 1] = (c + dx, WGK[i] * h, wg);
+    }
+    out
+}
+
 /// Integral of `f` over [a, b] by recursive bisection of GK15 panels until each panel's error
 /// estimate is below `abs_tol` or near its value's rounding (at most `depth` halvings). The
 /// tolerance is per panel, not shared out: a spike at an end is refined by about two panels

@@ -88,12 +88,15 @@ pub struct UavSpec {
     pub vehicle: Vehicle,
 }
 
-/// Where each part of the file is, for errors found after parsing (infeasible timing, ...).
+/// Where each part of the file is, for errors found after parsing (infeasible timing, ...):
+/// byte offsets into the file's text, turned into a line and column only for the part that is
+/// wrong (working every value's out up front cost most of `cotiming plan` on a large field).
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Locations {
-    pub timing: (usize, usize),
-    pub uav: Vec<(usize, usize)>,
-    pub threats: Vec<(usize, usize)>,
+    pub text: String,
+    pub timing: usize,
+    pub uav: Vec<usize>,
+    pub threats: Vec<usize>,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -283,7 +286,7 @@ impl Scenario {
         let mut threat_locs = Vec::new();
         for t in raw.world.get_ref().threats.get_ref() {
             threats.push(cx.point(t, "a threat")?);
-            threat_locs.push(cx.pos(t.span()));
+            threat_locs.push(t.span().start);
         }
         let area = match &raw.world.get_ref().area {
             None => None,
@@ -316,7 +319,7 @@ impl Scenario {
         let mut ids: BTreeMap<i64, Range<usize>> = BTreeMap::new();
         let mut uav_locs = Vec::new();
         for u in &raw.uav {
-            uav_locs.push(cx.pos(u.span()));
+            uav_locs.push(u.span().start);
             let u = u.get_ref();
             let id = *u.id.get_ref();
             if !(1..=255).contains(&id) {
@@ -367,7 +370,7 @@ impl Scenario {
                 (target, u.target.span(), "target"),
             ] {
                 if let Some(i) = threats.iter().position(|&h| h == p) {
-                    let (l, c) = threat_locs[i];
+                    let (l, c) = line_col(text, threat_locs[i]);
                     return Err(cx.err(
                         span,
                         format!(
@@ -456,7 +459,8 @@ impl Scenario {
             uavs,
             warnings,
             locations: Locations {
-                timing: cx.pos(raw.timing.span()),
+                text: text.to_string(),
+                timing: raw.timing.span().start,
                 uav: uav_locs,
                 threats: threat_locs,
             },
@@ -465,13 +469,14 @@ impl Scenario {
 
     /// `file:line:col` of the `i`-th UAV's table.
     pub fn uav_location(&self, i: usize) -> String {
-        let (l, c) = self.locations.uav.get(i).copied().unwrap_or((1, 1));
+        let at = self.locations.uav.get(i).copied().unwrap_or(0);
+        let (l, c) = line_col(&self.locations.text, at);
         format!("{}:{l}:{c}", self.file)
     }
 
     /// `file:line:col` of the `[timing]` table.
     pub fn timing_location(&self) -> String {
-        let (l, c) = self.locations.timing;
+        let (l, c) = line_col(&self.locations.text, self.locations.timing);
         format!("{}:{l}:{c}", self.file)
     }
 }

@@ -54,7 +54,9 @@ fn random_fields_plan_flyable_near_optimal_paths() {
 
 /// Every offered piece is flyable over its whole speed range: the smoothed path at both ends
 /// of it has the candidate's length, begins at the start on the start heading, ends on the
-/// target, never turns faster than the limit and stays inside the area.
+/// target, never turns faster than the limit and never enters a keep-out (odd seeds put a
+/// 120 m keep-out round every third threat not near the start or the target); its entry turn
+/// stays inside the area.
 #[test]
 fn every_offered_piece_is_flown_as_offered() {
     for m in FIELDS {
@@ -62,6 +64,20 @@ fn every_offered_piece_is_flown_as_offered() {
             for seed in 0..8 {
                 let (field, area, veh) = study::mission(m, rate, seed);
                 let mut p = Planner::new(&field, area).unwrap();
+                let discs: Vec<(cotiming::geom::V2, f64)> = if seed % 2 == 1 {
+                    let far = |h: cotiming::geom::V2| {
+                        (h - veh.start).norm() > 400.0 && (h - veh.target).norm() > 400.0
+                    };
+                    field
+                        .iter()
+                        .step_by(3)
+                        .filter(|&&h| far(h))
+                        .map(|&h| (h, 120.0))
+                        .collect()
+                } else {
+                    Vec::new()
+                };
+                p.set_keep_out(discs.clone()).unwrap();
                 let (cands, _) = p.plan(&veh, &study::params()).unwrap();
                 for c in &cands {
                     assert!(c.v_lo >= veh.v_min && c.v_hi <= veh.v_max && c.v_lo <= c.v_hi);
@@ -80,6 +96,13 @@ fn every_offered_piece_is_flown_as_offered() {
                                 pr.curvature.abs() * v <= veh.turn_rate * (1.0 + 1e-9),
                                 "{what}"
                             );
+                            for k in 0..=200 {
+                                let q = pr.at(pr.length * k as f64 / 200.0);
+                                for &(h, r) in &discs {
+                                    let d = (q - h).norm();
+                                    assert!(d >= r * (1.0 - 1e-9), "{what}: {d} m from a keep-out");
+                                }
+                            }
                         }
                         let (gap, kink) = cotiming::dts::continuity_error(&path);
                         assert!(

@@ -26,11 +26,28 @@ impl ThreatField {
         let prim = arc.prim();
         let centre = arc.centre();
         let theta0 = arc.heading - arc.side * FRAC_PI_2;
+        // The whole arc's GK15 nodes, shared by every threat: a threat farther from the arc
+        // than its length is smooth on it, and one panel nearly always meets the tolerance.
+        let nodes = crate::quadrature::gk15_nodes(0.0, len).map(|(s, wk, wg)| (prim.at(s), wk, wg));
         let mut total = 0.0;
         for &h in self.threats() {
             let d = arc.distance(h);
             if d == 0.0 {
                 return f64::INFINITY;
+            }
+            if d > len {
+                let tol = 1e-14 / (d * d * d);
+                let (mut k, mut g) = (0.0, 0.0);
+                for &(q, wk, wg) in &nodes {
+                    let r2 = (h - q).norm_squared();
+                    let f = 1.0 / (r2 * r2);
+                    k += wk * f;
+                    g += wg * f;
+                }
+                if (k - g).abs() <= tol {
+                    total += k;
+                    continue;
+                }
             }
             let f = |s: f64| {
                 let r2 = (h - prim.at(s)).norm_squared();

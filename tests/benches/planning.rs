@@ -76,26 +76,36 @@ fn wpp(c: &mut Criterion) {
 }
 
 /// The flyable search (`Planner::plan`: walks, entry turns, short-leg merging, keep-out and
-/// speed checks) on issue 10's random fields: a whole set of 10 missions per iteration.
+/// speed checks): 10 of issue 10's random missions per iteration, and one UAV crossing a
+/// 1,000-threat field at the paper's density (as `wpp/1000`, which ranks walks only).
 fn wpp_flyable(c: &mut Criterion) {
     use cotiming::wpp::study;
-    let mut g = c.benchmark_group("wpp_flyable_10_missions");
+    let mut g = c.benchmark_group("wpp_flyable");
     g.sample_size(10).measurement_time(Duration::from_secs(4));
-    for (m, rate) in [(33usize, 20.0), (100, 8.0), (1000, 20.0)] {
+    for (m, rate) in [(33usize, 20.0), (100, 8.0)] {
         let missions: Vec<_> = (0..10).map(|s| study::mission(m, rate, s)).collect();
-        g.bench_with_input(
-            BenchmarkId::from_parameter(format!("{m}x{rate}")),
-            &m,
-            |b, _| {
-                b.iter(|| {
-                    for (field, area, veh) in &missions {
-                        let mut p = Planner::new(black_box(field), *area).expect("field");
-                        black_box(p.plan(veh, &study::params()).ok());
-                    }
-                })
-            },
-        );
+        let id = format!("10_missions_{m}_threats_{rate}_deg_s");
+        g.bench_function(id, |b| {
+            b.iter(|| {
+                for (field, area, veh) in &missions {
+                    let mut p = Planner::new(black_box(field), *area).expect("field");
+                    black_box(p.plan(veh, &study::params()).ok());
+                }
+            })
+        });
     }
+    let (threats, area, veh) = threat_field(1000);
+    let params = SearchParams {
+        k: 10,
+        weights: WEIGHTS,
+        search_speed: None,
+    };
+    g.bench_function("paper_density_1000", |b| {
+        b.iter(|| {
+            let mut p = Planner::new(black_box(&threats), area).expect("field");
+            black_box(p.plan(&veh, &params).expect("plan"))
+        })
+    });
     g.finish();
 }
 
