@@ -420,6 +420,17 @@ mod tests {
                         && u.speed <= u.spec.vehicle.v_max + 1e-12
                 );
                 assert_eq!(u.candidates.len(), sc.planner.k_paths);
+                // As the README states: the chosen path over the whole speed range, every
+                // candidate over at least half of it.
+                let v = &u.spec.vehicle;
+                let share = |c: &crate::wpp::Candidate| (c.v_hi - c.v_lo) / (v.v_max - v.v_min);
+                let chosen = &u.candidates[u.assignment.piece];
+                assert!(share(chosen) > 1.0 - 1e-9, "{name} UAV {}", u.spec.id);
+                assert!(
+                    u.candidates.iter().all(|c| share(c) >= 0.5),
+                    "{name} UAV {}",
+                    u.spec.id
+                );
             }
         }
     }
