@@ -33,26 +33,19 @@ const WG: [f64; 4] = [
 
 /// One Gauss-Kronrod panel of `f` on [a, b]: (Kronrod estimate, |Kronrod - Gauss|).
 pub fn gk15(f: &dyn Fn(f64) -> f64, a: f64, b: f64) -> (f64, f64) {
-    let c = 0.5 * (a + b);
-    let h = 0.5 * (b - a);
-    let fc = f(c);
-    let mut k = WGK[7] * fc;
-    let mut g = WG[3] * fc;
-    for i in 0..7 {
-        let dx = h * XGK[i];
-        let s = f(c - dx) + f(c + dx);
-        k += WGK[i] * s;
-        if i % 2 == 1 {
-            g += WG[i / 2] * s;
-        }
+    let (mut k, mut g) = (0.0, 0.0);
+    for (x, wk, wg) in gk15_nodes(a, b) {
+        let fx = f(x);
+        k += wk * fx;
+        g += wg * fx;
     }
-    (k * h, ((k - g) * h).abs())
+    (k, (k - g).abs())
 }
 
 /// The GK15 rule on [a, b] as 15 `(x, Kronrod weight, Gauss weight)` triples (Gauss weight 0
 /// at the Kronrod-only nodes), scaled to the interval: for integrands that share their nodes
 /// (one arc against many threats), `sum w_k f(x)` is the estimate and `|sum (w_k - w_g) f(x)|`
-/// its error, exactly as [`gk15`] computes them.
+/// its error, as [`gk15`] computes them.
 pub fn gk15_nodes(a: f64, b: f64) -> [(f64, f64, f64); 15] {
     let c = 0.5 * (a + b);
     let h = 0.5 * (b - a);

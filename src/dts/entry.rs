@@ -28,16 +28,8 @@ pub struct EntryArc {
 impl EntryArc {
     /// The turn from `start` on `heading`, on `side`, that leaves the circle of `radius`
     /// heading straight for `next`. `None` when `next` is on or inside that circle (it cannot be
-    /// reached by turning first), when the heading already points at it, or when the straight
-    /// after the turn would be shorter than `min_straight`.
-    pub fn toward(
-        start: V2,
-        heading: f64,
-        next: V2,
-        radius: f64,
-        side: f64,
-        min_straight: f64,
-    ) -> Option<EntryArc> {
+    /// reached by turning first) or when the heading already points at it.
+    pub fn toward(start: V2, heading: f64, next: V2, radius: f64, side: f64) -> Option<EntryArc> {
         if !(radius.is_finite() && radius > 0.0 && heading.is_finite()) {
             return None;
         }
@@ -45,7 +37,7 @@ impl EntryArc {
         let d = next - centre;
         let dist = d.norm();
         let straight = (dist * dist - radius * radius).max(0.0).sqrt();
-        if dist.is_nan() || dist <= radius || straight <= min_straight.max(0.0) {
+        if dist.is_nan() || dist <= radius || straight <= 0.0 {
             return None;
         }
         // Heading on leaving the circle: the line to `next` is tangent there.

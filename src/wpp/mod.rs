@@ -315,12 +315,13 @@ impl Planner {
                     &mut keep_out_cache,
                 )
             },
-            |me, _, walk, exposures, _cost, (route, v_hi, merged)| {
+            |me, _, walk, exposures, _cost, f: Flyable| {
                 me.candidate(
                     veh,
-                    route,
-                    v_hi,
-                    (!merged).then_some(walk.vertices.len()),
+                    f.route,
+                    f.v_hi,
+                    f.arc_exposure,
+                    (!f.merged).then_some(walk.vertices.len()),
                     exposures,
                     vs,
                     w,
@@ -474,15 +475,17 @@ impl Planner {
         veh: &Vehicle,
         route: Route,
         v_hi: f64,
+        arc_exposure: Option<f64>,
         walk_len: Option<usize>,
         exposures: &[f64],
         vs: f64,
         w: CostWeights,
     ) -> Option<Candidate> {
         let wp = route.waypoints();
-        let mut exposure = route
-            .entry_arc()
-            .map_or(0.0, |a| self.field.arc_exposure(a));
+        let mut exposure = match route.entry_arc() {
+            Some(a) => arc_exposure.unwrap_or_else(|| self.field.arc_exposure(a)),
+            None => 0.0,
+        };
         match walk_len {
             // Graph edges strictly inside the walk are exact already; the first and the last
             // segments of the route are recomputed for the exact start, entry point and target.
@@ -548,7 +551,6 @@ impl Planner {
                     .iter()
                     .all(|&(h, r)| crate::geom::point_segment_distance(h, p, q) >= r);
                 if v != id && clear && seen.insert((id.min(v), id.max(v))) {
-                    let q = points[v as usize];
                     extra.push(Extra {
                         ends: [id, v],
                         len: (q - p).norm(),
@@ -577,8 +579,9 @@ impl Planner {
 /// and the straight to that waypoint) costs at the search speed.
 #[derive(Debug, Clone, Copy)]
 enum Entry {
-    /// Turn at once (either side) onto the line to the first waypoint.
-    Arc(crate::dts::EntryArc, f64),
+    /// Turn at once (either side) onto the line to the first waypoint; the cost, and the
+    /// turn's own exposure (kept for the candidate, so it is summed once).
+    Arc(crate::dts::EntryArc, f64, f64),
     /// Fly on along the heading to an entry point and turn there (`None`: already on course).
     Point(Option<V2>, f64),
 }
@@ -590,23 +593,24 @@ fn entry_options(me: &Planner, veh: &Vehicle, next: V2, vs: f64, w: CostWeights)
     let mut out: Vec<Entry> = [1.0, -1.0]
         .into_iter()
         .filter_map(|side| {
-            let arc = crate::dts::EntryArc::toward(veh.start, veh.heading, next, r, side, 0.0)?;
-            let i = me.field.arc_exposure(&arc) + me.field.exposure(arc.end(), next);
+            let arc = crate::dts::EntryArc::toward(veh.start, veh.heading, next, r, side)?;
+            let turn = me.field.arc_exposure(&arc);
+            let i = turn + me.field.exposure(arc.end(), next);
             let len = arc.length() + (next - arc.end()).norm();
-            Some(Entry::Arc(arc, w.cost(len, i, vs)))
+            Some(Entry::Arc(arc, w.cost(len, i, vs), turn))
         })
         .collect();
     // Flying on first and turning later is sometimes the cheaper way (a threat inside both
     // turn circles), and the only one when the waypoint is inside both.
-    {
-        if let Ok(p) = crate::dts::entry_point(veh.start, veh.heading, next, r) {
-            let pts = [Some(veh.start), p, Some(next)];
-            let pts: Vec<V2> = pts.into_iter().flatten().collect();
-            let (len, i) = pts.windows(2).fold((0.0, 0.0), |(l, e), s| {
-                (l + (s[1] - s[0]).norm(), e + me.field.exposure(s[0], s[1]))
-            });
-            out.push(Entry::Point(p, w.cost(len, i, vs)));
-        }
+    if let Ok(p) = crate::dts::entry_point(veh.start, veh.heading, next, r) {
+        let pts: Vec<V2> = [Some(veh.start), p, Some(next)]
+            .into_iter()
+            .flatten()
+            .collect();
+        let (len, i) = pts.windows(2).fold((0.0, 0.0), |(l, e), s| {
+            (l + (s[1] - s[0]).norm(), e + me.field.exposure(s[0], s[1]))
+        });
+        out.push(Entry::Point(p, w.cost(len, i, vs)));
     }
     out.sort_by(|a, b| a.cost().total_cmp(&b.cost()));
     out
@@ -615,7 +619,7 @@ fn entry_options(me: &Planner, veh: &Vehicle, next: V2, vs: f64, w: CostWeights)
 impl Entry {
     fn cost(&self) -> f64 {
         match *self {
-            Entry::Arc(_, c) | Entry::Point(_, c) => c,
+            Entry::Arc(_, c, _) | Entry::Point(_, c) => c,
         }
     }
 }
@@ -636,7 +640,7 @@ fn flyable_route(
     keep_out: &[(V2, f64)],
     area: Rect,
     keep_out_cache: &mut crate::dts::KeepOutCache,
-) -> Result<(Route, f64, bool), f64> {
+) -> Result<Flyable, f64> {
     // The walk's points, with the exact start and target (they may have merged into a vertex
     // within the tolerance).
     let mut pts: Vec<V2> = vertices.iter().map(|&v| aug.points[v as usize]).collect();
@@ -653,6 +657,15 @@ fn flyable_route(
     Err(best_rejected)
 }
 
+/// A route that can be flown: up to `v_hi`, made by merging short legs or not, and the
+/// exposure of its entry turn when already summed.
+struct Flyable {
+    route: Route,
+    v_hi: f64,
+    merged: bool,
+    arc_exposure: Option<f64>,
+}
+
 /// [`flyable_route`] with one entry.
 fn flyable_with(
     veh: &Vehicle,
@@ -661,9 +674,9 @@ fn flyable_with(
     keep_out: &[(V2, f64)],
     area: Rect,
     keep_out_cache: &mut crate::dts::KeepOutCache,
-) -> Result<(Route, f64, bool), f64> {
+) -> Result<Flyable, f64> {
     let (route, fixed) = match *entry {
-        Entry::Arc(arc, _) => (
+        Entry::Arc(arc, _, _) => (
             Route::with_entry_arc(arc, &pts[1..]).map_err(|_| -1.0)?,
             None,
         ),
@@ -730,7 +743,6 @@ fn flyable_with(
                     wp[1],
                     arc.radius,
                     arc.side,
-                    0.0,
                 )
                 .and_then(|a| Route::with_entry_arc(a, &wp[1..]).ok()),
                 None => Route::with_entry_point(veh.start, fixed, &wp[first_free..]).ok(),
@@ -743,10 +755,21 @@ fn flyable_with(
             }
         }
     }
-    if best.1 < veh.v_min {
-        return Err(best.1);
+    let (route, v_hi, merged) = best;
+    if v_hi < veh.v_min {
+        return Err(v_hi);
     }
-    Ok(best)
+    // The entry turn's exposure is known when the route still begins with the option's turn.
+    let arc_exposure = match *entry {
+        Entry::Arc(a, _, turn) if route.entry_arc() == Some(&a) => Some(turn),
+        _ => None,
+    };
+    Ok(Flyable {
+        route,
+        v_hi,
+        merged,
+        arc_exposure,
+    })
 }
 
 /// Straight flight (s) the route keeps before the target after its last corner manoeuvre, so

@@ -116,20 +116,24 @@ pub struct Outcome {
     pub truncated: bool,
 }
 
+impl Outcome {
+    fn failed(e: WppError) -> Outcome {
+        Outcome {
+            failed: Some(e),
+            shares: Vec::new(),
+            cost_ratio: f64::NAN,
+            truncated: false,
+        }
+    }
+}
+
 /// Plans one mission and measures it.
 pub fn run(threats: usize, turn_rate_deg: f64, seed: u64) -> Outcome {
     let (field, area, veh) = mission(threats, turn_rate_deg, seed);
     let params = params();
     let mut planner = match Planner::new(&field, area) {
         Ok(p) => p,
-        Err(e) => {
-            return Outcome {
-                failed: Some(e),
-                shares: Vec::new(),
-                cost_ratio: f64::NAN,
-                truncated: false,
-            };
-        }
+        Err(e) => return Outcome::failed(e),
     };
     let reference = reference_cost(&planner, &veh, &params).unwrap_or(f64::NAN);
     match planner.plan(&veh, &params) {
@@ -142,12 +146,7 @@ pub fn run(threats: usize, turn_rate_deg: f64, seed: u64) -> Outcome {
             cost_ratio: cands[0].search_cost / reference,
             truncated: stats.truncated,
         },
-        Err(e) => Outcome {
-            failed: Some(e),
-            shares: Vec::new(),
-            cost_ratio: f64::NAN,
-            truncated: false,
-        },
+        Err(e) => Outcome::failed(e),
     }
 }
 
