@@ -87,8 +87,33 @@ fn g_prime(alpha: f64, beta: f64) -> f64 {
 
 /// The reverse-arc angle `beta` of the length-matching manoeuvre for a heading change of
 /// `alpha` in (0, pi] (absolute value), by safeguarded Newton on the strictly decreasing `g`.
+///
+/// The planner asks for the same corners again and again (every walk through a vertex turns
+/// there by the same angle, and each is tried with up to three entries): answers are kept in
+/// a small per-thread table keyed by the angle's bits, so a repeat costs a lookup and gives
+/// the same bits as solving again.
 pub fn corner_beta(alpha: f64) -> f64 {
+    const SLOTS: usize = 1024;
+    thread_local! {
+        static SOLVED: std::cell::RefCell<Vec<(u64, f64)>> =
+            std::cell::RefCell::new(vec![(u64::MAX, 0.0); SLOTS]);
+    }
     let alpha = alpha.abs().min(PI);
+    let key = alpha.to_bits();
+    let slot = (key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 54) as usize % SLOTS;
+    if let Some(b) = SOLVED.with(|t| {
+        let e = t.borrow()[slot];
+        (e.0 == key).then_some(e.1)
+    }) {
+        return b;
+    }
+    let b = solve_beta(alpha);
+    SOLVED.with(|t| t.borrow_mut()[slot] = (key, b));
+    b
+}
+
+/// [`corner_beta`] solved, for `alpha` in [0, pi].
+fn solve_beta(alpha: f64) -> f64 {
     if alpha < STRAIGHT {
         return 0.0;
     }

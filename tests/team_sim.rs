@@ -221,6 +221,23 @@ fn planned_track(sim: &Sim, i: usize) -> Vec<V2> {
         .collect()
 }
 
+/// A point on UAV 2's planned track, from 60% of the way on, at least 1.2 km from every UAV
+/// (its 150 m radius, two 160 m entry turns and the flight before the re-plan starts, with
+/// room): a pop-up there can be kept out of by all. Closer, a UAV crosses its edge and says so
+/// (`a_pop_up_too_close_to_turn_away_from_is_crossed_at_its_edge_and_said`).
+fn avoidable_popup(sim: &Sim) -> V2 {
+    let track = planned_track(sim, 1);
+    let here: Vec<V2> = sim
+        .vehicles
+        .iter()
+        .map(|v| V2::new(v.aircraft.state.pos.x, v.aircraft.state.pos.y))
+        .collect();
+    *track[(0.6 * track.len() as f64) as usize..]
+        .iter()
+        .find(|p| here.iter().all(|h| (*p - h).norm() >= 1200.0))
+        .expect("a point of UAV 2's track 1.2 km from every UAV")
+}
+
 /// A threat pops up on UAV 2's path ahead, in its fence only: it reports it, the whole team
 /// re-agrees from where it is, every new plan keeps out of it, and all arrive on the new times.
 #[test]
@@ -235,8 +252,7 @@ fn a_popup_threat_makes_the_team_re_agree_and_arrive_on_time() {
     // 40% of the way, a threat on UAV 2's path ahead.
     sim.run_for(0.4 * dur);
     let first = same_agreement(&sim);
-    let track = planned_track(&sim, 1);
-    let popup = track[(0.6 * track.len() as f64) as usize];
+    let popup = avoidable_popup(&sim);
     let radius = 150.0;
     let area = (V2::zeros(), V2::new(5000.0, 5000.0));
     let mut threats: Vec<(V2, f64)> = sc.threats.iter().map(|&h| (h, KEEP_OUT_M)).collect();
@@ -402,8 +418,7 @@ fn without_ids_new_missions_and_pop_up_threats_are_still_seen() {
     }
     // Mid-flight, a threat on UAV 2's path in its fence only.
     sim.run_for(120.0);
-    let track = planned_track(&sim, 1);
-    let popup = track[(0.6 * track.len() as f64) as usize];
+    let popup = avoidable_popup(&sim);
     let mut threats2 = threats.clone();
     threats2.push((popup, 150.0));
     let fence2 = sim.fence_items(area, &threats2);
@@ -519,4 +534,85 @@ fn in_six_metres_a_second_of_wind_the_team_still_arrives_on_time() {
         "6 m/s wind, light turbulence: worst arrival error {:.2} s",
         flown.errors.iter().fold(0.0f64, |m, e| m.max(e.abs()))
     );
+}
+
+/// A threat pops up 230 m ahead of UAV 1, closer than it can turn away from (its entry turn
+/// is 160 m in radius): it says so at CRITICAL and plans across the zone's edge, the least
+/// exposed way, instead of keeping the old plan through its middle; the team re-agrees and
+/// arrives on time.
+#[test]
+fn a_pop_up_too_close_to_turn_away_from_is_crossed_at_its_edge_and_said() {
+    let (mut sim, sc) = paper_sim("simultaneous", Net::new(12, 0.0, 0.0, 0.02));
+    sim.command(
+        0,
+        cotiming::dialect::cotiming::MavCmd::MAV_CMD_MISSION_START,
+    );
+    assert!(sim.run_until(30.0, |s| agreements(s).len() == 3));
+    let dur = same_agreement(&sim).decision.ts - (EPOCH_US as f64 * 1e-6 + sim.t);
+    sim.run_for(0.4 * dur);
+    let first = same_agreement(&sim);
+    let f = sim
+        .node(0)
+        .flight()
+        .pilot()
+        .latest()
+        .expect("a plan")
+        .clone();
+    let now = EPOCH_US as f64 * 1e-6 + sim.t;
+    // Where the re-plan will start (the round's lead ahead), then 230 m further on.
+    let lead = cotiming::daemon::flight::REPLAN_LEAD_S;
+    let from = f.plan.path.sample(now - f.plan.t0 + lead);
+    let popup = from.pos + cotiming::geom::unit(from.heading) * 230.0;
+    let through = planned_track(&sim, 0)
+        .iter()
+        .map(|p| (p - popup).norm())
+        .fold(f64::INFINITY, f64::min);
+    let radius = 150.0;
+    let area = (V2::zeros(), V2::new(5000.0, 5000.0));
+    let mut threats: Vec<(V2, f64)> = sc.threats.iter().map(|&h| (h, KEEP_OUT_M)).collect();
+    threats.push((popup, radius));
+    let fence = sim.fence_items(area, &threats);
+    sim.upload_fence(1, &fence);
+    assert!(
+        sim.run_until(30.0, |s| {
+            let a = agreements(s);
+            a.len() == 3
+                && a.iter()
+                    .all(|x| x.round > first.round && x.digest == a[0].digest)
+        }),
+        "no re-agreement\n{}",
+        sim.texts()
+    );
+    let said = sim.seen[0]
+        .texts
+        .iter()
+        .filter(|(_, t)| t.contains("too close to turn away from"))
+        .count();
+    assert!(said > 0, "not said\n{}", sim.texts());
+    let clear: Vec<f64> = (0..3)
+        .map(|i| {
+            planned_track(&sim, i)
+                .iter()
+                .map(|p| (p - popup).norm())
+                .fold(f64::INFINITY, f64::min)
+        })
+        .collect();
+    println!(
+        "pop-up 230 m ahead of UAV 1: the old plan passed {through:.0} m from its centre, the new one {:.0} m (zone radius {radius:.0} m); UAVs 2 and 3 {:.0} and {:.0} m",
+        clear[0], clear[1], clear[2]
+    );
+    // The old plan entered the zone; the new one crosses its edge as far out as turning at
+    // once at the entry radius allows: a 160 m turn from 230 m short of the centre passes it
+    // at sqrt(230^2 + 160^2) - 160 = 120 m, of which the planner keeps 98%.
+    assert!(through < radius, "the old plan passed {through:.0} m away");
+    let bound = 0.98 * ((230.0f64.powi(2) + 160.0f64.powi(2)).sqrt() - 160.0);
+    assert!(
+        clear[0] >= bound - 1.0,
+        "UAV 1 passes {:.0} m from the centre",
+        clear[0]
+    );
+    for (i, c) in clear.iter().enumerate().skip(1) {
+        assert!(*c > radius, "UAV {} passes {c:.0} m from the pop-up", i + 1);
+    }
+    fly_to_the_end(&mut sim, &sc, "pop-up ahead");
 }

@@ -461,11 +461,18 @@ class Changes(unittest.TestCase):
             w, _ = run.start(self)
             first = run.check_agreement(self, w)
             ts = first["ts"]
-            # 40% of the way, a 150 m threat on UAV 2's path ahead, in its fence only.
+            # 40% of the way, a 150 m threat on UAV 2's path ahead, in its fence only, where
+            # every UAV can still turn away from it: at least 1.2 km from each (its radius, two
+            # 160 m entry turns and the ~10 s of flight before the re-plan starts, with room).
+            # Closer, the team crosses its edge and says so (team_sim.rs tests that case).
             t_flight = w.status[1].arrival_boot_ms / 1000.0 - w.boot
             self.assertTrue(w.until(lambda w: w.boot >= w.status[1].arrival_boot_ms / 1000.0 - 0.6 * t_flight, 60))
             track = geojson_track(run.daemons[1])
-            n, e = track[int(0.6 * len(track))]
+            here = [w.track[i][-1][1:] for i in range(3)]
+            far = [p for p in track[int(0.6 * len(track)):]
+                   if min(math.hypot(p[0] - a, p[1] - b) for a, b in here) >= 1200.0]
+            self.assertTrue(far, "no point of UAV 2's track is 1.2 km from every UAV: %s" % here)
+            n, e = far[0]
             t_up = time.time()
             a = upload(run.gcs[1], fence_items(fence_with([(n, e, 150)])), mav.MAV_MISSION_TYPE_FENCE, target=(2, 1))
             self.assertEqual(a.type, mav.MAV_MISSION_ACCEPTED)

@@ -34,6 +34,23 @@ pub struct Candidates {
     /// best (then they may not be; said, as `cotiming plan` says it).
     pub walks: usize,
     pub truncated: bool,
+    /// Keep-out zones (indices into the world's) the paths are allowed through because the
+    /// aircraft cannot keep out of them from `start` ([`candidates`]); said, never silent.
+    pub waived: Vec<Waived>,
+}
+
+/// A keep-out zone the aircraft cannot keep out of from where the plan starts: it is inside
+/// it, or the zone is so close ahead that every turn it can make runs into it (a pop-up
+/// threat). The plan then goes through it by the least exposed way rather than keep flying the
+/// old plan, which goes through it too.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Waived {
+    pub index: usize,
+    /// Distance from the start to the zone's edge (m; 0 inside it).
+    pub edge: f64,
+    /// The radius the paths still keep out of (m): the most the entry turns allow, less a
+    /// little, or less when no path keeps that.
+    pub kept: f64,
 }
 
 impl Candidates {
@@ -100,28 +117,110 @@ pub fn weights(p: &CoopParams) -> CostWeights {
     }
 }
 
+/// Most keep-out zones waived for one start, nearest first, one more per failed search.
+const MAX_WAIVED: usize = 3;
+
 /// Step 1: the candidate paths from the state `at` (its time is the plan's t0).
+///
+/// When no path can keep out of the keep-outs from `at` (the start is inside one, or every
+/// turn from its heading runs into one), the zones within two entry-turn diameters of the
+/// start are shrunk, one more at a time, nearest first, until paths are found: each to what
+/// turning at once at the entry radius keeps clear of its centre (then to half that, then to
+/// nothing). A re-plan after a pop-up threat appears just ahead then turns away across the
+/// zone's edge instead of keeping the old plan, which may cross its middle. The shrunk zones
+/// are in the result, to be said.
 pub fn candidates(world: &World, p: &CoopParams, at: &Measured) -> Result<Candidates, PlanError> {
     let veh = vehicle(world, p, at);
+    let first = search(world, p, at, &veh, &[]);
+    let trapped = match &first {
+        Err(PlanError::Wpp(WppError::InsideKeepOut { what, .. })) => *what == "start",
+        // (A best speed of zero or more: legs too short, not a turn into a keep-out.)
+        Err(PlanError::Wpp(WppError::NoFlyablePath { best, .. })) => *best < 0.0,
+        _ => false,
+    };
+    if !trapped {
+        return first;
+    }
+    let r_turn = veh.entry_radius();
+    let mut near: Vec<Waived> = world
+        .keep_out
+        .iter()
+        .enumerate()
+        .map(|(index, &(h, r))| Waived {
+            index,
+            edge: ((veh.start - h).norm() - r).max(0.0),
+            kept: turn_clearance(&veh, h).clamp(0.0, r),
+        })
+        .filter(|w| w.edge < 4.0 * r_turn)
+        .collect();
+    near.sort_by(|a, b| a.edge.total_cmp(&b.edge).then(a.index.cmp(&b.index)));
+    near.truncate(MAX_WAIVED);
+    for n in 1..=near.len() {
+        for scale in [1.0, 0.5, 0.0] {
+            let mut w = near[..n].to_vec();
+            for x in &mut w {
+                x.kept *= scale;
+            }
+            if let Ok(c) = search(world, p, at, &veh, &w) {
+                return Ok(c);
+            }
+        }
+    }
+    first
+}
+
+/// How far from `centre` turning at once, at the entry radius, to the better side keeps the
+/// aircraft (m, may be negative), less 2% so that a path can also reach its next waypoint.
+fn turn_clearance(veh: &Vehicle, centre: V2) -> f64 {
+    let r = veh.entry_radius();
+    let left = crate::geom::unit(veh.heading - std::f64::consts::FRAC_PI_2);
+    [1.0, -1.0]
+        .into_iter()
+        .map(|side| ((veh.start - left * (side * r)) - centre).norm() - r)
+        .fold(f64::NEG_INFINITY, f64::max)
+        * 0.98
+}
+
+/// [`candidates`] with the keep-outs in `waived` left out.
+fn search(
+    world: &World,
+    p: &CoopParams,
+    at: &Measured,
+    veh: &Vehicle,
+    waived: &[Waived],
+) -> Result<Candidates, PlanError> {
     let pts = world.threats.iter().copied().chain([veh.start, veh.target]);
     let area = world
         .area
         .unwrap_or_else(|| area_around(pts, veh.entry_radius()));
     let mut planner = Planner::new(&world.threats, area)?;
-    planner.set_keep_out(world.keep_out.clone())?;
+    planner.set_keep_out(kept(&world.keep_out, waived))?;
     let search = SearchParams {
         k: p.get(params::K) as usize,
         weights: weights(p),
         search_speed: None,
     };
-    let (candidates, stats) = planner.plan(&veh, &search)?;
+    let (candidates, stats) = planner.plan(veh, &search)?;
     Ok(Candidates {
         start: *at,
         turn_rate: veh.turn_rate,
         candidates,
         walks: stats.walks_enumerated,
         truncated: stats.truncated,
+        waived: waived.to_vec(),
     })
+}
+
+/// The keep-outs with the waived ones shrunk (the indices stay).
+fn kept(keep_out: &[(V2, f64)], waived: &[Waived]) -> Vec<(V2, f64)> {
+    keep_out
+        .iter()
+        .enumerate()
+        .map(|(i, &(h, r))| match waived.iter().find(|w| w.index == i) {
+            Some(w) => (h, w.kept),
+            None => (h, r),
+        })
+        .collect()
 }
 
 /// What this member publishes for a round from its candidates: `t0_us` is the start state's
@@ -154,7 +253,7 @@ pub fn smooth(
         .get(piece)
         .ok_or(PlanError::NoSuchPiece(piece))?;
     let (speed, path) = crate::plan::smooth_assignment(cand, theta, c.turn_rate)?;
-    if let Some(i) = first_entered(&path, keep_out) {
+    if let Some(i) = first_entered(&path, &kept(keep_out, &c.waived)) {
         return Err(PlanError::EntersKeepOut(i));
     }
     Ok(Plan {
@@ -448,6 +547,22 @@ mod tests {
         .unwrap();
         let around = plan_alone(&popped, &p, 1, &s, None).unwrap();
         assert!(first_entered(&around.path, &popped.keep_out).is_none());
+        assert!(candidates(&popped, &p, &s).unwrap().waived.is_empty());
+        // One that pops up around the re-plan point: the paths leave it, keeping what the
+        // entry turns allow from its centre, and say which zone they waive.
+        let mut inside = w.clone();
+        inside.threats.push(s.pos + V2::new(30.0, 0.0));
+        inside.keep_out.push((s.pos + V2::new(30.0, 0.0), 120.0));
+        let c = candidates(&inside, &p, &s).unwrap();
+        let k = inside.keep_out.len() - 1;
+        assert_eq!(c.waived.len(), 1, "{:?}", c.waived);
+        assert_eq!((c.waived[0].index, c.waived[0].edge), (k, 0.0));
+        assert!(c.waived[0].kept < 30.0, "{:?}", c.waived);
+        let out = plan_alone(&inside, &p, 1, &s, None).unwrap();
+        assert_eq!(first_entered(&out.path, &inside.keep_out), Some(k));
+        let mut shrunk = inside.keep_out.clone();
+        shrunk[k].1 = c.waived[0].kept;
+        assert!(first_entered(&out.path, &shrunk).is_none());
         // Step 3 refuses a piece that is not a candidate.
         let c = candidates(&w, &p, &start).unwrap();
         assert_eq!(

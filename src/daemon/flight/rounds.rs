@@ -392,6 +392,22 @@ impl Flight {
                     ),
                 );
             }
+            if let Ok(c) = &result {
+                for w in &c.waived {
+                    let text = if w.edge <= 0.0 {
+                        format!(
+                            "the plan starts inside keep-out zone {}: its paths leave it, keeping {:.0} m from its centre",
+                            w.index, w.kept
+                        )
+                    } else {
+                        format!(
+                            "keep-out zone {} is {:.0} m from where the plan starts, too close to turn away from: its paths cross it, keeping {:.0} m from its centre",
+                            w.index, w.edge, w.kept
+                        )
+                    };
+                    self.say(&mut out, MavSeverity::MAV_SEVERITY_CRITICAL, text);
+                }
+            }
             let Some(work) = &mut self.work else {
                 return out;
             };
