@@ -27,6 +27,7 @@ use std::f64::consts::PI;
 
 use crate::geom::{V2, cross, heading_of, polyline_length, turn_angle, unit, wrap_pi, x_minus_sin};
 
+mod area;
 mod entry;
 pub use entry::{EntryArc, entry_point};
 

@@ -119,10 +119,19 @@ pub fn smooth_assignment(
 /// Plans the whole team.
 pub fn plan_team(sc: &Scenario) -> Result<TeamPlan, PlanError> {
     let area = operating_area(sc);
-    let mut planner = Planner::new(&sc.threats, area).map_err(|source| PlanError::Area {
-        location: format!("{}:1:1", sc.file),
-        source,
-    })?;
+    // Room at the graph's edge for the widest corner of the team.
+    let room = crate::wpp::EDGE_ROOM
+        * sc.uavs
+            .iter()
+            .map(|u| u.vehicle.entry_radius())
+            .fold(0.0, f64::max);
+    let mut planner =
+        Planner::with_margin(&sc.threats, area, sc.planner.margin, room).map_err(|source| {
+            PlanError::Area {
+                location: format!("{}:1:1", sc.file),
+                source,
+            }
+        })?;
     let params = SearchParams {
         k: sc.planner.k_paths,
         weights: sc.planner.weights,
@@ -421,7 +430,7 @@ mod tests {
                 );
                 assert_eq!(u.candidates.len(), sc.planner.k_paths);
                 // As the README states: the chosen path over the whole speed range, every
-                // candidate over at least half of it.
+                // candidate over at least half of it (all are over the whole today).
                 let v = &u.spec.vehicle;
                 let share = |c: &crate::wpp::Candidate| (c.v_hi - c.v_lo) / (v.v_max - v.v_min);
                 let chosen = &u.candidates[u.assignment.piece];

@@ -24,6 +24,9 @@ pub const DEFAULT_KAPPA: f64 = 0.5;
 pub const DEFAULT_C_THREAT: f64 = 3.0e9;
 /// Default fuel cost constant (`J_fuel = c_fuel * v * L`).
 pub const DEFAULT_C_FUEL: f64 = 1.0e-4;
+/// Clearance the smoothed paths keep from the area's edges and the keep-outs, for tracking
+/// error (m): the daemon's COOP_MARGIN default, and `[planner] margin_m`.
+pub const DEFAULT_MARGIN_M: f64 = 10.0;
 
 /// Largest coordinate accepted (m): 10,000 km from the origin.
 const MAX_COORD: f64 = 1.0e7;
@@ -64,6 +67,8 @@ pub struct PlannerConfig {
     pub weights: CostWeights,
     /// Speed at which edges are costed in the graph search (m/s); `None`: each UAV's mid speed.
     pub search_speed: Option<f64>,
+    /// Clearance from the area's edges and the keep-outs for tracking error (m).
+    pub margin: f64,
 }
 
 impl Default for PlannerConfig {
@@ -76,6 +81,7 @@ impl Default for PlannerConfig {
                 c_fuel: DEFAULT_C_FUEL,
             },
             search_speed: None,
+            margin: DEFAULT_MARGIN_M,
         }
     }
 }
@@ -159,6 +165,7 @@ struct RawPlanner {
     c_threat: Option<SNum>,
     c_fuel: Option<SNum>,
     search_speed_mps: Option<SNum>,
+    margin_m: Option<SNum>,
 }
 
 #[derive(Deserialize)]
@@ -279,6 +286,13 @@ impl Scenario {
                     return Err(cx.err(s.span(), "search_speed_mps must be positive"));
                 }
                 planner.search_speed = Some(v);
+            }
+            if let Some(m) = &p.margin_m {
+                let v = cx.finite(m, "margin_m")?;
+                if !(0.0..=1000.0).contains(&v) {
+                    return Err(cx.err(m.span(), format!("margin_m must be 0..=1000 m, not {v}")));
+                }
+                planner.margin = v;
             }
         }
 

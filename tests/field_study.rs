@@ -2,7 +2,7 @@
 //! 5 km x 5 km, random starts, headings and targets, turn-rate limits 8, 12 and 20 deg/s.
 //! Prints the README's table: `cargo test --release --test field_study -- --nocapture`.
 
-use cotiming::wpp::{Planner, study};
+use cotiming::wpp::study;
 
 const MISSIONS: u64 = 40;
 const FIELDS: [usize; 3] = [33, 60, 100];
@@ -55,15 +55,17 @@ fn random_fields_plan_flyable_near_optimal_paths() {
 /// Every offered piece is flyable over its whole speed range: the smoothed path at both ends
 /// of it has the candidate's length, begins at the start on the start heading, ends on the
 /// target, never turns faster than the limit and never enters a keep-out (odd seeds put a
-/// 120 m keep-out round every third threat not near the start or the target); its entry turn
-/// stays inside the area.
+/// 120 m keep-out round every third threat not near the start or the target) nor comes
+/// within the margin of one, and stays inside the area less the margin.
 #[test]
 fn every_offered_piece_is_flown_as_offered() {
     for m in FIELDS {
         for rate in RATES {
             for seed in 0..8 {
                 let (field, area, veh) = study::mission(m, rate, seed);
-                let mut p = Planner::new(&field, area).unwrap();
+                let mut p = study::planner(&field, area, &veh).unwrap();
+                let margin = cotiming::scenario::DEFAULT_MARGIN_M;
+                let inner = area.grow(-margin * (1.0 - 1e-9));
                 let discs: Vec<(cotiming::geom::V2, f64)> = if seed % 2 == 1 {
                     let far = |h: cotiming::geom::V2| {
                         (h - veh.start).norm() > 400.0 && (h - veh.target).norm() > 400.0
@@ -100,18 +102,24 @@ fn every_offered_piece_is_flown_as_offered() {
                                 let q = pr.at(pr.length * k as f64 / 200.0);
                                 for &(h, r) in &discs {
                                     let d = (q - h).norm();
-                                    assert!(d >= r * (1.0 - 1e-9), "{what}: {d} m from a keep-out");
+                                    assert!(
+                                        d >= (r + margin) * (1.0 - 1e-9),
+                                        "{what}: {d} m from a keep-out of {r} m and the {margin} m margin"
+                                    );
                                 }
                             }
+                            // Inside the area less the margin, exactly (the arc's extremes).
+                            let b = pr.bounds();
+                            assert!(
+                                inner.contains(b.min) && inner.contains(b.max),
+                                "{what}: {b:?} leaves {area:?} less {margin} m"
+                            );
                         }
                         let (gap, kink) = cotiming::dts::continuity_error(&path);
                         assert!(
                             gap < 1e-6 && kink < 1e-9,
                             "{what}: gap {gap} m, kink {kink} rad"
                         );
-                    }
-                    if let Some(a) = c.route.entry_arc() {
-                        assert!(a.points(0.01).iter().all(|&q| area.contains(q)));
                     }
                 }
             }

@@ -40,7 +40,7 @@ const fn spec(
 }
 
 /// Every parameter, in index order (PARAM_VALUE's param_index).
-pub const SPECS: [Spec; 14] = [
+pub const SPECS: [Spec; 15] = [
     spec(
         "COOP_TIMING",
         0.0,
@@ -153,6 +153,14 @@ pub const SPECS: [Spec; 14] = [
         true,
         "at the arrival: 0 LOITER at the target, 1 RTL, 2 AUTO (the autopilot's mission)",
     ),
+    spec(
+        "COOP_MARGIN",
+        crate::scenario::DEFAULT_MARGIN_M as f32,
+        0.0,
+        1000.0,
+        false,
+        "clearance planned paths keep from the fence's edges and keep-out zones, for tracking error (m)",
+    ),
 ];
 
 /// The values, in `SPECS` order.
@@ -176,6 +184,7 @@ pub const TEAM: usize = 10;
 pub const TS_MIN: usize = 11;
 pub const ACC_RAD: usize = 12;
 pub const END: usize = 13;
+pub const MARGIN: usize = 14;
 
 /// Why a value was refused: said back to the GCS as STATUSTEXT.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -16,7 +16,7 @@ use crate::daemon::params::{self, CoopParams};
 use crate::daemon::tracker::Measured;
 use crate::daemon::world::World;
 use crate::dts::{DtsError, Path};
-use crate::geom::V2;
+use crate::geom::{Rect, V2};
 use crate::plan::area_around;
 use crate::team::{self, Offer};
 use crate::wpp::{Candidate, Planner, SearchParams, Vehicle, WppError};
@@ -37,6 +37,9 @@ pub struct Candidates {
     /// Keep-out zones (indices into the world's) the paths are allowed through because the
     /// aircraft cannot keep out of them from `start` ([`candidates`]); said, never silent.
     pub waived: Vec<Waived>,
+    /// The operating area the paths were planned in (the fence's inclusion box, or one drawn
+    /// round the threats and both ends): the smoothed path is checked inside it before flight.
+    pub area: Rect,
 }
 
 /// A keep-out zone the aircraft cannot keep out of from where the plan starts: it is inside
@@ -48,8 +51,8 @@ pub struct Waived {
     pub index: usize,
     /// Distance from the start to the zone's edge (m; 0 inside it).
     pub edge: f64,
-    /// The radius the paths still keep out of (m): the most the entry turns allow, less a
-    /// little, or less when no path keeps that.
+    /// The radius the paths still keep out of (m), before the margin: the most the entry
+    /// turns allow, less a little and less the margin, or less when no path keeps that.
     pub kept: f64,
 }
 
@@ -93,6 +96,8 @@ pub enum PlanError {
     Smooth(#[from] DtsError),
     #[error("the smoothed path enters keep-out zone {0}")]
     EntersKeepOut(usize),
+    #[error("the smoothed path leaves the operating area in its part {0}")]
+    LeavesArea(usize),
     #[error("the decision assigns path {0}, which is not a candidate")]
     NoSuchPiece(usize),
 }
@@ -149,7 +154,8 @@ pub fn candidates(world: &World, p: &CoopParams, at: &Measured) -> Result<Candid
         .map(|(index, &(h, r))| Waived {
             index,
             edge: ((veh.start - h).norm() - r).max(0.0),
-            kept: turn_clearance(&veh, h).clamp(0.0, r),
+            // (The planner adds the margin back.)
+            kept: (turn_clearance(&veh, h) - p.get(params::MARGIN)).clamp(0.0, r),
         })
         .filter(|w| w.edge < 4.0 * r_turn)
         .collect();
@@ -193,7 +199,8 @@ fn search(
     let area = world
         .area
         .unwrap_or_else(|| area_around(pts, veh.entry_radius()));
-    let mut planner = Planner::new(&world.threats, area)?;
+    let room = crate::wpp::EDGE_ROOM * veh.entry_radius();
+    let mut planner = Planner::with_margin(&world.threats, area, p.get(params::MARGIN), room)?;
     planner.set_keep_out(kept(&world.keep_out, waived))?;
     let search = SearchParams {
         k: p.get(params::K) as usize,
@@ -208,6 +215,7 @@ fn search(
         walks: stats.walks_enumerated,
         truncated: stats.truncated,
         waived: waived.to_vec(),
+        area,
     })
 }
 
@@ -255,6 +263,9 @@ pub fn smooth(
     let (speed, path) = crate::plan::smooth_assignment(cand, theta, c.turn_rate)?;
     if let Some(i) = first_entered(&path, &kept(keep_out, &c.waived)) {
         return Err(PlanError::EntersKeepOut(i));
+    }
+    if let Some(i) = first_outside(&path, &c.area) {
+        return Err(PlanError::LeavesArea(i));
     }
     Ok(Plan {
         t0,
@@ -424,6 +435,16 @@ pub fn first_entered(path: &Path, keep_out: &[(V2, f64)]) -> Option<usize> {
         }
     }
     None
+}
+
+/// The first part (primitive) of the path that leaves `area`, by its exact extent (the
+/// planner already proved none does; this is the last line before flying it).
+pub fn first_outside(path: &Path, area: &Rect) -> Option<usize> {
+    let inside = area.grow(1e-6);
+    path.prims().iter().position(|p| {
+        let b = p.bounds();
+        !(inside.contains(b.min) && inside.contains(b.max))
+    })
 }
 
 #[cfg(test)]

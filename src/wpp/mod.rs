@@ -117,7 +117,7 @@ pub struct GraphWalk {
 fn unflyable_why(best: f64) -> String {
     if best < 0.0 {
         "the turn from the start heading onto them does not fit, or they pass through a \
-         keep-out zone"
+         keep-out zone or out of the operating area"
             .to_string()
     } else {
         format!(
@@ -149,17 +149,55 @@ pub struct Planner {
     /// Exact exposure per base edge, NaN until needed.
     exact: Vec<f64>,
     exact_count: usize,
-    /// Hard keep-out discs `(centre, radius)` no smoothed path may enter (a fence's exclusion
-    /// circles); they do not change costs, only which walks, at which speeds, are offered.
+    /// Hard keep-out discs `(centre, radius + margin)` no smoothed path may enter (a fence's
+    /// exclusion circles); they do not change costs, only which walks, at which speeds, are
+    /// offered.
     keep_out: Vec<(V2, f64)>,
+    /// The operating area: the start and the target must be in it.
+    area: Rect,
+    /// Clearance kept from the area's edges and the keep-outs for tracking error (m).
+    margin: f64,
 }
 
 /// Most walks looked at in one search before giving up on finding k flyable ones.
 const WALK_CAP: usize = 20_000;
 
+/// Room kept between the graph and the area's edge, per metre of the widest corner radius:
+/// a corner of up to 150 degrees there swings at most 0.605 radii past its legs' lines (a right
+/// angle 0.187; a sharper one is slowed to what fits, exactly, [`Route::area_speed`]). On the
+/// field study, 0.19 left the 10th-percentile speed share at 0.13-0.30 on 60 threats, 0.4 at
+/// 0.28-0.71, 0.6 at 0.46-0.81.
+pub const EDGE_ROOM: f64 = 0.6;
+
 impl Planner {
+    /// The planner for `threats` in `area`, smoothed paths kept inside it with no margin and
+    /// the graph on the whole area (corners on its edge that swing out are not flown: give
+    /// them room with [`Planner::with_margin`]).
     pub fn new(threats: &[V2], area: Rect) -> Result<Planner, WppError> {
-        let graph = VoronoiGraph::build(threats, area)?;
+        Planner::with_margin(threats, area, 0.0, 0.0)
+    }
+
+    /// The planner for `threats` in `area` with smoothed paths proven `margin` metres clear of
+    /// its edges and of the keep-outs, and the graph `room` further in so that corners on its
+    /// edge can swing out ([`EDGE_ROOM`] times the widest corner radius for right angles).
+    pub fn with_margin(
+        threats: &[V2],
+        area: Rect,
+        margin: f64,
+        room: f64,
+    ) -> Result<Planner, WppError> {
+        if !(margin >= 0.0 && margin.is_finite() && room >= 0.0 && room.is_finite()) {
+            return Err(WppError::BadParams(
+                "margin and room must be finite and >= 0",
+            ));
+        }
+        let graph_area = area.grow(-(margin + room));
+        if !(graph_area.min.x < graph_area.max.x && graph_area.min.y < graph_area.max.y) {
+            return Err(WppError::BadParams(
+                "the area is too small for its margin and the corners' room",
+            ));
+        }
+        let graph = VoronoiGraph::build(threats, graph_area)?;
         let field = ThreatField::new(threats.to_vec());
         let verts = graph.vertices();
         let mut len = Vec::with_capacity(graph.edges().len());
@@ -178,7 +216,20 @@ impl Planner {
             exact,
             exact_count: 0,
             keep_out: Vec::new(),
+            area,
+            margin,
         })
+    }
+
+    /// Where smoothed paths from `start` must stay: the area less the margin, or the whole
+    /// area for a start already within the margin of its edge.
+    fn inside(&self, start: V2) -> Rect {
+        let inner = self.area.grow(-self.margin);
+        if inner.contains(start) {
+            inner
+        } else {
+            self.area
+        }
     }
 
     /// Sets the keep-out discs `(centre, radius)` for the searches that follow.
@@ -189,7 +240,10 @@ impl Planner {
         {
             return Err(WppError::BadKeepOut { index });
         }
-        self.keep_out = discs;
+        self.keep_out = discs
+            .into_iter()
+            .map(|(c, r)| (c, r + self.margin))
+            .collect();
         Ok(())
     }
 
@@ -258,9 +312,8 @@ impl Planner {
                 return Err(WppError::BadParams("search speed must be positive"));
             }
         }
-        let area = self.graph.area();
         for (what, pos) in [("start", veh.start), ("target", veh.target)] {
-            if !area.contains(pos) {
+            if !self.area.contains(pos) {
                 return Err(WppError::OutsideArea { what, pos });
             }
             if let Some(index) = self.field.threats().iter().position(|&h| h == pos) {
@@ -311,7 +364,7 @@ impl Planner {
                     &walk.vertices,
                     options,
                     &me.keep_out,
-                    me.graph.area(),
+                    me.inside(veh.start),
                     &mut keep_out_cache,
                 )
             },
@@ -689,19 +742,8 @@ fn flyable_with(
         }
     };
     let speed = |r: &Route, cache: &mut crate::dts::KeepOutCache| {
-        // An entry turn must stay in the area (sampled every 2 degrees, with the sagitta of a
-        // step, under 0.02% of the radius, added as margin).
-        if let Some(a) = r.entry_arc() {
-            let inner = area.grow(-a.radius * 2e-4);
-            if !a
-                .points(2f64.to_radians())
-                .iter()
-                .all(|&p| inner.contains(p))
-            {
-                return -1.0;
-            }
-        }
         r.max_speed(veh.turn_rate)
+            .min(r.area_speed(&area, veh.turn_rate))
             .min(r.keep_out_speed_cached(keep_out, veh.turn_rate, cache))
             .min(approach_speed(r, veh, fixed.is_some()))
             .min(veh.v_max)
@@ -844,6 +886,12 @@ mod tests {
         }
     }
 
+    /// The planner for these tests' vehicles: room at the graph's edge for their corners.
+    fn planner(threats: &[V2]) -> Planner {
+        let room = EDGE_ROOM * vehicle(V2::zeros(), V2::zeros()).entry_radius();
+        Planner::with_margin(threats, area(), 0.0, room).unwrap()
+    }
+
     fn lattice(n: usize, seed: u64) -> Vec<V2> {
         crate::oracle::random_points(n, 5000.0, seed)
     }
@@ -851,7 +899,7 @@ mod tests {
     #[test]
     fn plans_k_flyable_paths_in_cost_order() {
         let threats = lattice(33, 7);
-        let mut p = Planner::new(&threats, area()).unwrap();
+        let mut p = planner(&threats);
         let params = SearchParams {
             k: 10,
             weights: weights(),
@@ -893,7 +941,7 @@ mod tests {
     #[test]
     fn keep_out_discs_are_never_entered() {
         let threats = lattice(33, 7);
-        let mut p = Planner::new(&threats, area()).unwrap();
+        let mut p = planner(&threats);
         let params = SearchParams {
             k: 10,
             weights: weights(),
@@ -941,8 +989,8 @@ mod tests {
             proptest::prop_assume!((veh.target - veh.start).norm() > 1.0);
             proptest::prop_assume!(!threats.contains(&veh.start) && !threats.contains(&veh.target));
             let params = SearchParams { k, weights: weights(), search_speed: None };
-            let mut lazy = Planner::new(&threats, area()).unwrap();
-            let mut eager = Planner::new(&threats, area()).unwrap();
+            let mut lazy = planner(&threats);
+            let mut eager = planner(&threats);
             eager.make_exact();
             let a = lazy.best_walks(&veh, &params).map(|r| r.0);
             let b = eager.best_walks(&veh, &params).map(|r| r.0);
@@ -956,7 +1004,7 @@ mod tests {
         let threats: Vec<V2> = (0..6)
             .map(|i| V2::new(2000.0 + 150.0 * i as f64, 2500.0 + 90.0 * (i % 2) as f64))
             .collect();
-        let mut p = Planner::new(&threats, area()).unwrap();
+        let mut p = planner(&threats);
         let params = SearchParams {
             k: 4,
             weights: weights(),
@@ -1005,7 +1053,7 @@ mod tests {
                 .collect(),
         ];
         for t in sets {
-            let mut p = Planner::new(&t, area()).unwrap();
+            let mut p = planner(&t);
             let (c, _) = p
                 .plan(&veh, &params)
                 .unwrap_or_else(|e| panic!("{t:?}: {e}"));
@@ -1016,7 +1064,7 @@ mod tests {
     #[test]
     fn endpoint_problems_are_errors() {
         let threats = lattice(20, 3);
-        let mut p = Planner::new(&threats, area()).unwrap();
+        let mut p = planner(&threats);
         let params = SearchParams {
             k: 3,
             weights: weights(),

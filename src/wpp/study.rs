@@ -26,9 +26,16 @@ pub const WEIGHTS: CostWeights = CostWeights {
     c_fuel: 1.0e-4,
 };
 
+/// Slowest turn rate of the study (deg/s): its turn circles are the widest.
+const SLOWEST_DEG_S: f64 = 8.0;
+
 /// One random mission: a field of `threats` threats, one UAV of the paper (18-30 m/s) with the
 /// turn-rate limit `turn_rate_deg` (deg/s), start and target uniform in the field at least
-/// [`MIN_SEPARATION`] apart, heading uniform. The same seed gives the same mission.
+/// [`MIN_SEPARATION`] apart, heading uniform. The same seed gives the same mission at every turn
+/// rate. A start from which the aircraft cannot stay in the area less the margin (neither of
+/// its turn circles at 8 deg/s and 30 m/s fits: close to the edge and heading out) is drawn
+/// again, with the target and the heading: no path can keep it in, and a real one would
+/// already be crossing the fence.
 pub fn mission(threats: usize, turn_rate_deg: f64, seed: u64) -> (Vec<V2>, Rect, Vehicle) {
     let field = random_points(
         threats,
@@ -39,25 +46,38 @@ pub fn mission(threats: usize, turn_rate_deg: f64, seed: u64) -> (Vec<V2>, Rect,
         min: V2::new(0.0, 0.0),
         max: V2::new(SIDE, SIDE),
     };
-    // Endpoints from their own stream: draw pairs until they are far enough apart.
-    let mut draw = 0u64;
-    let (start, target) = loop {
-        let p = random_points(2, SIDE, seed ^ 0xA5A5_0000 ^ (draw << 32));
-        draw += 1;
-        if (p[1] - p[0]).norm() >= MIN_SEPARATION {
-            break (p[0], p[1]);
+    let inner = area.grow(-crate::scenario::DEFAULT_MARGIN_M);
+    for attempt in 0u64.. {
+        let s = seed ^ (attempt << 48);
+        // Endpoints from their own stream: draw pairs until they are far enough apart.
+        let mut draw = 0u64;
+        let (start, target) = loop {
+            let p = random_points(2, SIDE, s ^ 0xA5A5_0000 ^ (draw << 32));
+            draw += 1;
+            if (p[1] - p[0]).norm() >= MIN_SEPARATION {
+                break (p[0], p[1]);
+            }
+        };
+        let h = random_points(1, 1.0, s ^ 0x5A5A);
+        let heading = (2.0 * h[0].x - 1.0) * std::f64::consts::PI;
+        let r = 30.0 / SLOWEST_DEG_S.to_radians();
+        let side = crate::geom::unit(heading + std::f64::consts::FRAC_PI_2) * r;
+        let fits = [start + side, start - side]
+            .iter()
+            .any(|&c| inner.contains(c - V2::new(r, r)) && inner.contains(c + V2::new(r, r)));
+        if fits {
+            let veh = Vehicle {
+                start,
+                heading,
+                target,
+                v_min: 18.0,
+                v_max: 30.0,
+                turn_rate: turn_rate_deg.to_radians(),
+            };
+            return (field, area, veh);
         }
-    };
-    let h = random_points(1, 1.0, seed ^ 0x5A5A);
-    let veh = Vehicle {
-        start,
-        heading: (2.0 * h[0].x - 1.0) * std::f64::consts::PI,
-        target,
-        v_min: 18.0,
-        v_max: 30.0,
-        turn_rate: turn_rate_deg.to_radians(),
-    };
-    (field, area, veh)
+    }
+    unreachable!("some draw fits")
 }
 
 /// The search the study runs: k = 10 candidates, the paper's weights, the default search speed.
@@ -127,11 +147,22 @@ impl Outcome {
     }
 }
 
+/// The planner a mission is planned with: the default margin, room for the vehicle's
+/// corners at the graph's edge.
+pub fn planner(field: &[V2], area: Rect, veh: &Vehicle) -> Result<Planner, WppError> {
+    Planner::with_margin(
+        field,
+        area,
+        crate::scenario::DEFAULT_MARGIN_M,
+        super::EDGE_ROOM * veh.entry_radius(),
+    )
+}
+
 /// Plans one mission and measures it.
 pub fn run(threats: usize, turn_rate_deg: f64, seed: u64) -> Outcome {
     let (field, area, veh) = mission(threats, turn_rate_deg, seed);
     let params = params();
-    let mut planner = match Planner::new(&field, area) {
+    let mut planner = match planner(&field, area, &veh) {
         Ok(p) => p,
         Err(e) => return Outcome::failed(e),
     };
@@ -218,7 +249,7 @@ mod tests {
         let mut same = 0;
         for seed in 0..10 {
             let (f, area, v) = mission(60, 12.0, seed);
-            let mut p = Planner::new(&f, area).unwrap();
+            let mut p = planner(&f, area, &v).unwrap();
             let r = reference_cost(&p, &v, &params()).unwrap();
             let (w, _) = p
                 .best_walks(&v, &SearchParams { k: 1, ..params() })

@@ -396,12 +396,12 @@ impl Flight {
                 for w in &c.waived {
                     let text = if w.edge <= 0.0 {
                         format!(
-                            "the plan starts inside keep-out zone {}: its paths leave it, keeping {:.0} m from its centre",
+                            "the plan starts inside keep-out zone {}: its paths leave it, keeping at least {:.0} m from its centre",
                             w.index, w.kept
                         )
                     } else {
                         format!(
-                            "keep-out zone {} is {:.0} m from where the plan starts, too close to turn away from: its paths cross it, keeping {:.0} m from its centre",
+                            "keep-out zone {} is {:.0} m from where the plan starts, too close to turn away from: its paths cross it, keeping at least {:.0} m from its centre",
                             w.index, w.edge, w.kept
                         )
                     };
