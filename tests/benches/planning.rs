@@ -75,9 +75,10 @@ fn wpp(c: &mut Criterion) {
     g.finish();
 }
 
-/// The flyable search (`Planner::plan`: walks, entry turns, short-leg merging, keep-out and
-/// speed checks): 10 of issue 10's random missions per iteration, and one UAV crossing a
-/// 1,000-threat field at the paper's density (as `wpp/1000`, which ranks walks only).
+/// The flyable search (`Planner::plan`: walks, entry turns, short-leg merging, keep-out, area
+/// and speed checks, with the default margin and room at the edge): 10 of issue 10's random
+/// missions per iteration, and one UAV crossing a 1,000-threat field at the paper's density (as
+/// `wpp/1000`, which ranks walks only).
 fn wpp_flyable(c: &mut Criterion) {
     use cotiming::wpp::study;
     let mut g = c.benchmark_group("wpp_flyable");
@@ -88,7 +89,7 @@ fn wpp_flyable(c: &mut Criterion) {
         g.bench_function(id, |b| {
             b.iter(|| {
                 for (field, area, veh) in &missions {
-                    let mut p = Planner::new(black_box(field), *area).expect("field");
+                    let mut p = study::planner(black_box(field), *area, veh).expect("field");
                     black_box(p.plan(veh, &study::params()).ok());
                 }
             })
@@ -102,7 +103,7 @@ fn wpp_flyable(c: &mut Criterion) {
     };
     g.bench_function("paper_density_1000", |b| {
         b.iter(|| {
-            let mut p = Planner::new(black_box(&threats), area).expect("field");
+            let mut p = study::planner(black_box(&threats), area, &veh).expect("field");
             black_box(p.plan(&veh, &params).expect("plan"))
         })
     });

@@ -1,0 +1,231 @@
+//! Whether a walk can be flown, and how: the ways of leaving the start (entry turns either
+//! side, or an entry point ahead), short legs merged, and the speeds at which the smoothed
+//! route holds its corners, keeps out of the keep-outs, stays in the area and settles before
+//! the target.
+
+use crate::cf::CostWeights;
+use crate::dts::Route;
+use crate::geom::{Rect, V2};
+
+use super::{Augmented, Planner, Vehicle, merge};
+
+/// One way of leaving the start for a given first waypoint, with what its own part (the turn
+/// and the straight to that waypoint) costs at the search speed.
+#[derive(Debug, Clone, Copy)]
+pub(super) enum Entry {
+    /// Turn at once (either side) onto the line to the first waypoint; the cost, and the
+    /// turn's own exposure (kept for the candidate, so it is summed once).
+    Arc(crate::dts::EntryArc, f64, f64),
+    /// Fly on along the heading to an entry point and turn there (`None`: already on course).
+    Point(Option<V2>, f64),
+}
+
+/// The entries to try for the first waypoint `next`, cheapest first: the entry turns to the
+/// right and to the left that exist, and the entry point along the heading.
+pub(super) fn entry_options(
+    me: &Planner,
+    veh: &Vehicle,
+    next: V2,
+    vs: f64,
+    w: CostWeights,
+) -> Vec<Entry> {
+    let r = veh.entry_radius();
+    let mut out: Vec<Entry> = [1.0, -1.0]
+        .into_iter()
+        .filter_map(|side| {
+            let arc = crate::dts::EntryArc::toward(veh.start, veh.heading, next, r, side)?;
+            let turn = me.field.arc_exposure(&arc);
+            let i = turn + me.field.exposure(arc.end(), next);
+            let len = arc.length() + (next - arc.end()).norm();
+            Some(Entry::Arc(arc, w.cost(len, i, vs), turn))
+        })
+        .collect();
+    // Flying on first and turning later is sometimes the cheaper way (a threat inside both
+    // turn circles), and the only one when the waypoint is inside both.
+    if let Ok(p) = crate::dts::entry_point(veh.start, veh.heading, next, r) {
+        let pts: Vec<V2> = [Some(veh.start), p, Some(next)]
+            .into_iter()
+            .flatten()
+            .collect();
+        let (len, i) = pts.windows(2).fold((0.0, 0.0), |(l, e), s| {
+            (l + (s[1] - s[0]).norm(), e + me.field.exposure(s[0], s[1]))
+        });
+        out.push(Entry::Point(p, w.cost(len, i, vs)));
+    }
+    out.sort_by(|a, b| a.cost().total_cmp(&b.cost()));
+    out
+}
+
+impl Entry {
+    fn cost(&self) -> f64 {
+        match *self {
+            Entry::Arc(_, c, _) | Entry::Point(_, c) => c,
+        }
+    }
+}
+
+/// The route a walk would be flown on, its highest flyable speed and whether short legs were
+/// merged, or the speed it would allow (negative: not at all) when that is below `v_min`.
+///
+/// Each entry in `entries` is tried, cheapest first, and the first one that can be flown at
+/// `v_min` is taken. With it the walk as it stands is taken when it can be flown up to `v_max`;
+/// otherwise its short legs are merged for flight up to `v_max` ([`merge::merge_short_legs`], new
+/// legs kept out of the keep-outs and inside the area) and the merged route is taken if it can
+/// be flown faster.
+pub(super) fn flyable_route(
+    veh: &Vehicle,
+    aug: &Augmented,
+    vertices: &[u32],
+    entries: &[Entry],
+    keep_out: &[(V2, f64)],
+    area: Rect,
+    keep_out_cache: &mut crate::dts::KeepOutCache,
+) -> Result<Flyable, f64> {
+    // The walk's points, with the exact start and target (they may have merged into a vertex
+    // within the tolerance).
+    let mut pts: Vec<V2> = vertices.iter().map(|&v| aug.points[v as usize]).collect();
+    let n = pts.len();
+    pts[0] = veh.start;
+    pts[n - 1] = veh.target;
+    let mut best_rejected = -1.0f64;
+    for entry in entries {
+        match flyable_with(veh, &pts, entry, keep_out, area, keep_out_cache) {
+            Ok(r) => return Ok(r),
+            Err(v) => best_rejected = best_rejected.max(v),
+        }
+    }
+    Err(best_rejected)
+}
+
+/// A route that can be flown: up to `v_hi`, made by merging short legs or not, and the
+/// exposure of its entry turn when already summed.
+pub(super) struct Flyable {
+    pub(super) route: Route,
+    pub(super) v_hi: f64,
+    pub(super) merged: bool,
+    pub(super) arc_exposure: Option<f64>,
+}
+
+/// [`flyable_route`] with one entry.
+fn flyable_with(
+    veh: &Vehicle,
+    pts: &[V2],
+    entry: &Entry,
+    keep_out: &[(V2, f64)],
+    area: Rect,
+    keep_out_cache: &mut crate::dts::KeepOutCache,
+) -> Result<Flyable, f64> {
+    let (route, fixed) = match *entry {
+        Entry::Arc(arc, _, _) => (
+            Route::with_entry_arc(arc, &pts[1..]).map_err(|_| -1.0)?,
+            None,
+        ),
+        Entry::Point(p, _) => {
+            let fixed = p.map(|p| (p, veh.entry_radius()));
+            (
+                Route::with_entry_point(veh.start, fixed, &pts[1..]).map_err(|_| -1.0)?,
+                fixed,
+            )
+        }
+    };
+    let speed = |r: &Route, cache: &mut crate::dts::KeepOutCache| {
+        r.max_speed(veh.turn_rate)
+            .min(r.area_speed(&area, veh.turn_rate))
+            .min(r.keep_out_speed_cached(keep_out, veh.turn_rate, cache))
+            .min(approach_speed(r, veh, fixed.is_some()))
+            .min(veh.v_max)
+    };
+    let v_walk = speed(&route, keep_out_cache);
+    let mut best = (route, v_walk, false);
+    if v_walk < veh.v_max {
+        let mut wp = best.0.waypoints().to_vec();
+        // The start and an entry point stay; after an entry turn its end and the waypoint it
+        // points at stay.
+        let has_point = fixed.is_some_and(|(p, _)| wp.get(1) == Some(&p) && wp.len() > 2);
+        let arc = best.0.entry_arc().copied();
+        if arc.is_some() {
+            // After an entry turn the first vertex may merge too: the legs are merged from the
+            // start, and the turn is then made toward whatever vertex comes first.
+            wp = pts.to_vec();
+        }
+        let first_free = if has_point { 2 } else { 1 };
+        let clear = |a: V2, b: V2| {
+            area.contains(a)
+                && area.contains(b)
+                && keep_out
+                    .iter()
+                    .all(|&(h, r)| crate::geom::point_segment_distance(h, a, b) >= r)
+        };
+        let removed = merge::merge_short_legs(
+            &mut wp,
+            first_free,
+            fixed.map(|_| veh.entry_radius()),
+            veh.v_max,
+            veh.turn_rate,
+            clear,
+        );
+        if removed > 0 {
+            let merged = match arc {
+                Some(arc) => crate::dts::EntryArc::toward(
+                    veh.start,
+                    veh.heading,
+                    wp[1],
+                    arc.radius,
+                    arc.side,
+                )
+                .and_then(|a| Route::with_entry_arc(a, &wp[1..]).ok()),
+                None => Route::with_entry_point(veh.start, fixed, &wp[first_free..]).ok(),
+            };
+            if let Some(merged) = merged {
+                let v = speed(&merged, keep_out_cache);
+                if v > v_walk {
+                    best = (merged, v, true);
+                }
+            }
+        }
+    }
+    let (route, v_hi, merged) = best;
+    if v_hi < veh.v_min {
+        return Err(v_hi);
+    }
+    // The entry turn's exposure is known when the route still begins with the option's turn.
+    let arc_exposure = match *entry {
+        Entry::Arc(a, _, turn) if route.entry_arc() == Some(&a) => Some(turn),
+        _ => None,
+    };
+    Ok(Flyable {
+        route,
+        v_hi,
+        merged,
+        arc_exposure,
+    })
+}
+
+/// Straight flight (s) the route keeps before the target after its last corner manoeuvre, so
+/// that the tracker has settled on the line when it passes the target: a manoeuvre that ends
+/// at the target itself is flown with the tracker still catching up (34 m off at 28 m/s in the
+/// team simulation before this margin).
+pub const APPROACH_S: f64 = 3.0;
+
+/// The highest speed at which the last leg holds its corner's manoeuvre and [`APPROACH_S`]
+/// of straight flight (`f64::INFINITY` when the route has no corner).
+fn approach_speed(r: &Route, veh: &Vehicle, has_entry: bool) -> f64 {
+    let wp = r.waypoints();
+    let n = wp.len();
+    if n < 3 {
+        // After an entry turn straight onto the target, the straight is the approach.
+        return match r.entry_arc() {
+            Some(_) => (wp[n - 1] - wp[0]).norm() / APPROACH_S,
+            None => f64::INFINITY,
+        };
+    }
+    let len = (wp[n - 1] - wp[n - 2]).norm();
+    let alpha = crate::geom::turn_angle(wp[n - 2] - wp[n - 3], wp[n - 1] - wp[n - 2]);
+    let reach = crate::dts::corner_reach(alpha);
+    if has_entry && n == 3 {
+        // The last corner is the entry turn, of fixed radius.
+        let room = len - veh.entry_radius() * reach;
+        return if room < 0.0 { -1.0 } else { room / APPROACH_S };
+    }
+    len / (reach / veh.turn_rate + APPROACH_S)
+}
