@@ -52,6 +52,25 @@ fn random_fields_plan_flyable_near_optimal_paths() {
     assert!(problems.is_empty(), "{problems:#?}");
 }
 
+/// The mutation test: without short-leg merging the study misses what the test above asserts
+/// (by hand before: 121 of 360 missions failed, median shares fell to 0.05), so that test can
+/// fail. One cell, 20 missions, to keep it quick.
+#[test]
+fn without_short_leg_merging_the_study_fails() {
+    let out: Vec<_> = (0..20)
+        .map(|s| study::run_with(60, 8.0, s, false))
+        .collect();
+    let s = study::summarise(&out);
+    println!(
+        "merging off, 60 threats at 8 deg/s: {} of {} fail, median share {:.2}, 10th pct {:.2}",
+        s.failures, s.missions, s.median_share, s.p10_share
+    );
+    assert!(
+        s.failures > 0 || s.median_share < 0.8 || s.p10_share < 0.35,
+        "{s:?}"
+    );
+}
+
 /// Every offered piece is flyable over its whole speed range: the smoothed path at both ends
 /// of it has the candidate's length, begins at the start on the start heading, ends on the
 /// target, never turns faster than the limit and never enters a keep-out (odd seeds put a

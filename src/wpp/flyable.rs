@@ -77,8 +77,7 @@ pub(super) fn flyable_route(
     aug: &Augmented,
     vertices: &[u32],
     entries: &[Entry],
-    keep_out: &[(V2, f64)],
-    area: Rect,
+    limits: &Limits,
     keep_out_cache: &mut crate::dts::KeepOutCache,
 ) -> Result<Flyable, f64> {
     // The walk's points, with the exact start and target (they may have merged into a vertex
@@ -89,12 +88,22 @@ pub(super) fn flyable_route(
     pts[n - 1] = veh.target;
     let mut best_rejected = -1.0f64;
     for entry in entries {
-        match flyable_with(veh, &pts, entry, keep_out, area, keep_out_cache) {
+        match flyable_with(veh, &pts, entry, limits, keep_out_cache) {
             Ok(r) => return Ok(r),
             Err(v) => best_rejected = best_rejected.max(v),
         }
     }
     Err(best_rejected)
+}
+
+/// What a flown route must keep to, and whether short legs may be merged.
+pub(super) struct Limits<'a> {
+    /// Keep-out discs, the margin included.
+    pub(super) keep_out: &'a [(V2, f64)],
+    /// Where the smoothed path must stay.
+    pub(super) area: Rect,
+    /// Short-leg merging on (always, but for the mutation test that shows what it does).
+    pub(super) merging: bool,
 }
 
 /// A route that can be flown: up to `v_hi`, made by merging short legs or not, and the
@@ -111,10 +120,10 @@ fn flyable_with(
     veh: &Vehicle,
     pts: &[V2],
     entry: &Entry,
-    keep_out: &[(V2, f64)],
-    area: Rect,
+    limits: &Limits,
     keep_out_cache: &mut crate::dts::KeepOutCache,
 ) -> Result<Flyable, f64> {
+    let (keep_out, area) = (limits.keep_out, limits.area);
     let (route, fixed) = match *entry {
         Entry::Arc(arc, _, _) => (
             Route::with_entry_arc(arc, &pts[1..]).map_err(|_| -1.0)?,
@@ -137,7 +146,7 @@ fn flyable_with(
     };
     let v_walk = speed(&route, keep_out_cache);
     let mut best = (route, v_walk, false);
-    if v_walk < veh.v_max {
+    if v_walk < veh.v_max && limits.merging {
         let mut wp = best.0.waypoints().to_vec();
         // The start and an entry point stay; after an entry turn its end and the waypoint it
         // points at stay.

@@ -28,7 +28,7 @@ use crate::dts::Route;
 use crate::exposure::ThreatField;
 use crate::geom::{Rect, V2};
 pub use flyable::APPROACH_S;
-use flyable::{Entry, Flyable, entry_options, flyable_route};
+use flyable::{Entry, Flyable, Limits, entry_options, flyable_route};
 use voronoi::{VoronoiError, VoronoiGraph};
 use walks::{Cost, KWalks, WalkGraph};
 
@@ -160,6 +160,8 @@ pub struct Planner {
     area: Rect,
     /// Clearance kept from the area's edges and the keep-outs for tracking error (m).
     margin: f64,
+    /// Short-leg merging ([`merge::merge_short_legs`]) on: always, but for the mutation test.
+    merging: bool,
 }
 
 /// Most walks looked at in one search before giving up on finding k flyable ones.
@@ -221,7 +223,14 @@ impl Planner {
             keep_out: Vec::new(),
             area,
             margin,
+            merging: true,
         })
+    }
+
+    /// Turns short-leg merging off (or on again), only to show what it does: the field study's
+    /// mutation test plans without it and must see its targets missed.
+    pub fn set_short_leg_merging(&mut self, on: bool) {
+        self.merging = on;
     }
 
     /// Where smoothed paths from `start` must stay: the area less the margin, or the whole
@@ -361,13 +370,17 @@ impl Planner {
                     };
                     entry_options(me, veh, next, vs, w)
                 });
+                let limits = Limits {
+                    keep_out: &me.keep_out,
+                    area: me.inside(veh.start),
+                    merging: me.merging,
+                };
                 flyable_route(
                     veh,
                     aug,
                     &walk.vertices,
                     options,
-                    &me.keep_out,
-                    me.inside(veh.start),
+                    &limits,
                     &mut keep_out_cache,
                 )
             },

@@ -160,12 +160,18 @@ pub fn planner(field: &[V2], area: Rect, veh: &Vehicle) -> Result<Planner, WppEr
 
 /// Plans one mission and measures it.
 pub fn run(threats: usize, turn_rate_deg: f64, seed: u64) -> Outcome {
+    run_with(threats, turn_rate_deg, seed, true)
+}
+
+/// [`run`], with short-leg merging on or off (off: the mutation test).
+pub fn run_with(threats: usize, turn_rate_deg: f64, seed: u64, merging: bool) -> Outcome {
     let (field, area, veh) = mission(threats, turn_rate_deg, seed);
     let params = params();
     let mut planner = match planner(&field, area, &veh) {
         Ok(p) => p,
         Err(e) => return Outcome::failed(e),
     };
+    planner.set_short_leg_merging(merging);
     let reference = reference_cost(&planner, &veh, &params).unwrap_or(f64::NAN);
     match planner.plan(&veh, &params) {
         Ok((cands, stats)) => Outcome {
