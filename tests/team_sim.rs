@@ -238,36 +238,60 @@ fn avoidable_popup(sim: &Sim) -> V2 {
         .expect("a point of UAV 2's track 1.2 km from every UAV")
 }
 
-/// A threat pops up on UAV 2's path ahead, in its fence only: it reports it, the whole team
-/// re-agrees from where it is, every new plan keeps out of it, and all arrive on the new times.
-#[test]
-fn a_popup_threat_makes_the_team_re_agree_and_arrive_on_time() {
-    let (mut sim, sc) = paper_sim("simultaneous", Net::new(11, 0.1, 0.0, 0.02));
+/// The paper's simultaneous mission, started and flown 40% of the way over `net`.
+fn simultaneous_at_40_percent(net: Net) -> (Sim, cotiming::scenario::Scenario) {
+    let (mut sim, sc) = paper_sim("simultaneous", net);
     sim.command(
         0,
         cotiming::dialect::cotiming::MavCmd::MAV_CMD_MISSION_START,
     );
     assert!(sim.run_until(30.0, |s| agreements(s).len() == 3));
     let dur = same_agreement(&sim).decision.ts - (EPOCH_US as f64 * 1e-6 + sim.t);
-    // 40% of the way, a threat on UAV 2's path ahead.
     sim.run_for(0.4 * dur);
-    let first = same_agreement(&sim);
-    let popup = avoidable_popup(&sim);
-    let radius = 150.0;
+    (sim, sc)
+}
+
+/// UAV 2's fence gains a keep-out of `radius` at `popup` (the paper's sites stay).
+fn upload_popup(sim: &mut Sim, sc: &cotiming::scenario::Scenario, popup: V2, radius: f64) {
     let area = (V2::zeros(), V2::new(5000.0, 5000.0));
     let mut threats: Vec<(V2, f64)> = sc.threats.iter().map(|&h| (h, KEEP_OUT_M)).collect();
     threats.push((popup, radius));
     let fence = sim.fence_items(area, &threats);
     sim.upload_fence(1, &fence);
+}
+
+/// Whether all three re-agree, past `first`'s round, within 30 s.
+fn reagreed(sim: &mut Sim, first: &Agreement) -> bool {
+    sim.run_until(30.0, |s| {
+        let a = agreements(s);
+        a.len() == 3
+            && a.iter()
+                .all(|x| x.round > first.round && x.digest == a[0].digest)
+    })
+}
+
+/// How close UAV `i`'s plan comes to `p` (m).
+fn closest(sim: &Sim, i: usize, p: V2) -> f64 {
+    planned_track(sim, i)
+        .iter()
+        .map(|q| (q - p).norm())
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// A threat pops up on UAV 2's path ahead, in its fence only: it reports it, the whole team
+/// re-agrees from where it is, every new plan keeps out of it, and all arrive on the new times.
+#[test]
+fn a_popup_threat_makes_the_team_re_agree_and_arrive_on_time() {
+    // 40% of the way, a threat on UAV 2's path ahead.
+    let (mut sim, sc) = simultaneous_at_40_percent(Net::new(11, 0.1, 0.0, 0.02));
+    let first = same_agreement(&sim);
+    let popup = avoidable_popup(&sim);
+    let radius = 150.0;
+    upload_popup(&mut sim, &sc, popup, radius);
     let t_up = sim.t;
     let before = traffic(&sim);
     assert!(
-        sim.run_until(30.0, |s| {
-            let a = agreements(s);
-            a.len() == 3
-                && a.iter()
-                    .all(|x| x.round > first.round && x.digest == a[0].digest)
-        }),
+        reagreed(&mut sim, &first),
         "no re-agreement\n{}",
         sim.texts()
     );
@@ -289,10 +313,7 @@ fn a_popup_threat_makes_the_team_re_agree_and_arrive_on_time() {
         sim.texts()
     );
     for i in 0..3 {
-        let clear = planned_track(&sim, i)
-            .iter()
-            .map(|p| (p - popup).norm())
-            .fold(f64::INFINITY, f64::min);
+        let clear = closest(&sim, i, popup);
         assert!(
             clear > radius,
             "UAV {}'s new plan passes {clear:.0} m from the pop-up\n{}",
@@ -542,14 +563,7 @@ fn in_six_metres_a_second_of_wind_the_team_still_arrives_on_time() {
 /// arrives on time.
 #[test]
 fn a_pop_up_too_close_to_turn_away_from_is_crossed_at_its_edge_and_said() {
-    let (mut sim, sc) = paper_sim("simultaneous", Net::new(12, 0.0, 0.0, 0.02));
-    sim.command(
-        0,
-        cotiming::dialect::cotiming::MavCmd::MAV_CMD_MISSION_START,
-    );
-    assert!(sim.run_until(30.0, |s| agreements(s).len() == 3));
-    let dur = same_agreement(&sim).decision.ts - (EPOCH_US as f64 * 1e-6 + sim.t);
-    sim.run_for(0.4 * dur);
+    let (mut sim, sc) = simultaneous_at_40_percent(Net::new(12, 0.0, 0.0, 0.02));
     let first = same_agreement(&sim);
     let f = sim
         .node(0)
@@ -563,23 +577,11 @@ fn a_pop_up_too_close_to_turn_away_from_is_crossed_at_its_edge_and_said() {
     let lead = cotiming::daemon::flight::REPLAN_LEAD_S;
     let from = f.plan.path.sample(now - f.plan.t0 + lead);
     let popup = from.pos + cotiming::geom::unit(from.heading) * 230.0;
-    let through = planned_track(&sim, 0)
-        .iter()
-        .map(|p| (p - popup).norm())
-        .fold(f64::INFINITY, f64::min);
+    let through = closest(&sim, 0, popup);
     let radius = 150.0;
-    let area = (V2::zeros(), V2::new(5000.0, 5000.0));
-    let mut threats: Vec<(V2, f64)> = sc.threats.iter().map(|&h| (h, KEEP_OUT_M)).collect();
-    threats.push((popup, radius));
-    let fence = sim.fence_items(area, &threats);
-    sim.upload_fence(1, &fence);
+    upload_popup(&mut sim, &sc, popup, radius);
     assert!(
-        sim.run_until(30.0, |s| {
-            let a = agreements(s);
-            a.len() == 3
-                && a.iter()
-                    .all(|x| x.round > first.round && x.digest == a[0].digest)
-        }),
+        reagreed(&mut sim, &first),
         "no re-agreement\n{}",
         sim.texts()
     );
@@ -589,14 +591,7 @@ fn a_pop_up_too_close_to_turn_away_from_is_crossed_at_its_edge_and_said() {
         .filter(|(_, t)| t.contains("too close to turn away from"))
         .count();
     assert!(said > 0, "not said\n{}", sim.texts());
-    let clear: Vec<f64> = (0..3)
-        .map(|i| {
-            planned_track(&sim, i)
-                .iter()
-                .map(|p| (p - popup).norm())
-                .fold(f64::INFINITY, f64::min)
-        })
-        .collect();
+    let clear: Vec<f64> = (0..3).map(|i| closest(&sim, i, popup)).collect();
     println!(
         "pop-up 230 m ahead of UAV 1: the old plan passed {through:.0} m from its centre, the new one {:.0} m (zone radius {radius:.0} m); UAVs 2 and 3 {:.0} and {:.0} m",
         clear[0], clear[1], clear[2]
