@@ -136,7 +136,16 @@ const MAX_WAIVED: usize = 3;
 /// are in the result, to be said.
 pub fn candidates(world: &World, p: &CoopParams, at: &Measured) -> Result<Candidates, PlanError> {
     let veh = vehicle(world, p, at);
-    let first = search(world, p, at, &veh, &[]);
+    let pts = world.threats.iter().copied().chain([veh.start, veh.target]);
+    let area = world
+        .area
+        .unwrap_or_else(|| area_around(pts, veh.entry_radius()));
+    let room = crate::wpp::EDGE_ROOM * veh.entry_radius();
+    // One planner for every try: its graph and exact edge exposures do not depend on the
+    // keep-outs.
+    let mut planner = Planner::with_margin(&world.threats, area, p.get(params::MARGIN), room)?;
+    let mut attempt = |waived: &[Waived]| search(&mut planner, world, p, at, &veh, waived);
+    let first = attempt(&[]);
     let trapped = match &first {
         Err(PlanError::Wpp(WppError::InsideKeepOut { what, .. })) => *what == "start",
         // (A best speed of zero or more: legs too short, not a turn into a keep-out.)
@@ -167,7 +176,7 @@ pub fn candidates(world: &World, p: &CoopParams, at: &Measured) -> Result<Candid
             for x in &mut w {
                 x.kept *= scale;
             }
-            if let Ok(c) = search(world, p, at, &veh, &w) {
+            if let Ok(c) = attempt(&w) {
                 return Ok(c);
             }
         }
@@ -187,20 +196,15 @@ fn turn_clearance(veh: &Vehicle, centre: V2) -> f64 {
         * 0.98
 }
 
-/// [`candidates`] with the keep-outs in `waived` left out.
+/// One try of [`candidates`], with the keep-outs in `waived` shrunk.
 fn search(
+    planner: &mut Planner,
     world: &World,
     p: &CoopParams,
     at: &Measured,
     veh: &Vehicle,
     waived: &[Waived],
 ) -> Result<Candidates, PlanError> {
-    let pts = world.threats.iter().copied().chain([veh.start, veh.target]);
-    let area = world
-        .area
-        .unwrap_or_else(|| area_around(pts, veh.entry_radius()));
-    let room = crate::wpp::EDGE_ROOM * veh.entry_radius();
-    let mut planner = Planner::with_margin(&world.threats, area, p.get(params::MARGIN), room)?;
     planner.set_keep_out(kept(&world.keep_out, waived))?;
     let search = SearchParams {
         k: p.get(params::K) as usize,
@@ -215,7 +219,7 @@ fn search(
         walks: stats.walks_enumerated,
         truncated: stats.truncated,
         waived: waived.to_vec(),
-        area,
+        area: planner.area(),
     })
 }
 

@@ -259,6 +259,11 @@ impl Planner {
         Ok(())
     }
 
+    /// The operating area (the start and the target must be in it).
+    pub fn area(&self) -> Rect {
+        self.area
+    }
+
     pub fn graph(&self) -> &VoronoiGraph {
         &self.graph
     }
