@@ -13,39 +13,50 @@ const RATES: [f64; 3] = [8.0, 12.0, 20.0];
 #[test]
 fn random_fields_plan_flyable_near_optimal_paths() {
     println!(
-        "| threats | turn rate (deg/s) | failures | median share | 10th pct share | median cost ratio | 90th pct cost ratio | worst cost ratio |"
+        "| threats | turn rate (deg/s) | failures | median share | 10th pct share | median cost ratio | 90th pct cost ratio | worst cost ratio | median / 90th pct ratio, heading honoured |"
     );
-    println!("|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|");
     let mut problems = Vec::new();
     for m in FIELDS {
         for rate in RATES {
             let out: Vec<_> = (0..MISSIONS).map(|s| study::run(m, rate, s)).collect();
             let s = study::summarise(&out);
             println!(
-                "| {m} | {rate} | {}/{} | {:.2} | {:.2} | {:.3} | {:.2} | {:.0} |",
+                "| {m} | {rate} | {}/{} | {:.2} | {:.2} | {:.3} | {:.2} | {:.0} | {:.3} / {:.2} |",
                 s.failures,
                 s.missions,
                 s.median_share,
                 s.p10_share,
                 s.median_ratio,
                 s.p90_ratio,
-                s.worst_ratio
+                s.worst_ratio,
+                s.median_heading_ratio,
+                s.p90_heading_ratio
             );
             for (seed, o) in out.iter().enumerate() {
                 if let Some(e) = &o.failed {
                     problems.push(format!("{m} threats, {rate} deg/s, seed {seed}: {e}"));
                 }
             }
-            // The README's claims (issue 10 asks for 0.8 / 0.5 / 1.10; see the README for which
-            // cells fall short and why).
+            // The README's claims: issue 10's shares (0.8 median, 0.5 10th percentile); its 1.10
+            // cost ratio for the median mission once the start heading is honoured, but on 100
+            // threats at 8 deg/s (1.6); against the heading-blind reference only a median within
+            // 2.1 (see the README for which cells fall short and why).
             if s.median_share < 0.8 {
                 problems.push(format!("{m}/{rate}: median share {}", s.median_share));
             }
-            if s.p10_share < 0.35 {
+            if s.p10_share < 0.5 {
                 problems.push(format!("{m}/{rate}: 10th percentile share {}", s.p10_share));
             }
             if s.median_ratio > 2.1 {
                 problems.push(format!("{m}/{rate}: median cost ratio {}", s.median_ratio));
+            }
+            let bound = if (m, rate) == (100, 8.0) { 1.6 } else { 1.10 };
+            if s.median_heading_ratio > bound {
+                problems.push(format!(
+                    "{m}/{rate}: median cost ratio, heading honoured, {}",
+                    s.median_heading_ratio
+                ));
             }
         }
     }
@@ -66,7 +77,7 @@ fn without_short_leg_merging_the_study_fails() {
         s.failures, s.missions, s.median_share, s.p10_share
     );
     assert!(
-        s.failures > 0 || s.median_share < 0.8 || s.p10_share < 0.35,
+        s.failures > 0 || s.median_share < 0.8 || s.p10_share < 0.5,
         "{s:?}"
     );
 }

@@ -57,7 +57,8 @@ pub(super) fn entry_options(
 }
 
 impl Entry {
-    fn cost(&self) -> f64 {
+    /// What the entry's own part costs at the search speed.
+    pub(super) fn cost(&self) -> f64 {
         match *self {
             Entry::Arc(_, c, _) | Entry::Point(_, c) => c,
         }
@@ -79,6 +80,7 @@ pub(super) fn flyable_route(
     entries: &[Entry],
     limits: &Limits,
     keep_out_cache: &mut crate::dts::KeepOutCache,
+    legs: &mut LegCosts,
 ) -> Result<Flyable, f64> {
     // The walk's points, with the exact start and target (they may have merged into a vertex
     // within the tolerance).
@@ -87,14 +89,30 @@ pub(super) fn flyable_route(
     pts[0] = veh.start;
     pts[n - 1] = veh.target;
     let mut best_rejected = -1.0f64;
+    // The walk merged for flight after an entry turn: the same for either side.
+    let mut after_turn = None;
     for entry in entries {
-        match flyable_with(veh, &pts, entry, limits, keep_out_cache) {
+        match flyable_with(
+            veh,
+            &pts,
+            entry,
+            limits,
+            keep_out_cache,
+            legs,
+            &mut after_turn,
+        ) {
             Ok(r) => return Ok(r),
             Err(v) => best_rejected = best_rejected.max(v),
         }
     }
     Err(best_rejected)
 }
+
+/// What the legs merging tries cost (`None`: not allowed), by their ends' bits. The walks of
+/// one search share most of their merges, and each leg's exposure is an exact sum over the
+/// field: without it the search at 100 threats and 8 deg/s took 12 times as long.
+#[derive(Default)]
+pub(super) struct LegCosts(std::collections::HashMap<[u64; 4], Option<f64>>);
 
 /// What a flown route must keep to, and whether short legs may be merged.
 pub(super) struct Limits<'a> {
@@ -104,6 +122,10 @@ pub(super) struct Limits<'a> {
     pub(super) area: Rect,
     /// Short-leg merging on (always, but for the mutation test that shows what it does).
     pub(super) merging: bool,
+    /// What a merged leg costs: the exposure field, the weights and the search speed.
+    pub(super) field: &'a crate::exposure::ThreatField,
+    pub(super) weights: CostWeights,
+    pub(super) speed: f64,
 }
 
 /// A route that can be flown: up to `v_hi`, made by merging short legs or not, and the
@@ -122,6 +144,8 @@ fn flyable_with(
     entry: &Entry,
     limits: &Limits,
     keep_out_cache: &mut crate::dts::KeepOutCache,
+    legs: &mut LegCosts,
+    after_turn: &mut Option<(Vec<V2>, usize)>,
 ) -> Result<Flyable, f64> {
     let (keep_out, area) = (limits.keep_out, limits.area);
     let (route, fixed) = match *entry {
@@ -158,21 +182,44 @@ fn flyable_with(
             wp = pts.to_vec();
         }
         let first_free = if has_point { 2 } else { 1 };
-        let clear = |a: V2, b: V2| {
-            area.contains(a)
-                && area.contains(b)
-                && keep_out
-                    .iter()
-                    .all(|&(h, r)| crate::geom::point_segment_distance(h, a, b) >= r)
+        let leg_cost = |a: V2, b: V2| {
+            let key = [a.x.to_bits(), a.y.to_bits(), b.x.to_bits(), b.y.to_bits()];
+            *legs.0.entry(key).or_insert_with(|| {
+                let clear = area.contains(a)
+                    && area.contains(b)
+                    && keep_out
+                        .iter()
+                        .all(|&(h, r)| crate::geom::point_segment_distance(h, a, b) >= r);
+                clear.then(|| {
+                    limits
+                        .weights
+                        .cost((b - a).norm(), limits.field.exposure(a, b), limits.speed)
+                })
+            })
         };
-        let removed = merge::merge_short_legs(
-            &mut wp,
-            first_free,
-            fixed.map(|_| veh.entry_radius()),
-            veh.v_max,
-            veh.turn_rate,
-            clear,
-        );
+        let merge = |wp: &mut Vec<V2>| {
+            merge::merge_short_legs(
+                wp,
+                first_free,
+                fixed.map(|_| veh.entry_radius()),
+                veh.v_max,
+                veh.turn_rate,
+                veh.v_max * APPROACH_S,
+                leg_cost,
+            )
+        };
+        let removed = match (arc, after_turn.as_ref()) {
+            (Some(_), Some((merged, removed))) => {
+                wp.clone_from(merged);
+                *removed
+            }
+            (Some(_), None) => {
+                let removed = merge(&mut wp);
+                *after_turn = Some((wp.clone(), removed));
+                removed
+            }
+            (None, _) => merge(&mut wp),
+        };
         if removed > 0 {
             let merged = match arc {
                 Some(arc) => crate::dts::EntryArc::toward(

@@ -362,6 +362,7 @@ impl Planner {
         // The entry depends only on a walk's first vertex: work it out once per vertex.
         let mut entries: std::collections::HashMap<u32, Vec<Entry>> = Default::default();
         let mut keep_out_cache = crate::dts::KeepOutCache::default();
+        let mut leg_costs = flyable::LegCosts::default();
         self.search(
             veh,
             params,
@@ -379,6 +380,9 @@ impl Planner {
                     keep_out: &me.keep_out,
                     area: me.inside(veh.start),
                     merging: me.merging,
+                    field: &me.field,
+                    weights: w,
+                    speed: vs,
                 };
                 flyable_route(
                     veh,
@@ -387,6 +391,7 @@ impl Planner {
                     options,
                     &limits,
                     &mut keep_out_cache,
+                    &mut leg_costs,
                 )
             },
             |me, _, walk, exposures, _cost, f: Flyable| {

@@ -123,6 +123,62 @@ pub fn reference_cost(planner: &Planner, veh: &Vehicle, params: &SearchParams) -
     crate::oracle::dijkstra(verts.len() + 2, &edges, s, t)
 }
 
+/// The flyability-blind optimum once the start heading is honoured: [`reference_cost`] with the
+/// start joined instead to the corners of its own cell and of the cells next to it (the vertices
+/// the planner joins it to) by the cheapest way of leaving it on its heading (an entry turn at
+/// the entry radius either side, or flying on to an entry point, then straight: the planner's
+/// own entry options). The corners after it are still ignored. A threat inside the turn the
+/// aircraft cannot avoid costs this reference too, so the best candidate over it measures what
+/// the planner loses at its corners, apart from what the start heading costs.
+pub fn heading_reference_cost(
+    planner: &Planner,
+    veh: &Vehicle,
+    params: &SearchParams,
+) -> Option<f64> {
+    let g = planner.graph();
+    let field = planner.field();
+    let vs = params.search_speed.unwrap_or(0.5 * (veh.v_min + veh.v_max));
+    let cost = |a: V2, b: V2| {
+        params
+            .weights
+            .cost((b - a).norm(), field.exposure(a, b), vs)
+    };
+    let entry = |next: V2| {
+        super::flyable::entry_options(planner, veh, next, vs, params.weights)
+            .first()
+            .map(|e| e.cost())
+    };
+    let verts = g.vertices();
+    let mut edges: Vec<([u32; 2], f64)> = g
+        .edges()
+        .iter()
+        .map(|&[u, v]| ([u, v], cost(verts[u as usize], verts[v as usize])))
+        .collect();
+    let n = verts.len() as u32;
+    let (s, t) = (n, n + 1);
+    let own = g.cell_of(veh.start);
+    let mut near: Vec<u32> = g.cell(own).to_vec();
+    for c in g.neighbours(own) {
+        near.extend_from_slice(g.cell(c));
+    }
+    near.sort_unstable();
+    near.dedup();
+    for v in near {
+        if let Some(c) = entry(verts[v as usize]) {
+            edges.push(([s, v], c));
+        }
+    }
+    for &v in g.cell(g.cell_of(veh.target)) {
+        edges.push(([t, v], cost(veh.target, verts[v as usize])));
+    }
+    if own == g.cell_of(veh.target) {
+        if let Some(c) = entry(veh.target) {
+            edges.push(([s, t], c));
+        }
+    }
+    crate::oracle::dijkstra(verts.len() + 2, &edges, s, t)
+}
+
 /// What one mission gave.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Outcome {
@@ -132,6 +188,9 @@ pub struct Outcome {
     pub shares: Vec<f64>,
     /// Best candidate's cost over the flyability-blind optimum.
     pub cost_ratio: f64,
+    /// Best candidate's cost over the same optimum with the start heading honoured
+    /// ([`heading_reference_cost`]).
+    pub heading_ratio: f64,
     /// The search stopped at its walk cap.
     pub truncated: bool,
 }
@@ -142,6 +201,7 @@ impl Outcome {
             failed: Some(e),
             shares: Vec::new(),
             cost_ratio: f64::NAN,
+            heading_ratio: f64::NAN,
             truncated: false,
         }
     }
@@ -173,6 +233,7 @@ pub fn run_with(threats: usize, turn_rate_deg: f64, seed: u64, merging: bool) ->
     };
     planner.set_short_leg_merging(merging);
     let reference = reference_cost(&planner, &veh, &params).unwrap_or(f64::NAN);
+    let heading_reference = heading_reference_cost(&planner, &veh, &params).unwrap_or(f64::NAN);
     match planner.plan(&veh, &params) {
         Ok((cands, stats)) => Outcome {
             failed: None,
@@ -181,6 +242,7 @@ pub fn run_with(threats: usize, turn_rate_deg: f64, seed: u64, merging: bool) ->
                 .map(|c| (c.v_hi - c.v_lo) / (veh.v_max - veh.v_min))
                 .collect(),
             cost_ratio: cands[0].search_cost / reference,
+            heading_ratio: cands[0].search_cost / heading_reference,
             truncated: stats.truncated,
         },
         Err(e) => Outcome::failed(e),
@@ -199,6 +261,9 @@ pub struct Summary {
     pub median_ratio: f64,
     pub p90_ratio: f64,
     pub worst_ratio: f64,
+    /// Median and 90th percentile of the ratios to the heading-honest reference.
+    pub median_heading_ratio: f64,
+    pub p90_heading_ratio: f64,
 }
 
 /// The `q`-quantile (nearest rank) of sorted values; NaN when there are none.
@@ -219,6 +284,12 @@ pub fn summarise(outcomes: &[Outcome]) -> Summary {
         .map(|o| o.cost_ratio)
         .collect();
     ratios.sort_by(f64::total_cmp);
+    let mut heading: Vec<f64> = outcomes
+        .iter()
+        .filter(|o| o.failed.is_none())
+        .map(|o| o.heading_ratio)
+        .collect();
+    heading.sort_by(f64::total_cmp);
     Summary {
         missions: outcomes.len(),
         failures: outcomes.iter().filter(|o| o.failed.is_some()).count(),
@@ -228,6 +299,8 @@ pub fn summarise(outcomes: &[Outcome]) -> Summary {
         median_ratio: quantile(&ratios, 0.5),
         p90_ratio: quantile(&ratios, 0.9),
         worst_ratio: ratios.last().copied().unwrap_or(f64::NAN),
+        median_heading_ratio: quantile(&heading, 0.5),
+        p90_heading_ratio: quantile(&heading, 0.9),
     }
 }
 
