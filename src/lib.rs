@@ -10,6 +10,8 @@ pub mod daemon;
 pub mod dialect;
 pub mod dts;
 pub mod exposure;
+#[cfg(feature = "figures")]
+pub mod figures;
 pub mod geodesy;
 pub mod geom;
 pub mod located;

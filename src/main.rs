@@ -31,6 +31,10 @@ enum Command {
         /// Include each UAV's reference trajectory sampled at this rate (Hz) in the JSON.
         #[arg(long, value_name = "HZ", value_parser = parse_hz)]
         trajectory_hz: Option<f64>,
+        /// Also draw the plan as SVG to this file: the threat field and its Voronoi graph,
+        /// every UAV's candidate paths and its chosen, smoothed path.
+        #[arg(long, value_name = "FILE")]
+        svg: Option<PathBuf>,
     },
     /// Run the onboard daemon of one UAV: a MAVLink companion (component 191) of its autopilot.
     ///
@@ -98,6 +102,7 @@ fn main() -> ExitCode {
             scenario,
             json,
             trajectory_hz,
+            svg,
         } => {
             let sc = match Scenario::load(&scenario) {
                 Ok(sc) => sc,
@@ -108,6 +113,19 @@ fn main() -> ExitCode {
             }
             match plan_team(&sc) {
                 Ok(plan) => {
+                    if let Some(file) = &svg {
+                        let title = format!("{} ({})", sc.file, sc.timing.kind.as_str());
+                        let drawn = cotiming::figures::plan_svg(&sc.threats, &plan, &title)
+                            .map_err(|e| e.to_string())
+                            .and_then(|text| {
+                                std::fs::write(file, text)
+                                    .map_err(|e| format!("writing {}: {e}", file.display()))
+                            });
+                        if let Err(e) = drawn {
+                            return fail(&e);
+                        }
+                        eprintln!("wrote {}", file.display());
+                    }
                     if json || trajectory_hz.is_some() {
                         println!("{}", to_json(&plan, trajectory_hz));
                     } else {
@@ -201,7 +219,8 @@ fn demo(json: bool) -> ExitCode {
         println!("[{}]", docs.join(",\n"));
     } else {
         println!(
-            "Paper missions (planned offline; flying them on the simulator comes with cotiming-sitl):"
+            "Paper missions, planned offline (this demo does not fly them yet; to fly the team on \
+             cotiming-sitl with one daemon per UAV, see \"The team on the simulator\" in the README):"
         );
         print!("{summary}");
     }

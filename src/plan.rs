@@ -195,25 +195,24 @@ pub fn plan_team(sc: &Scenario) -> Result<TeamPlan, PlanError> {
     })
 }
 
-/// The trajectory sampled at `hz` by the real-time generator: rows of
+/// The trajectory sampled at `hz` from the path's exact arcs, as the daemon samples its
+/// setpoints ([`Path::sample`]): rows of
 /// `[t_s, north_m, east_m, heading_rad, speed_mps, turn_rate_radps]`, from the start to the
 /// arrival (the last row is exactly at arrival).
 pub fn trajectory(path: &Path, hz: f64) -> Vec<[f64; 6]> {
-    let mut g = path.generator();
-    let end = g.end_time();
-    let dt = 1.0 / hz;
+    let end = path.duration();
     let mut rows = Vec::with_capacity((end * hz) as usize + 2);
     let row = |r: crate::dts::Reference| [r.t, r.pos.x, r.pos.y, r.heading, r.speed, r.turn_rate];
-    rows.push(row(g.reference()));
+    // Sample times are k / hz exactly (no drift from summing a step), then the arrival.
     let mut k = 0u64;
-    while g.reference().t < end {
+    loop {
+        let t = (k as f64 / hz).min(end);
+        rows.push(row(path.sample(t)));
+        if t >= end {
+            return rows;
+        }
         k += 1;
-        // Sample times are k / hz exactly (no drift from summing dt), then the arrival.
-        let next = (k as f64 * dt).min(end);
-        let r = g.step(next - g.reference().t);
-        rows.push(row(r));
     }
-    rows
 }
 
 #[derive(Serialize)]
@@ -455,8 +454,9 @@ mod tests {
                 let threat = w.threat_cost(c.exposure, u.speed);
                 let fuel = w.fuel_cost(c.length, u.speed);
                 let ratio = threat / fuel;
+                // The README: 1.1 to 1.7 on every chosen path (measured 1.10-1.66).
                 assert!(
-                    (0.1..=10.0).contains(&ratio),
+                    (1.0..=2.0).contains(&ratio),
                     "{name} UAV {}: threat {threat:.3} vs fuel {fuel:.3}",
                     u.spec.id
                 );
@@ -479,8 +479,9 @@ mod tests {
             );
             assert!((last[0] - u.assignment.theta).abs() < 1e-9);
             let end = V2::new(last[1], last[2]);
+            // Sampled from the exact arcs, as the daemon flies them: on the target.
             assert!(
-                (end - u.spec.vehicle.target).norm() < 0.1,
+                (end - u.spec.vehicle.target).norm() < 1e-6,
                 "ends {:.3} m from the target",
                 (end - u.spec.vehicle.target).norm()
             );

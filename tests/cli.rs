@@ -255,3 +255,31 @@ fn demo_plans_the_three_paper_missions() {
         assert!(text.contains(&format!("  {kind}")), "{kind} in {text}");
     }
 }
+
+/// `plan --svg FILE` draws the plan and still prints the tables; a file it cannot write is exit
+/// status 2 with the path and the reason, and nothing half-written.
+#[test]
+fn plan_svg_writes_the_figure_or_says_why_not() {
+    let out_file = Scratch::new("loose.svg", "");
+    let p = scenario("loose");
+    let out = run(&["plan", p.to_str().expect("utf-8"), "--svg", out_file.path()]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(String::from_utf8_lossy(&out.stdout).contains("team: Ts = "));
+    let svg = std::fs::read_to_string(out_file.path()).expect("the figure");
+    assert!(
+        svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"),
+        "{svg:.80}"
+    );
+    for id in 1..=3 {
+        assert!(svg.contains(&format!("UAV {id}: candidate")), "UAV {id}");
+    }
+    let bad = "/nonexistent/dir/figure.svg";
+    let out = run(&["plan", p.to_str().expect("utf-8"), "--svg", bad]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains(bad) && err.contains("No such file"), "{err}");
+}

@@ -1,0 +1,242 @@
+//! Figures as SVG, drawn with plotters: the offline picture of a planned scenario
+//! (`cotiming plan SCENARIO --svg FILE`), the equivalent of the paper's figs. 7, 11, 14 and 15:
+//! the threat field with its Voronoi graph, every UAV's candidate paths and its chosen, smoothed
+//! path.
+//!
+//! Map axes are east (x) and north (y) in metres, one metre the same length on both, so turns
+//! look like the circles they are.
+
+use plotters::prelude::*;
+
+use crate::geom::{Rect, V2};
+use crate::plan::TeamPlan;
+use crate::wpp::Planner;
+
+/// A figure could not be drawn (plotters' own error, as text: it names what failed).
+#[derive(Debug, thiserror::Error)]
+#[error("drawing the figure: {0}")]
+pub struct FigureError(String);
+
+fn err<E: std::fmt::Display>(e: E) -> FigureError {
+    FigureError(e.to_string())
+}
+
+/// One colour per UAV, in `[[uav]]` order (cycled past eight): distinguishable in print and by
+/// most colour-blind readers (Okabe-Ito).
+const UAV_COLOURS: [RGBColor; 8] = [
+    RGBColor(0, 114, 178),
+    RGBColor(230, 159, 0),
+    RGBColor(0, 158, 115),
+    RGBColor(204, 121, 167),
+    RGBColor(86, 180, 233),
+    RGBColor(213, 94, 0),
+    RGBColor(240, 228, 66),
+    RGBColor(0, 0, 0),
+];
+
+/// The colour of the UAV at `index` in the plan.
+pub fn uav_colour(index: usize) -> RGBColor {
+    UAV_COLOURS[index % UAV_COLOURS.len()]
+}
+
+/// Seconds between the points drawn along a smoothed path (its arcs are sampled exactly).
+const PATH_STEP_S: f64 = 1.0;
+
+/// Width of the map figure in pixels; the height follows the area's aspect.
+const MAP_WIDTH: u32 = 900;
+
+/// A point of the local frame on the map: (east, north).
+fn en(p: V2) -> (f64, f64) {
+    (p.y, p.x)
+}
+
+/// The picture of a planned scenario: the operating area, the threats and the Voronoi graph of
+/// the threat field clipped to the area (as the planner builds it before joining starts and
+/// targets), each UAV's candidate routes (thin: the waypoints it would fly, entry turn and
+/// short-leg merging included) and its chosen path as smoothed and flown (thick), starts and
+/// targets marked. `title` heads it.
+pub fn plan_svg(threats: &[V2], plan: &TeamPlan, title: &str) -> Result<String, FigureError> {
+    let area = plan.area;
+    // The Voronoi graph; a field the planner refuses (none happens for a planned scenario) is
+    // drawn without it.
+    let graph: Vec<(V2, V2)> = match Planner::new(threats, area) {
+        Ok(p) => {
+            let g = p.graph();
+            let v = g.vertices();
+            g.edges()
+                .iter()
+                .map(|&[a, b]| (v[a as usize], v[b as usize]))
+                .collect()
+        }
+        Err(_) => Vec::new(),
+    };
+    let (w, h) = map_size(area);
+    let mut out = String::new();
+    {
+        let root = SVGBackend::with_string(&mut out, (w, h)).into_drawing_area();
+        root.fill(&WHITE).map_err(err)?;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(title, ("sans-serif", 18))
+            .margin(12)
+            .x_label_area_size(36)
+            .y_label_area_size(56)
+            .build_cartesian_2d(area.min.y..area.max.y, area.min.x..area.max.x)
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .disable_mesh()
+            .x_desc("east (m)")
+            .y_desc("north (m)")
+            .x_label_formatter(&|v| format!("{v:.0}"))
+            .y_label_formatter(&|v| format!("{v:.0}"))
+            .draw()
+            .map_err(err)?;
+        let grey = RGBColor(190, 190, 190);
+        chart
+            .draw_series(
+                graph
+                    .iter()
+                    .map(|&(a, b)| PathElement::new(vec![en(a), en(b)], grey.stroke_width(1))),
+            )
+            .map_err(err)?
+            .label("Voronoi graph")
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], grey));
+        let red = RGBColor(200, 30, 30);
+        chart
+            .draw_series(threats.iter().map(|&t| Circle::new(en(t), 3, red.filled())))
+            .map_err(err)?
+            .label("threat")
+            .legend(move |(x, y)| Circle::new((x + 8, y), 3, red.filled()));
+        // Every candidate first, so that the chosen paths are drawn over all of them.
+        for (i, u) in plan.uavs.iter().enumerate() {
+            let thin = uav_colour(i).mix(0.35).stroke_width(1);
+            for c in &u.candidates {
+                let pts: Vec<(f64, f64)> = c.route.waypoints().iter().map(|&p| en(p)).collect();
+                chart
+                    .draw_series(std::iter::once(PathElement::new(pts, thin)))
+                    .map_err(err)?;
+            }
+        }
+        let uavs = plan.uavs.len();
+        for (i, u) in plan.uavs.iter().enumerate() {
+            let colour = uav_colour(i);
+            // Narrower for each later UAV, so paths the team shares show every colour.
+            let width = 2 + 2 * (uavs - 1 - i).min(4) as u32;
+            let n = (u.path.duration() / PATH_STEP_S).ceil().max(1.0) as usize;
+            let flown: Vec<(f64, f64)> = (0..=n)
+                .map(|k| en(u.path.sample(u.path.duration() * k as f64 / n as f64).pos))
+                .collect();
+            chart
+                .draw_series(std::iter::once(PathElement::new(
+                    flown,
+                    colour.stroke_width(width),
+                )))
+                .map_err(err)?
+                .label(format!(
+                    "UAV {}: candidate {} at {:.1} m/s, arrives {:.1} s",
+                    u.spec.id,
+                    u.assignment.piece + 1,
+                    u.speed,
+                    u.assignment.arrival
+                ))
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 16, y)], colour.stroke_width(3))
+                });
+            let v = &u.spec.vehicle;
+            chart
+                .draw_series([
+                    Circle::new(en(v.start), 5, colour.filled()).into_dyn(),
+                    Cross::new(en(v.target), 6, colour.stroke_width(2)).into_dyn(),
+                ])
+                .map_err(err)?;
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperLeft)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .draw()
+            .map_err(err)?;
+        root.present().map_err(err)?;
+    }
+    Ok(out)
+}
+
+/// Pixel size of a map of `area`: [`MAP_WIDTH`] wide, as tall as the area's aspect needs
+/// (clamped so a long, thin area stays legible), plus the axes' margins.
+fn map_size(area: Rect) -> (u32, u32) {
+    let east = (area.max.y - area.min.y).max(1.0);
+    let north = (area.max.x - area.min.x).max(1.0);
+    let plot_w = f64::from(MAP_WIDTH - 80);
+    let plot_h = (plot_w * north / east).clamp(200.0, 2000.0);
+    (MAP_WIDTH, plot_h as u32 + 80)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::plan::plan_team;
+    use crate::scenario::Scenario;
+
+    fn xml_elements(svg: &str) -> Vec<String> {
+        let mut r = quick_xml::Reader::from_str(svg);
+        let mut names = Vec::new();
+        loop {
+            match r.read_event() {
+                Ok(quick_xml::events::Event::Start(e)) | Ok(quick_xml::events::Event::Empty(e)) => {
+                    names.push(String::from_utf8_lossy(e.name().as_ref()).into_owned())
+                }
+                Ok(quick_xml::events::Event::Eof) => return names,
+                Ok(_) => {}
+                Err(e) => panic!("not well-formed XML at {}: {e}", r.buffer_position()),
+            }
+        }
+    }
+
+    /// The bundled simultaneous mission drawn: well-formed SVG whose root is `svg`, with a
+    /// polyline for every graph edge, candidate and chosen path, a circle for every threat and
+    /// start, and the legend's text.
+    #[test]
+    fn the_plan_figure_is_valid_svg_with_every_element() {
+        let file = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/configs/scenarios/simultaneous.toml"
+        );
+        let sc = Scenario::load(std::path::Path::new(file)).unwrap();
+        let plan = plan_team(&sc).unwrap();
+        let svg = plan_svg(&sc.threats, &plan, "simultaneous").unwrap();
+        let names = xml_elements(&svg);
+        assert_eq!(names.first().map(String::as_str), Some("svg"));
+        let count = |n: &str| names.iter().filter(|x| x.as_str() == n).count();
+        let edges = Planner::new(&sc.threats, plan.area)
+            .unwrap()
+            .graph()
+            .edges()
+            .len();
+        let candidates: usize = plan.uavs.iter().map(|u| u.candidates.len()).sum();
+        let polylines = count("polyline");
+        // Graph edges, candidates and chosen paths, the crosses' strokes and the legend's
+        // swatches are all polylines.
+        assert!(
+            polylines >= edges + candidates + plan.uavs.len(),
+            "{polylines} polylines for {edges} edges, {candidates} candidates"
+        );
+        assert!(count("circle") >= sc.threats.len() + plan.uavs.len());
+        for u in &plan.uavs {
+            assert!(svg.contains(&format!("UAV {}: candidate", u.spec.id)));
+        }
+        assert!(svg.contains("Voronoi graph") && svg.contains("east (m)"));
+    }
+
+    /// Map sizes follow the area's aspect, within bounds.
+    #[test]
+    fn maps_keep_the_aspect_within_bounds() {
+        let r = |n: f64, e: f64| Rect {
+            min: V2::new(0.0, 0.0),
+            max: V2::new(n, e),
+        };
+        assert_eq!(map_size(r(5000.0, 5000.0)), (900, 900));
+        assert_eq!(map_size(r(1.0, 5000.0)), (900, 280));
+        assert_eq!(map_size(r(1e6, 1.0)), (900, 2080));
+    }
+}
