@@ -1,43 +1,12 @@
-//! Figures as SVG, drawn with plotters: the offline picture of a planned scenario
-//! (`cotiming plan SCENARIO --svg FILE`), the equivalent of the paper's figs. 7, 11, 14 and 15:
-//! the threat field with its Voronoi graph, every UAV's candidate paths and its chosen, smoothed
-//! path.
-//!
-//! Map axes are east (x) and north (y) in metres, one metre the same length on both, so turns
-//! look like the circles they are.
+//! The map of a planned scenario (`cotiming plan --svg`). Map axes are east (x) and north (y)
+//! in metres, one metre the same length on both, so turns look like the circles they are.
 
 use plotters::prelude::*;
 
+use super::{FigureError, err, uav_colour};
 use crate::geom::{Rect, V2};
 use crate::plan::TeamPlan;
 use crate::wpp::Planner;
-
-/// A figure could not be drawn (plotters' own error, as text: it names what failed).
-#[derive(Debug, thiserror::Error)]
-#[error("drawing the figure: {0}")]
-pub struct FigureError(String);
-
-fn err<E: std::fmt::Display>(e: E) -> FigureError {
-    FigureError(e.to_string())
-}
-
-/// One colour per UAV, in `[[uav]]` order (cycled past eight): distinguishable in print and by
-/// most colour-blind readers (Okabe-Ito).
-const UAV_COLOURS: [RGBColor; 8] = [
-    RGBColor(0, 114, 178),
-    RGBColor(230, 159, 0),
-    RGBColor(0, 158, 115),
-    RGBColor(204, 121, 167),
-    RGBColor(86, 180, 233),
-    RGBColor(213, 94, 0),
-    RGBColor(240, 228, 66),
-    RGBColor(0, 0, 0),
-];
-
-/// The colour of the UAV at `index` in the plan.
-pub fn uav_colour(index: usize) -> RGBColor {
-    UAV_COLOURS[index % UAV_COLOURS.len()]
-}
 
 /// Seconds between the points drawn along a smoothed path (its arcs are sampled exactly).
 const PATH_STEP_S: f64 = 1.0;
@@ -175,23 +144,9 @@ fn map_size(area: Rect) -> (u32, u32) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::figures::xml_elements;
     use crate::plan::plan_team;
     use crate::scenario::Scenario;
-
-    fn xml_elements(svg: &str) -> Vec<String> {
-        let mut r = quick_xml::Reader::from_str(svg);
-        let mut names = Vec::new();
-        loop {
-            match r.read_event() {
-                Ok(quick_xml::events::Event::Start(e)) | Ok(quick_xml::events::Event::Empty(e)) => {
-                    names.push(String::from_utf8_lossy(e.name().as_ref()).into_owned())
-                }
-                Ok(quick_xml::events::Event::Eof) => return names,
-                Ok(_) => {}
-                Err(e) => panic!("not well-formed XML at {}: {e}", r.buffer_position()),
-            }
-        }
-    }
 
     /// The bundled simultaneous mission drawn: well-formed SVG whose root is `svg`, with a
     /// polyline for every graph edge, candidate and chosen path, a circle for every threat and
