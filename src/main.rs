@@ -35,6 +35,11 @@ enum Command {
         /// every UAV's candidate paths and its chosen, smoothed path.
         #[arg(long, value_name = "FILE")]
         svg: Option<PathBuf>,
+        /// Also draw the plan's figures into this directory (created if missing): map.svg (as
+        /// --svg), range.svg (range to target against time, as planned) and cf.svg (the
+        /// coordination functions with Ts, the windows and the chosen points).
+        #[arg(long, value_name = "DIR")]
+        figures: Option<PathBuf>,
     },
     /// Run the onboard daemon of one UAV: a MAVLink companion (component 191) of its autopilot.
     ///
@@ -103,6 +108,7 @@ fn main() -> ExitCode {
             json,
             trajectory_hz,
             svg,
+            figures,
         } => {
             let sc = match Scenario::load(&scenario) {
                 Ok(sc) => sc,
@@ -125,6 +131,12 @@ fn main() -> ExitCode {
                             return fail(&e);
                         }
                         eprintln!("wrote {}", file.display());
+                    }
+                    if let Some(dir) = &figures {
+                        let title = format!("{} ({})", sc.file, sc.timing.kind.as_str());
+                        if let Err(e) = write_figures(dir, &sc, &plan, &title) {
+                            return fail(&e);
+                        }
                     }
                     if json || trajectory_hz.is_some() {
                         println!("{}", to_json(&plan, trajectory_hz));
@@ -177,6 +189,24 @@ fn daemon(config: &std::path::Path, state_dir: Option<&std::path::Path>) -> Exit
             ExitCode::FAILURE
         }
     }
+}
+
+/// `plan --figures DIR`: every figure of the plan into `dir`, each named on stderr.
+fn write_figures(
+    dir: &std::path::Path,
+    sc: &Scenario,
+    plan: &cotiming::plan::TeamPlan,
+    title: &str,
+) -> Result<(), String> {
+    let figures =
+        cotiming::figures::plan_figures(&sc.threats, plan, title).map_err(|e| e.to_string())?;
+    std::fs::create_dir_all(dir).map_err(|e| format!("creating {}: {e}", dir.display()))?;
+    for (name, text) in figures {
+        let file = dir.join(name);
+        std::fs::write(&file, text).map_err(|e| format!("writing {}: {e}", file.display()))?;
+        eprintln!("wrote {}", file.display());
+    }
+    Ok(())
 }
 
 fn fail(msg: &str) -> ExitCode {

@@ -283,3 +283,46 @@ fn plan_svg_writes_the_figure_or_says_why_not() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains(bad) && err.contains("No such file"), "{err}");
 }
+
+/// `plan --figures DIR` creates the directory and draws the map, the planned ranges and the
+/// coordination functions, each well-formed enough to start and end as SVG and to name every
+/// UAV; a directory it cannot create is exit status 2 with the reason.
+#[test]
+fn plan_figures_draws_the_three_figures() {
+    let dir = std::env::temp_dir().join(format!("cotiming-figures-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let p = scenario("tight");
+    let d = dir.join("tight");
+    let out = run(&[
+        "plan",
+        p.to_str().expect("utf-8"),
+        "--figures",
+        d.to_str().expect("utf-8"),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for (name, needle) in [
+        ("map.svg", "UAV 3: candidate"),
+        ("range.svg", "UAV 3: agreed arrival"),
+        ("cf.svg", "UAV 3: cost"),
+    ] {
+        let svg = std::fs::read_to_string(d.join(name)).expect(name);
+        assert!(
+            svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"),
+            "{name}"
+        );
+        assert!(svg.contains(needle), "{name}: {needle}");
+    }
+    let out = run(&[
+        "plan",
+        p.to_str().expect("utf-8"),
+        "--figures",
+        "/proc/no/such",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("/proc/no/such"));
+    let _ = std::fs::remove_dir_all(&dir);
+}

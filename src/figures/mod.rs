@@ -17,6 +17,62 @@ mod timing;
 pub use map::plan_svg;
 pub use timing::{CfPanel, RangeSeries, cf_svg, range_svg};
 
+/// The figures of an offline plan, by file name: the map (`map.svg`, [`plan_svg`]), the planned
+/// range to target of every UAV against time (`range.svg`, sampled every second from the exact
+/// arcs), and the coordination functions with the team's decision (`cf.svg`). Times are from the
+/// plan's start (`t0 = 0`); `title` heads each.
+pub fn plan_figures(
+    threats: &[crate::geom::V2],
+    plan: &crate::plan::TeamPlan,
+    title: &str,
+) -> Result<Vec<(&'static str, String)>, FigureError> {
+    let ts = plan.decision.ts;
+    let series: Vec<RangeSeries> = plan
+        .uavs
+        .iter()
+        .map(|u| {
+            let d = u.path.duration();
+            let n = d.ceil().max(1.0) as usize;
+            RangeSeries {
+                id: u32::from(u.spec.id),
+                samples: (0..=n)
+                    .map(|k| {
+                        let t = d * k as f64 / n as f64;
+                        (t, (u.path.sample(t).pos - u.spec.vehicle.target).norm())
+                    })
+                    .collect(),
+                agreed_arrival: u.assignment.arrival,
+            }
+        })
+        .collect();
+    let panels: Vec<CfPanel> = plan
+        .uavs
+        .iter()
+        .enumerate()
+        .map(|(i, u)| {
+            let delta = plan.timing.delta.get(i).copied().unwrap_or(f64::NAN);
+            let tau = plan.timing.tau.get(i).copied().unwrap_or(f64::NAN);
+            CfPanel {
+                id: u32::from(u.spec.id),
+                pieces: u.candidates.iter().map(|c| c.piece).collect(),
+                window: (ts + delta, ts + delta + tau),
+                chosen: (u.assignment.arrival, u.assignment.cost),
+            }
+        })
+        .collect();
+    Ok(vec![
+        ("map.svg", plan_svg(threats, plan, title)?),
+        (
+            "range.svg",
+            range_svg(&series, &format!("{title}: range to target, as planned"))?,
+        ),
+        (
+            "cf.svg",
+            cf_svg(&panels, ts, &format!("{title}: coordination functions"))?,
+        ),
+    ])
+}
+
 /// A figure could not be drawn (plotters' own error, as text: it names what failed).
 #[derive(Debug, thiserror::Error)]
 #[error("drawing the figure: {0}")]
