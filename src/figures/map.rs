@@ -3,7 +3,7 @@
 
 use plotters::prelude::*;
 
-use super::{FigureError, err, uav_colour};
+use super::{FigureError, err, legend, uav_colour};
 use crate::geom::{Rect, V2};
 use crate::plan::TeamPlan;
 use crate::wpp::Planner;
@@ -119,13 +119,7 @@ pub fn plan_svg(threats: &[V2], plan: &TeamPlan, title: &str) -> Result<String, 
                 ])
                 .map_err(err)?;
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperLeft)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .draw()
-            .map_err(err)?;
+        legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
         root.present().map_err(err)?;
     }
     Ok(out)

@@ -9,6 +9,7 @@
 //! Each takes plain data, so the offline plan and a flown mission draw the same figures, and a
 //! unit test draws each from fixed data.
 
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
 mod map;
@@ -71,6 +72,20 @@ pub fn plan_figures(
             cf_svg(&panels, ts, &format!("{title}: coordination functions"))?,
         ),
     ])
+}
+
+/// The legend every figure draws: its series' labels in a light box at `at`.
+pub(crate) fn legend<'a, 'b: 'a>(
+    chart: &mut ChartContext<'a, SVGBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
+    at: SeriesLabelPosition,
+) -> Result<(), FigureError> {
+    chart
+        .configure_series_labels()
+        .position(at)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()
+        .map_err(err)
 }
 
 /// A figure could not be drawn (plotters' own error, as text: it names what failed).

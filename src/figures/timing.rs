@@ -5,7 +5,7 @@
 use plotters::element::DashedPathElement;
 use plotters::prelude::*;
 
-use super::{FigureError, err, uav_colour};
+use super::{FigureError, err, legend, uav_colour};
 use crate::cf::Piece;
 
 /// One UAV's range to its target over time.
@@ -92,13 +92,7 @@ pub fn range_svg(series: &[RangeSeries], title: &str) -> Result<String, FigureEr
                 )))
                 .map_err(err)?;
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .draw()
-            .map_err(err)?;
+        legend(&mut chart, SeriesLabelPosition::UpperRight)?;
         root.present().map_err(err)?;
     }
     Ok(out)
@@ -207,13 +201,7 @@ pub fn cf_svg(panels: &[CfPanel], ts: f64, title: &str) -> Result<String, Figure
                 .map_err(err)?
                 .label(format!("chosen: {t:.1} s, cost {c:.2}"))
                 .legend(move |(x, y)| Circle::new((x + 8, y), 4, colour.filled()));
-            chart
-                .configure_series_labels()
-                .position(SeriesLabelPosition::UpperRight)
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK)
-                .draw()
-                .map_err(err)?;
+            legend(&mut chart, SeriesLabelPosition::UpperRight)?;
         }
         root.present().map_err(err)?;
     }

@@ -96,31 +96,7 @@ pub fn params() -> SearchParams {
 /// ignores the start heading too, so a threat just ahead of the start (inside the turn the
 /// aircraft cannot avoid) makes any flyable path dearer than it by a large factor.
 pub fn reference_cost(planner: &Planner, veh: &Vehicle, params: &SearchParams) -> Option<f64> {
-    let g = planner.graph();
-    let field = planner.field();
-    let vs = params.search_speed.unwrap_or(0.5 * (veh.v_min + veh.v_max));
-    let cost = |a: V2, b: V2| {
-        params
-            .weights
-            .cost((b - a).norm(), field.exposure(a, b), vs)
-    };
-    let verts = g.vertices();
-    let mut edges: Vec<([u32; 2], f64)> = g
-        .edges()
-        .iter()
-        .map(|&[u, v]| ([u, v], cost(verts[u as usize], verts[v as usize])))
-        .collect();
-    let n = verts.len() as u32;
-    let (s, t) = (n, n + 1);
-    for (p, id) in [(veh.start, s), (veh.target, t)] {
-        for &v in g.cell(g.cell_of(p)) {
-            edges.push(([id, v], cost(p, verts[v as usize])));
-        }
-    }
-    if g.cell_of(veh.start) == g.cell_of(veh.target) {
-        edges.push(([s, t], cost(veh.start, veh.target)));
-    }
-    crate::oracle::dijkstra(verts.len() + 2, &edges, s, t)
+    reference(planner, veh, params, false)
 }
 
 /// The flyability-blind optimum once the start heading is honoured: [`reference_cost`] with the
@@ -134,6 +110,18 @@ pub fn heading_reference_cost(
     planner: &Planner,
     veh: &Vehicle,
     params: &SearchParams,
+) -> Option<f64> {
+    reference(planner, veh, params, true)
+}
+
+/// Dijkstra over the planner's clipped graph, every edge costed exactly at the search speed,
+/// the target joined straight to its own cell's corners; the start joined straight to its own
+/// cell's corners or, `heading`, to its own and the neighbouring cells' by its cheapest entry.
+fn reference(
+    planner: &Planner,
+    veh: &Vehicle,
+    params: &SearchParams,
+    heading: bool,
 ) -> Option<f64> {
     let g = planner.graph();
     let field = planner.field();
@@ -157,24 +145,32 @@ pub fn heading_reference_cost(
     let n = verts.len() as u32;
     let (s, t) = (n, n + 1);
     let own = g.cell_of(veh.start);
-    let mut near: Vec<u32> = g.cell(own).to_vec();
-    for c in g.neighbours(own) {
-        near.extend_from_slice(g.cell(c));
-    }
-    near.sort_unstable();
-    near.dedup();
-    for v in near {
-        if let Some(c) = entry(verts[v as usize]) {
-            edges.push(([s, v], c));
+    let same_cell = own == g.cell_of(veh.target);
+    if heading {
+        let mut near: Vec<u32> = g.cell(own).to_vec();
+        for c in g.neighbours(own) {
+            near.extend_from_slice(g.cell(c));
+        }
+        near.sort_unstable();
+        near.dedup();
+        for v in near {
+            if let Some(c) = entry(verts[v as usize]) {
+                edges.push(([s, v], c));
+            }
+        }
+        if let Some(c) = entry(veh.target).filter(|_| same_cell) {
+            edges.push(([s, t], c));
+        }
+    } else {
+        for &v in g.cell(own) {
+            edges.push(([s, v], cost(veh.start, verts[v as usize])));
+        }
+        if same_cell {
+            edges.push(([s, t], cost(veh.start, veh.target)));
         }
     }
     for &v in g.cell(g.cell_of(veh.target)) {
         edges.push(([t, v], cost(veh.target, verts[v as usize])));
-    }
-    if own == g.cell_of(veh.target) {
-        if let Some(c) = entry(veh.target) {
-            edges.push(([s, t], c));
-        }
     }
     crate::oracle::dijkstra(verts.len() + 2, &edges, s, t)
 }
