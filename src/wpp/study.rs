@@ -274,18 +274,18 @@ fn quantile(sorted: &[f64], q: f64) -> f64 {
 pub fn summarise(outcomes: &[Outcome]) -> Summary {
     let mut shares: Vec<f64> = outcomes.iter().flat_map(|o| o.shares.clone()).collect();
     shares.sort_by(f64::total_cmp);
-    let mut ratios: Vec<f64> = outcomes
-        .iter()
-        .filter(|o| o.failed.is_none())
-        .map(|o| o.cost_ratio)
-        .collect();
-    ratios.sort_by(f64::total_cmp);
-    let mut heading: Vec<f64> = outcomes
-        .iter()
-        .filter(|o| o.failed.is_none())
-        .map(|o| o.heading_ratio)
-        .collect();
-    heading.sort_by(f64::total_cmp);
+    // One ratio of every mission that planned, sorted.
+    let sorted = |ratio: fn(&Outcome) -> f64| {
+        let mut v: Vec<f64> = outcomes
+            .iter()
+            .filter(|o| o.failed.is_none())
+            .map(ratio)
+            .collect();
+        v.sort_by(f64::total_cmp);
+        v
+    };
+    let ratios = sorted(|o| o.cost_ratio);
+    let heading = sorted(|o| o.heading_ratio);
     Summary {
         missions: outcomes.len(),
         failures: outcomes.iter().filter(|o| o.failed.is_some()).count(),
