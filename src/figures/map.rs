@@ -19,15 +19,34 @@ fn en(p: V2) -> (f64, f64) {
     (p.y, p.x)
 }
 
-/// The picture of a planned scenario: the operating area, the threats and the Voronoi graph of
-/// the threat field clipped to the area (as the planner builds it before joining starts and
-/// targets), each UAV's candidate routes (thin: the waypoints it would fly, entry turn and
-/// short-leg merging included) and its chosen path as smoothed and flown (thick), starts and
-/// targets marked. `title` heads it.
-pub fn plan_svg(threats: &[V2], plan: &TeamPlan, title: &str) -> Result<String, FigureError> {
-    let area = plan.area;
-    // The Voronoi graph; a field the planner refuses (none happens for a planned scenario) is
-    // drawn without it.
+/// One UAV on the map.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MapUav {
+    /// System id, for the legend.
+    pub id: u32,
+    /// Its candidate routes (waypoint polylines), drawn thin.
+    pub candidates: Vec<Vec<V2>>,
+    /// The chosen path as smoothed (sampled densely enough to show its arcs), drawn thick.
+    pub planned: Vec<V2>,
+    /// The track flown, if it flew (drawn thin and dark over the plan).
+    pub flown: Vec<V2>,
+    pub start: V2,
+    pub target: V2,
+    /// The legend's text for its path.
+    pub label: String,
+}
+
+/// The picture of a scenario: the operating area, the threats and the Voronoi graph of the
+/// threat field clipped to the area (as the planner builds it before joining starts and
+/// targets), each UAV's candidate routes (thin), its chosen path as smoothed (thick) and the
+/// track it flew (thin, dark), starts and targets marked. `title` heads it.
+pub fn map_svg(
+    area: Rect,
+    threats: &[V2],
+    uavs: &[MapUav],
+    title: &str,
+) -> Result<String, FigureError> {
+    // The Voronoi graph; a field the planner refuses is drawn without it.
     let graph: Vec<(V2, V2)> = match Planner::new(threats, area) {
         Ok(p) => {
             let g = p.graph();
@@ -77,52 +96,92 @@ pub fn plan_svg(threats: &[V2], plan: &TeamPlan, title: &str) -> Result<String, 
             .label("threat")
             .legend(move |(x, y)| Circle::new((x + 8, y), 3, red.filled()));
         // Every candidate first, so that the chosen paths are drawn over all of them.
-        for (i, u) in plan.uavs.iter().enumerate() {
+        for (i, u) in uavs.iter().enumerate() {
             let thin = uav_colour(i).mix(0.35).stroke_width(1);
             for c in &u.candidates {
-                let pts: Vec<(f64, f64)> = c.route.waypoints().iter().map(|&p| en(p)).collect();
+                let pts: Vec<(f64, f64)> = c.iter().map(|&p| en(p)).collect();
                 chart
                     .draw_series(std::iter::once(PathElement::new(pts, thin)))
                     .map_err(err)?;
             }
         }
-        let uavs = plan.uavs.len();
-        for (i, u) in plan.uavs.iter().enumerate() {
+        let n = uavs.len();
+        for (i, u) in uavs.iter().enumerate() {
             let colour = uav_colour(i);
             // Narrower for each later UAV, so paths the team shares show every colour.
-            let width = 2 + 2 * (uavs - 1 - i).min(4) as u32;
-            let n = (u.path.duration() / PATH_STEP_S).ceil().max(1.0) as usize;
-            let flown: Vec<(f64, f64)> = (0..=n)
-                .map(|k| en(u.path.sample(u.path.duration() * k as f64 / n as f64).pos))
-                .collect();
+            let width = 2 + 2 * (n - 1 - i).min(4) as u32;
+            let planned: Vec<(f64, f64)> = u.planned.iter().map(|&p| en(p)).collect();
             chart
                 .draw_series(std::iter::once(PathElement::new(
-                    flown,
+                    planned,
                     colour.stroke_width(width),
                 )))
                 .map_err(err)?
-                .label(format!(
-                    "UAV {}: candidate {} at {:.1} m/s, arrives {:.1} s",
-                    u.spec.id,
-                    u.assignment.piece + 1,
-                    u.speed,
-                    u.assignment.arrival
-                ))
+                .label(u.label.clone())
                 .legend(move |(x, y)| {
                     PathElement::new(vec![(x, y), (x + 16, y)], colour.stroke_width(3))
                 });
-            let v = &u.spec.vehicle;
             chart
                 .draw_series([
-                    Circle::new(en(v.start), 5, colour.filled()).into_dyn(),
-                    Cross::new(en(v.target), 6, colour.stroke_width(2)).into_dyn(),
+                    Circle::new(en(u.start), 5, colour.filled()).into_dyn(),
+                    Cross::new(en(u.target), 6, colour.stroke_width(2)).into_dyn(),
                 ])
                 .map_err(err)?;
+        }
+        let dark = RGBColor(40, 40, 40);
+        if uavs.iter().any(|u| u.flown.len() > 1) {
+            for u in uavs {
+                let flown: Vec<(f64, f64)> = u.flown.iter().map(|&p| en(p)).collect();
+                chart
+                    .draw_series(std::iter::once(PathElement::new(
+                        flown,
+                        dark.stroke_width(1),
+                    )))
+                    .map_err(err)?;
+            }
+            chart
+                .draw_series(std::iter::empty::<PathElement<(f64, f64)>>())
+                .map_err(err)?
+                .label("flown (telemetry)")
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], dark));
         }
         legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
         root.present().map_err(err)?;
     }
     Ok(out)
+}
+
+/// The picture of a planned scenario ([`map_svg`] of its plan: nothing flown yet).
+pub fn plan_svg(threats: &[V2], plan: &TeamPlan, title: &str) -> Result<String, FigureError> {
+    let uavs: Vec<MapUav> = plan
+        .uavs
+        .iter()
+        .map(|u| {
+            let n = (u.path.duration() / PATH_STEP_S).ceil().max(1.0) as usize;
+            MapUav {
+                id: u32::from(u.spec.id),
+                candidates: u
+                    .candidates
+                    .iter()
+                    .map(|c| c.route.waypoints().to_vec())
+                    .collect(),
+                planned: (0..=n)
+                    .map(|k| u.path.sample(u.path.duration() * k as f64 / n as f64).pos)
+                    .collect(),
+                flown: Vec::new(),
+                start: u.spec.vehicle.start,
+                target: u.spec.vehicle.target,
+                label: format!(
+                    "UAV {}: candidate {} at {:.1} m/s, arrives {:.1} s",
+                    u.spec.id,
+                    u.assignment.piece + 1,
+                    u.speed,
+                    u.assignment.arrival
+                ),
+            }
+        })
+        .collect();
+    map_svg(plan.area, threats, &uavs, title)
 }
 
 /// Pixel size of a map of `area`: [`MAP_WIDTH`] wide, as tall as the area's aspect needs

@@ -15,7 +15,7 @@ use plotters::prelude::*;
 mod map;
 mod timing;
 
-pub use map::plan_svg;
+pub use map::{MapUav, map_svg, plan_svg};
 pub use timing::{CfPanel, RangeSeries, cf_svg, range_svg};
 
 /// The figures of an offline plan, by file name: the map (`map.svg`, [`plan_svg`]), the planned
@@ -56,6 +56,7 @@ pub fn plan_figures(
             CfPanel {
                 id: u32::from(u.spec.id),
                 pieces: u.candidates.iter().map(|c| c.piece).collect(),
+                t0: 0.0,
                 window: (ts + delta, ts + delta + tau),
                 chosen: (u.assignment.arrival, u.assignment.cost),
             }

@@ -25,6 +25,9 @@ pub struct CfPanel {
     pub id: u32,
     /// Its pieces, `phi(theta) = a theta + b / theta` over `[theta_min, theta_max]`.
     pub pieces: Vec<Piece>,
+    /// Its time zero on the figure's axis (s): piece times are from there (each UAV of a
+    /// flown mission plans from its own moment).
+    pub t0: f64,
     /// Its arrival window (s from the start): `[Ts + delta, Ts + delta + tau]`.
     pub window: (f64, f64),
     /// The chosen arrival time and its cost.
@@ -105,7 +108,7 @@ pub fn cf_svg(panels: &[CfPanel], ts: f64, title: &str) -> Result<String, Figure
     let times = panels.iter().flat_map(|p| {
         p.pieces
             .iter()
-            .flat_map(|q| [q.theta_min, q.theta_max])
+            .flat_map(|q| [p.t0 + q.theta_min, p.t0 + q.theta_max])
             .chain([p.window.0, p.window.1, p.chosen.0])
     });
     let (t_lo, t_hi) = times
@@ -132,7 +135,7 @@ pub fn cf_svg(panels: &[CfPanel], ts: f64, title: &str) -> Result<String, Figure
             let costs: Vec<f64> = p
                 .pieces
                 .iter()
-                .flat_map(|q| curve(q).into_iter().map(|(_, c)| c))
+                .flat_map(|q| curve(q, 0.0).into_iter().map(|(_, c)| c))
                 .chain([p.chosen.1])
                 .filter(finite)
                 .collect();
@@ -180,7 +183,7 @@ pub fn cf_svg(panels: &[CfPanel], ts: f64, title: &str) -> Result<String, Figure
             for q in &p.pieces {
                 chart
                     .draw_series(std::iter::once(PathElement::new(
-                        curve(q),
+                        curve(q, p.t0),
                         colour.mix(0.6).stroke_width(1),
                     )))
                     .map_err(err)?;
@@ -208,15 +211,16 @@ pub fn cf_svg(panels: &[CfPanel], ts: f64, title: &str) -> Result<String, Figure
     Ok(out)
 }
 
-/// A piece's curve, sampled evenly over its time range (nothing for an empty or non-finite one).
-fn curve(q: &Piece) -> Vec<(f64, f64)> {
+/// A piece's curve, sampled evenly over its time range and placed `t0` along the figure's time
+/// axis (nothing for an empty or non-finite one).
+fn curve(q: &Piece, t0: f64) -> Vec<(f64, f64)> {
     if !(q.theta_min.is_finite() && q.theta_max.is_finite() && q.theta_min <= q.theta_max) {
         return Vec::new();
     }
     (0..=PIECE_POINTS)
         .map(|k| {
             let t = q.theta_min + (q.theta_max - q.theta_min) * k as f64 / PIECE_POINTS as f64;
-            (t, q.cost(t))
+            (t0 + t, q.cost(t))
         })
         .filter(|p| p.1.is_finite())
         .collect()
@@ -273,6 +277,7 @@ mod tests {
     fn the_coordination_figure_is_valid_svg_with_every_element() {
         let panels = vec![
             CfPanel {
+                t0: 0.0,
                 id: 1,
                 pieces: vec![
                     piece(200.0, 330.0, 0.05, 2000.0),
@@ -282,6 +287,7 @@ mod tests {
                 chosen: (240.0, 20.33),
             },
             CfPanel {
+                t0: 0.0,
                 id: 2,
                 pieces: vec![
                     piece(220.0, 360.0, 0.05, 2300.0),
@@ -291,6 +297,7 @@ mod tests {
                 chosen: (280.0, 22.2),
             },
             CfPanel {
+                t0: 0.0,
                 id: 3,
                 pieces: vec![piece(f64::NAN, 400.0, 0.05, 2600.0)],
                 window: (330.0, 360.0),
@@ -307,7 +314,10 @@ mod tests {
         assert!(svg.contains("window 280.0-300.0 s"));
         assert!(svg.contains("Ts 240.0 s"));
         assert!(names.iter().filter(|n| n.as_str() == "rect").count() >= 3);
-        assert!(curve(&panels[1].pieces[1]).is_empty() && curve(&panels[2].pieces[0]).is_empty());
-        assert_eq!(curve(&panels[0].pieces[0]).len(), PIECE_POINTS + 1);
+        assert!(
+            curve(&panels[1].pieces[1], 0.0).is_empty()
+                && curve(&panels[2].pieces[0], 0.0).is_empty()
+        );
+        assert_eq!(curve(&panels[0].pieces[0], 0.0).len(), PIECE_POINTS + 1);
     }
 }
