@@ -7,6 +7,8 @@ pub mod atmosphere;
 pub mod cf;
 pub mod cm;
 pub mod daemon;
+#[cfg(feature = "figures")]
+pub mod demo;
 pub mod dialect;
 pub mod dts;
 pub mod exposure;
