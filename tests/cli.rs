@@ -244,7 +244,7 @@ fn missing_file_and_bad_rate() {
 
 #[test]
 fn demo_plans_the_three_paper_missions() {
-    let out = run(&["demo"]);
+    let out = run(&["demo", "--offline"]);
     assert!(
         out.status.success(),
         "{}",
