@@ -404,13 +404,13 @@ pub fn table(r: &MissionReport) -> String {
     );
     for u in &r.uavs {
         out.push_str(&format!(
-            "  {:>3}  {:>7.1} - {:<7.1}    {:>7}  {:>8}  {:>+6}  {:>5} m  {:>5} m  {:>9}  {:>6}  {}/{}\n",
+            "  {:>3}  {:>7.1} - {:<7.1}    {:>7}  {:>8}  {:>6}  {:>5} m  {:>5} m  {:>9}  {:>6}  {}/{}\n",
             u.id,
             u.window_s[0],
             u.window_s[1],
             opt(u.agreed_s, 2),
             opt(u.achieved_s, 2),
-            opt(u.error_s, 2),
+            u.error_s.map_or("-".into(), |e| format!("{e:+.2}")),
             opt(u.closest_m, 1),
             opt(u.length_m, 0),
             u.exposure.map_or("-".into(), |e| format!("{e:.3e}")),
@@ -490,4 +490,108 @@ pub fn html(reports: &[(MissionReport, Vec<(&'static str, String)>)], header: &s
     format!(
         "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>cotiming demo report</title>\n<style>\nbody{{font-family:sans-serif;max-width:960px;margin:1em auto;padding:0 1em;color:#222}}\ntable{{border-collapse:collapse;font-size:0.85em;margin:0.5em 0}}\ntd,th{{border:1px solid #bbb;padding:2px 6px;text-align:right}}\ntr.bad td{{background:#fdd}}\n.bad{{color:#b00}}\nfigure{{margin:0.5em 0}}\nfigure svg{{max-width:100%;height:auto}}\n</style></head><body>\n<h1>cotiming demo: the paper's missions flown</h1>\n{header}\n{body}</body></html>\n"
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::demo::ground::{Fix, Ground};
+    use crate::dialect::cotiming::{COOP_STATUS_DATA, CoopState};
+    use crate::figures::xml_elements;
+
+    /// Two UAVs of the bundled tight mission made up by hand: UAV 1 passes its target at the
+    /// agreed time, UAV 2 two seconds late. The report says exactly that, in the JSON data, the
+    /// table and the page, and draws three well-formed figures.
+    #[test]
+    fn a_late_uav_is_reported_late() {
+        let p = crate::demo::prepare("tight", crate::demo::SCENARIOS[1].1).unwrap();
+        let mut g = Ground::new(p.frame, p.setups[..2].to_vec());
+        let ts_unix = 1_800_000_000.0;
+        let boot_to_unix = ts_unix - 100.0; // Ts is at boot 100 s
+        for (i, v) in g.vehicles.iter_mut().enumerate() {
+            let agreed_boot = 100.0 + p.delta[i];
+            let passes = agreed_boot + 2.0 * i as f64;
+            let target = p.worlds[i].target.pos;
+            // Flying north at 20 m/s, passing 1 m east of the target at `passes`.
+            v.track = (0..200)
+                .map(|k| {
+                    let t = passes - 50.0 + 0.5 * f64::from(k);
+                    Fix {
+                        t,
+                        pos: target + V2::new(20.0 * (t - passes), 1.0),
+                        alt: 100.0,
+                        vel: V2::new(20.0, 0.0),
+                    }
+                })
+                .collect();
+            v.status = Some(COOP_STATUS_DATA {
+                t0_unix_usec: ((boot_to_unix + 10.0) * 1e6) as u64,
+                arrival_unix_usec: ((agreed_boot + boot_to_unix) * 1e6) as u64,
+                arrival_boot_ms: (agreed_boot * 1e3) as u32,
+                ts_unix_usec: (ts_unix * 1e6) as u64,
+                state: CoopState::COOP_STATE_ARRIVED,
+                length: 5000.0,
+                round: 1,
+                team_mission: 1,
+                ..Default::default()
+            });
+            v.texts.push((1.0, "a <message> & more".into()));
+        }
+        let link = TeamLink::default();
+        let flown = Flown {
+            name: "tight",
+            frame: p.frame,
+            worlds: p.worlds[..2].to_vec(),
+            vehicles: &g.vehicles,
+            link: &link,
+            plans: vec![None, None],
+            delta: p.delta[..2].to_vec(),
+            tau: p.tau[..2].to_vec(),
+            wall_s: 3.0,
+            failure: None,
+        };
+        let b = build(&flown).unwrap();
+        let r = &b.report;
+        assert!(!r.ok);
+        let (u1, u2) = (&r.uavs[0], &r.uavs[1]);
+        assert!(u1.ok && !u2.ok);
+        assert!(u1.agreed_in_window && u2.agreed_in_window);
+        assert!(
+            (u1.agreed_s.unwrap() - 0.0).abs() < 1e-3,
+            "{:?}",
+            u1.agreed_s
+        );
+        assert!((u2.agreed_s.unwrap() - 40.0).abs() < 1e-3);
+        assert!(u1.error_s.unwrap().abs() < 1e-3, "{:?}", u1.error_s);
+        assert!((u2.error_s.unwrap() - 2.0).abs() < 1e-3, "{:?}", u2.error_s);
+        assert!((u1.closest_m.unwrap() - 1.0).abs() < 1e-6);
+        let text = table(r);
+        assert!(
+            text.starts_with("tight: NOT every UAV arrived on time"),
+            "{text}"
+        );
+        assert!(text.contains("+2.00"), "{text}");
+        let page = html(&[(r.clone(), b.figures.clone())], "<p>header</p>");
+        assert!(page.contains("<tr class=\"bad\"><td>2</td>"));
+        assert!(page.contains("a &lt;message&gt; &amp; more") && !page.contains("<message>"));
+        assert_eq!(page.matches("<svg").count(), 3);
+        let names: Vec<&str> = b.figures.iter().map(|f| f.0).collect();
+        assert_eq!(names, ["map.svg", "range.svg", "cf.svg"]);
+        for (name, svg) in &b.figures {
+            assert_eq!(
+                xml_elements(svg).first().map(String::as_str),
+                Some("svg"),
+                "{name}"
+            );
+        }
+        let geo: Value = serde_json::from_str(&b.geojson).unwrap();
+        let kinds: Vec<&str> = geo["features"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|f| f["properties"]["kind"].as_str().unwrap())
+            .collect();
+        assert_eq!(kinds.iter().filter(|k| **k == "threat").count(), 33);
+        assert_eq!(kinds.iter().filter(|k| **k == "track").count(), 2);
+    }
 }

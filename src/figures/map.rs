@@ -236,6 +236,57 @@ mod tests {
         assert!(svg.contains("Voronoi graph") && svg.contains("east (m)"));
     }
 
+    /// A flown map from plain data: the flown tracks are drawn (one polyline each) and named
+    /// in the legend; a UAV with nothing flown and no candidates still draws.
+    #[test]
+    fn a_flown_map_draws_the_tracks() {
+        let area = Rect {
+            min: V2::new(0.0, 0.0),
+            max: V2::new(1000.0, 2000.0),
+        };
+        let threats = [
+            V2::new(300.0, 500.0),
+            V2::new(700.0, 1500.0),
+            V2::new(500.0, 1000.0),
+        ];
+        let line = |a: V2, b: V2| {
+            (0..=10)
+                .map(|k| a + (b - a) * (f64::from(k) / 10.0))
+                .collect::<Vec<V2>>()
+        };
+        let uav = |id: u32, flown: Vec<V2>| MapUav {
+            id,
+            candidates: vec![vec![V2::new(100.0, 100.0), V2::new(900.0, 1900.0)]],
+            planned: line(V2::new(100.0, 100.0), V2::new(900.0, 1900.0)),
+            flown,
+            start: V2::new(100.0, 100.0),
+            target: V2::new(900.0, 1900.0),
+            label: format!("UAV {id}: flown"),
+        };
+        let svg = map_svg(
+            area,
+            &threats,
+            &[
+                uav(1, line(V2::new(90.0, 100.0), V2::new(900.0, 1910.0))),
+                uav(2, Vec::new()),
+            ],
+            "flown",
+        )
+        .unwrap();
+        assert!(svg.contains("flown (telemetry)") && svg.contains("UAV 2: flown"));
+        let names = xml_elements(&svg);
+        assert_eq!(names.first().map(String::as_str), Some("svg"));
+        let bare = map_svg(area, &threats, &[uav(1, Vec::new())], "planned").unwrap();
+        assert!(!bare.contains("flown (telemetry)"));
+        assert!(
+            names.iter().filter(|n| *n == "polyline").count()
+                > xml_elements(&bare)
+                    .iter()
+                    .filter(|n| *n == "polyline")
+                    .count()
+        );
+    }
+
     /// Map sizes follow the area's aspect, within bounds.
     #[test]
     fn maps_keep_the_aspect_within_bounds() {
