@@ -121,22 +121,6 @@ fn parse_hz(s: &str) -> Result<f64, String> {
     }
 }
 
-/// The paper missions, built into the binary so `demo` needs no files.
-const DEMO: [(&str, &str); 3] = [
-    (
-        "simultaneous.toml",
-        include_str!("../configs/scenarios/simultaneous.toml"),
-    ),
-    (
-        "tight.toml",
-        include_str!("../configs/scenarios/tight.toml"),
-    ),
-    (
-        "loose.toml",
-        include_str!("../configs/scenarios/loose.toml"),
-    ),
-];
-
 /// Exit status for input the user must fix (scenario, timing).
 const USAGE: u8 = 2;
 
@@ -268,8 +252,8 @@ fn fail(msg: &str) -> ExitCode {
 fn demo_offline(json: bool) -> ExitCode {
     let mut docs = Vec::new();
     let mut summary = String::new();
-    for (name, text) in DEMO {
-        let file = format!("configs/scenarios/{name}");
+    for (name, text) in cotiming::demo::SCENARIOS {
+        let file = format!("configs/scenarios/{name}.toml");
         let sc = match Scenario::parse(text, &file) {
             Ok(sc) => sc,
             Err(e) => return fail(&e.to_string()),

@@ -144,7 +144,9 @@ pub fn prepare(name: &'static str, text: &str) -> Result<Prepared, SetupError> {
         };
         // As ArduPilot does, item 0 of the mission is home (skipped), and the daemon's
         // acceptance radius default (COOP_ACC_RAD) applies where the item gives none.
-        let w = world::build(&frame, &mission, &fence, true, 30.0)
+        let acc_rad =
+            crate::daemon::params::CoopParams::default().get(crate::daemon::params::ACC_RAD);
+        let w = world::build(&frame, &mission, &fence, true, acc_rad)
             .map_err(|e| SetupError::World(sysid, e))?;
         worlds.push(w);
         setups.push(Setup {
