@@ -19,6 +19,7 @@
 // marks deprecated (pymavlink's waypoint loader produces MISSION_ITEM): they must be accepted.
 #![allow(deprecated)]
 
+use cotiming::daemon::world::{MAX_INCLUSION_RADIUS_M, MAX_KEEP_OUT_RADIUS_M};
 use cotiming::dialect::cotiming::{
     MISSION_ACK_DATA, MISSION_COUNT_DATA, MISSION_ITEM_DATA, MISSION_ITEM_INT_DATA,
     MISSION_REQUEST_INT_DATA, MavCmd, MavFrame, MavMessage, MavMissionResult, MavMissionType,
@@ -100,6 +101,16 @@ struct Upload {
     retries: u8,
 }
 
+/// How the last upload of a list ended: the item that ended it and the answer given. The
+/// uploader repeats that item when the answer is lost, and gets the same answer again (without
+/// it, a lost final MISSION_ACK makes a complete upload look failed to the ground station).
+#[derive(Debug, Clone, PartialEq)]
+struct Ended {
+    peer: Peer,
+    seq: u16,
+    ack: MavMessage,
+}
+
 /// Home, for item 0 of the mission.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Home {
@@ -114,7 +125,10 @@ pub struct MissionServer {
     compid: u8,
     stores: [Store; 3],
     uploads: [Option<Upload>; 3],
+    ended: [Option<Ended>; 3],
     next_id: u32,
+    /// Final acknowledgements sent again for a repeated last item, for tests.
+    pub acks_repeated: u32,
     /// Total accepted uploads, for status and tests.
     pub accepted: u32,
     /// Report the lists' opaque ids (MISSION_COUNT, MISSION_ACK); off, they read 0 as on
@@ -206,8 +220,12 @@ fn check_item(kind: Kind, item: &Item) -> Result<(), MavMissionResult> {
     if kind == Kind::Fence {
         let p1 = item.params[0];
         let bad = match item.command {
-            MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION | MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION => {
-                !(p1 > 0.0 && p1.is_finite())
+            // The daemon's bounds (a radius of 1e30 is a mistake, not a threat).
+            MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION => {
+                !(p1 > 0.0 && (p1 as f64) < MAX_INCLUSION_RADIUS_M)
+            }
+            MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION => {
+                !(p1 > 0.0 && (p1 as f64) < MAX_KEEP_OUT_RADIUS_M)
             }
             MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION
             | MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION => {
@@ -229,7 +247,9 @@ impl MissionServer {
             compid,
             stores: Default::default(),
             uploads: Default::default(),
+            ended: Default::default(),
             next_id: 1,
+            acks_repeated: 0,
             accepted: 0,
             report_ids: true,
         }
@@ -375,6 +395,7 @@ impl MissionServer {
                     let id = self.new_id();
                     self.stores[*k as usize] = Store { items: vec![], id };
                     self.uploads[*k as usize] = None;
+                    self.ended[*k as usize] = None;
                 }
                 vec![self.ack(from, first, MavMissionResult::MAV_MISSION_ACCEPTED)]
             }
@@ -415,6 +436,7 @@ impl MissionServer {
                 return vec![self.ack(from, kind, MavMissionResult::MAV_MISSION_DENIED)];
             }
         }
+        self.ended[kind as usize] = None;
         if m.count == 0 {
             let id = self.new_id();
             self.stores[kind as usize] = Store { items: vec![], id };
@@ -445,7 +467,15 @@ impl MissionServer {
             )];
         };
         let Some(u) = self.uploads[kind as usize].as_mut() else {
-            return vec![]; // not uploading: a stray or late item
+            // Not uploading: the item that ended the last upload, repeated because its answer
+            // was lost, gets that answer again; anything else is a stray or late item.
+            if let Some(e) = &self.ended[kind as usize] {
+                if e.peer == from && e.seq == seq {
+                    self.acks_repeated += 1;
+                    return vec![(from, e.ack.clone())];
+                }
+            }
+            return vec![];
         };
         if u.peer != from {
             return vec![];
@@ -462,7 +492,7 @@ impl MissionServer {
         }
         if let Err(code) = check_item(kind, &item) {
             self.uploads[kind as usize] = None;
-            return vec![self.ack(from, kind, code)];
+            return self.end(from, kind, seq, code);
         }
         u.received.push(item);
         u.last_request = now;
@@ -476,7 +506,7 @@ impl MissionServer {
         };
         if kind == Kind::Fence {
             if let Err(code) = check_polygons(&done.received) {
-                return vec![self.ack(from, kind, code)];
+                return self.end(from, kind, seq, code);
             }
         }
         let id = self.new_id();
@@ -485,7 +515,18 @@ impl MissionServer {
             id,
         };
         self.accepted += 1;
-        vec![self.ack(from, kind, MavMissionResult::MAV_MISSION_ACCEPTED)]
+        self.end(from, kind, seq, MavMissionResult::MAV_MISSION_ACCEPTED)
+    }
+
+    /// Ends an upload at item `seq` with `result`, remembered for a repeat of that item.
+    fn end(&mut self, from: Peer, kind: Kind, seq: u16, result: MavMissionResult) -> Out {
+        let (to, ack) = self.ack(from, kind, result);
+        self.ended[kind as usize] = Some(Ended {
+            peer: from,
+            seq,
+            ack: ack.clone(),
+        });
+        vec![(to, ack)]
     }
 
     fn send_item(&self, from: Peer, t: MavMissionType, seq: u16, int: bool, home: Home) -> Out {
@@ -808,6 +849,83 @@ mod tests {
             Some(MavMissionResult::MAV_MISSION_UNSUPPORTED)
         );
         assert!(!s.busy(Kind::Mission));
+    }
+
+    #[test]
+    fn absurd_circle_radii_are_refused_as_the_daemon_would() {
+        for (radius, ok) in [
+            (1e30, false),
+            (1e5, false),
+            (f32::NAN, false),
+            (99_999.0, true),
+        ] {
+            let mut s = MissionServer::new(1, 1);
+            s.handle(
+                GCS,
+                &count(MavMissionType::MAV_MISSION_TYPE_FENCE, 1),
+                0.0,
+                HOME,
+            );
+            let out = s.handle(GCS, &circle(0, radius), 0.0, HOME);
+            let want = if ok {
+                MavMissionResult::MAV_MISSION_ACCEPTED
+            } else {
+                MavMissionResult::MAV_MISSION_INVALID_PARAM1
+            };
+            assert_eq!(ack_of(&out), Some(want), "radius {radius}");
+            assert_eq!(s.items(Kind::Fence).len(), usize::from(ok));
+        }
+    }
+
+    #[test]
+    fn a_repeated_last_item_gets_its_answer_again() {
+        let mut s = MissionServer::new(1, 1);
+        let fence = MavMissionType::MAV_MISSION_TYPE_FENCE;
+        s.handle(GCS, &count(fence, 2), 0.0, HOME);
+        s.handle(GCS, &circle(0, 100.0), 0.0, HOME);
+        let first = s.handle(GCS, &circle(1, 100.0), 0.0, HOME);
+        assert_eq!(ack_of(&first), Some(MavMissionResult::MAV_MISSION_ACCEPTED));
+        let id = s.id(Kind::Fence);
+        // The ACK was lost: the ground station sends the last item again, and again.
+        for t in [0.3, 0.6] {
+            let again = s.handle(GCS, &circle(1, 100.0), t, HOME);
+            assert_eq!(again, first, "the same answer, same id");
+        }
+        assert_eq!((s.id(Kind::Fence), s.accepted, s.acks_repeated), (id, 1, 2));
+        // An earlier item, another peer or another list gets nothing.
+        assert!(s.handle(GCS, &circle(0, 100.0), 0.7, HOME).is_empty());
+        let other = Peer {
+            sysid: 200,
+            compid: 1,
+        };
+        assert!(s.handle(other, &circle(1, 100.0), 0.7, HOME).is_empty());
+        assert!(s.handle(GCS, &waypoint(1), 0.7, HOME).is_empty());
+        // A refusal is repeated too (it ended the upload at item 0).
+        s.handle(GCS, &count(fence, 2), 1.0, HOME);
+        let no = s.handle(GCS, &circle(0, -1.0), 1.0, HOME);
+        assert_eq!(
+            ack_of(&no),
+            Some(MavMissionResult::MAV_MISSION_INVALID_PARAM1)
+        );
+        assert_eq!(s.handle(GCS, &circle(0, -1.0), 1.3, HOME), no);
+        // A new upload forgets the old ending.
+        s.handle(GCS, &count(fence, 3), 2.0, HOME);
+        assert_eq!(
+            requested(&s.handle(GCS, &circle(0, 1.0), 2.0, HOME)),
+            Some(1)
+        );
+        s.handle(GCS, &circle(1, 1.0), 2.0, HOME);
+        let done = s.handle(GCS, &circle(2, 1.0), 2.0, HOME);
+        assert_eq!(ack_of(&done), Some(MavMissionResult::MAV_MISSION_ACCEPTED));
+        let clear = MISSION_CLEAR_ALL_DATA {
+            mission_type: fence,
+            ..Default::default()
+        };
+        s.handle(GCS, &MavMessage::MISSION_CLEAR_ALL(clear), 2.1, HOME);
+        assert!(
+            s.handle(GCS, &circle(2, 1.0), 2.2, HOME).is_empty(),
+            "cleared since"
+        );
     }
 
     #[test]

@@ -78,6 +78,12 @@ pub fn local(frame: &LocalFrame, lat_e7: i32, lon_e7: i32) -> Result<V2, String>
     Ok(V2::new(n, e))
 }
 
+/// Largest fence circles taken (m): a threat's keep-out disc and an inclusion circle. Beyond
+/// them a radius is a mistake (1e30 from a bad upload), not a threat. The SITL refuses the same
+/// circles at upload, so that what it stores the daemon can plan with.
+pub const MAX_KEEP_OUT_RADIUS_M: f64 = 1e5;
+pub const MAX_INCLUSION_RADIUS_M: f64 = 1e6;
+
 /// The world from the downloaded mission and fence. `skip_home`: seq 0 of the mission is the
 /// home position (ArduPilot), not a waypoint.
 pub fn build(
@@ -136,7 +142,7 @@ pub fn build(
             MavCmd::MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION => {
                 let c = position(frame, f).map_err(bad)?;
                 let r = f.param1 as f64;
-                if !(r.is_finite() && r > 0.0 && r < 1e6) {
+                if !(r.is_finite() && r > 0.0 && r < MAX_INCLUSION_RADIUS_M) {
                     return Err(bad(format!("radius {r} m")));
                 }
                 inclusion.push(c - V2::new(r, r));
@@ -150,7 +156,7 @@ pub fn build(
         }
         let c = position(frame, f).map_err(bad)?;
         let r = f.param1 as f64;
-        if !(0.0..1e5).contains(&r) {
+        if !(0.0..MAX_KEEP_OUT_RADIUS_M).contains(&r) {
             return Err(bad(format!("radius {r} m")));
         }
         let distance = (c - pos).norm();
