@@ -22,6 +22,7 @@ pub mod param_server;
 pub mod params;
 pub mod pilot;
 pub mod planner;
+pub mod repeats;
 pub mod resume;
 #[cfg(feature = "runtime")]
 mod shell;

@@ -18,6 +18,7 @@ use crate::daemon::heartbeat::{self, LinkEvent, LinkWatch};
 use crate::daemon::param_server::{ParamOut, ParamServer};
 use crate::daemon::params::CoopParams;
 use crate::daemon::planner::{Candidates, PlanError};
+use crate::daemon::repeats::Repeats;
 use crate::daemon::resume::Resume;
 use crate::daemon::streams::Streams;
 use crate::daemon::sync::{Sync, SyncOut};
@@ -102,6 +103,7 @@ pub struct Node {
     /// The latest wall time handed in.
     now: f64,
     text_id: u16,
+    repeats: Repeats,
     bad_frames: u64,
     has_geojson: bool,
 }
@@ -146,6 +148,7 @@ impl Node {
             team_seq: 0,
             now: 0.0,
             text_id: 0,
+            repeats: Repeats::default(),
             bad_frames: 0,
             has_geojson: cfg.geojson.is_some(),
         }
@@ -170,11 +173,41 @@ impl Node {
     }
 
     fn say(&mut self, severity: MavSeverity, text: &str, fx: &mut Vec<Effect>) {
+        if !self.repeats.admit(self.now, severity, text) {
+            return;
+        }
+        self.say_now(severity, text, fx);
+    }
+
+    fn say_now(&mut self, severity: MavSeverity, text: &str, fx: &mut Vec<Effect>) {
         log(severity, text);
         self.text_id = self.text_id.wrapping_add(1).max(1);
         for m in statustext(severity, text, self.text_id) {
             self.send_autopilot(&m, fx);
         }
+    }
+
+    fn param_out(&mut self, now: f64, outs: Vec<ParamOut>, fx: &mut Vec<Effect>) {
+        for o in outs {
+            match o {
+                ParamOut::Send(m) => self.send_autopilot(&m, fx),
+                ParamOut::Say(s, t) => self.say(s, &t, fx),
+                ParamOut::Save(text) => fx.push(Effect::Write(FileKind::Params, text)),
+                ParamOut::Changed(p, i) => {
+                    let out = self.flight.on_params(now, p, i);
+                    self.flight_out(out, fx);
+                }
+            }
+        }
+    }
+
+    /// Stopping: what must still be written (a parameter set less than a second ago).
+    pub fn shutdown(&mut self) -> Vec<Effect> {
+        let mut fx = Vec::new();
+        if let Some(ParamOut::Save(text)) = self.params.flush() {
+            fx.push(Effect::Write(FileKind::Params, text));
+        }
+        fx
     }
 
     fn flight_out(&mut self, outs: Vec<Out>, fx: &mut Vec<Effect>) {
@@ -376,17 +409,8 @@ impl Node {
             | MavMessage::PARAM_SET(_)),
         ) = &msg
         {
-            for o in self.params.on_message(m) {
-                match o {
-                    ParamOut::Send(m) => self.send_autopilot(&m, fx),
-                    ParamOut::Say(s, t) => self.say(s, &t, fx),
-                    ParamOut::Save(text) => fx.push(Effect::Write(FileKind::Params, text)),
-                    ParamOut::Changed(p, i) => {
-                        let out = self.flight.on_params(now, p, i);
-                        self.flight_out(out, fx);
-                    }
-                }
-            }
+            let out = self.params.on_message(now, m);
+            self.param_out(now, out, fx);
         }
         if let Some((_, ts, tc)) = frame.raw_command() {
             if ts == self.system_id && tc == COMPONENT {
@@ -454,6 +478,11 @@ impl Node {
         }
         let out = self.sync.tick(now);
         self.sync_out(now, out, &mut fx);
+        let out = self.params.tick(now);
+        self.param_out(now, out, &mut fx);
+        for (severity, text) in self.repeats.tick(now) {
+            self.say_now(severity, &text, &mut fx);
+        }
         let out = self.flight.tick(now);
         self.flight_out(out, &mut fx);
         fx

@@ -2,7 +2,13 @@
 //! routing): PARAM_REQUEST_LIST, PARAM_REQUEST_READ and PARAM_SET answered with PARAM_VALUE; a
 //! refused value is answered with the old one and a STATUSTEXT saying why.
 //!
-//! Pure: messages in; replies, texts, the file to save and the new table out.
+//! A flood must not become a bigger flood: requests for the whole list merge until it goes out,
+//! and it goes out at most every [`LIST_MIN_INTERVAL_S`] (a flood of 1,000 requests a second
+//! got a full list each, 65,000 replies in 5 s); the parameters file is written at most every
+//! [`SAVE_MIN_INTERVAL_S`], the last value set always (a later write, or [`ParamServer::flush`]
+//! at shutdown).
+//!
+//! Pure: messages and wall time in; replies, texts, the file to save and the new table out.
 
 use crate::daemon::COMPONENT;
 use crate::daemon::params::{self, CoopParams};
@@ -35,15 +41,36 @@ fn name_of(id: &mavlink_core::types::CharArray<16>) -> String {
     id.to_str().unwrap_or("").trim_end_matches('\0').to_string()
 }
 
+/// The whole list goes out at most this often (wall s); requests meanwhile merge into one.
+pub const LIST_MIN_INTERVAL_S: f64 = 0.25;
+/// The parameters file is written at most this often (wall s).
+pub const SAVE_MIN_INTERVAL_S: f64 = 1.0;
+
 #[derive(Debug, Clone)]
 pub struct ParamServer {
     system_id: u8,
     params: CoopParams,
+    /// A list asked for and not yet sent; when the last one went.
+    list_asked: bool,
+    list_sent_at: f64,
+    /// The file's text waiting to be written; when it last was.
+    unsaved: Option<String>,
+    saved_at: f64,
+    /// List requests merged into one already pending, for the status and tests.
+    pub lists_merged: u64,
 }
 
 impl ParamServer {
     pub fn new(system_id: u8, params: CoopParams) -> ParamServer {
-        ParamServer { system_id, params }
+        ParamServer {
+            system_id,
+            params,
+            list_asked: false,
+            list_sent_at: f64::NEG_INFINITY,
+            unsaved: None,
+            saved_at: f64::NEG_INFINITY,
+            lists_merged: 0,
+        }
     }
 
     pub fn params(&self) -> &CoopParams {
@@ -55,15 +82,42 @@ impl ParamServer {
         sys == self.system_id && (comp == COMPONENT || (comp == 0 && name.starts_with("COOP_")))
     }
 
-    pub fn on_message(&mut self, msg: &MavMessage) -> Vec<ParamOut> {
+    /// Time passing: a merged list or a deferred save that is due now.
+    pub fn tick(&mut self, now: f64) -> Vec<ParamOut> {
+        let mut out = Vec::new();
+        self.due(now, &mut out);
+        out
+    }
+
+    /// The file's text not written yet, to write now (shutdown).
+    pub fn flush(&mut self) -> Option<ParamOut> {
+        self.unsaved.take().map(ParamOut::Save)
+    }
+
+    fn due(&mut self, now: f64, out: &mut Vec<ParamOut>) {
+        if self.list_asked && now - self.list_sent_at >= LIST_MIN_INTERVAL_S {
+            self.list_asked = false;
+            self.list_sent_at = now;
+            for i in 0..params::SPECS.len() {
+                out.push(ParamOut::Send(param_value(&self.params, i)));
+            }
+        }
+        if self.unsaved.is_some() && now - self.saved_at >= SAVE_MIN_INTERVAL_S {
+            self.saved_at = now;
+            out.extend(self.flush());
+        }
+    }
+
+    pub fn on_message(&mut self, now: f64, msg: &MavMessage) -> Vec<ParamOut> {
         let mut out = Vec::new();
         match msg {
             MavMessage::PARAM_REQUEST_LIST(r)
                 if r.target_system == self.system_id && r.target_component == COMPONENT =>
             {
-                for i in 0..params::SPECS.len() {
-                    out.push(ParamOut::Send(param_value(&self.params, i)));
+                if self.list_asked {
+                    self.lists_merged += 1;
                 }
+                self.list_asked = true;
             }
             MavMessage::PARAM_REQUEST_READ(r) => {
                 let name = name_of(&r.param_id);
@@ -93,7 +147,7 @@ impl ParamServer {
                     Ok(i) => {
                         tracing::info!("{name} = {}", s.param_value);
                         out.push(ParamOut::Send(param_value(&self.params, i)));
-                        out.push(ParamOut::Save(self.params.to_file()));
+                        self.unsaved = Some(self.params.to_file());
                         out.push(ParamOut::Changed(self.params, i));
                     }
                     Err(e) => {
@@ -109,6 +163,7 @@ impl ParamServer {
             }
             _ => {}
         }
+        self.due(now, &mut out);
         out
     }
 }
@@ -133,41 +188,117 @@ mod tests {
     #[test]
     fn list_read_set_and_refusals() {
         let mut s = ParamServer::new(2, CoopParams::default());
-        let list = s.on_message(&MavMessage::PARAM_REQUEST_LIST(PARAM_REQUEST_LIST_DATA {
-            target_system: 2,
-            target_component: COMPONENT,
-        }));
+        let list = s.on_message(
+            0.0,
+            &MavMessage::PARAM_REQUEST_LIST(PARAM_REQUEST_LIST_DATA {
+                target_system: 2,
+                target_component: COMPONENT,
+            }),
+        );
         assert_eq!(list.len(), params::SPECS.len());
         // Another system's or the autopilot's list is not ours.
         assert!(
-            s.on_message(&MavMessage::PARAM_REQUEST_LIST(PARAM_REQUEST_LIST_DATA {
-                target_system: 2,
-                target_component: 1,
-            }))
+            s.on_message(
+                0.0,
+                &MavMessage::PARAM_REQUEST_LIST(PARAM_REQUEST_LIST_DATA {
+                    target_system: 2,
+                    target_component: 1,
+                })
+            )
             .is_empty()
         );
-        let out = s.on_message(&set(COMPONENT, "COOP_DELTA", 40.0));
+        let out = s.on_message(0.0, &set(COMPONENT, "COOP_DELTA", 40.0));
         assert!(
             matches!(&out[0], ParamOut::Send(MavMessage::PARAM_VALUE(v)) if v.param_value == 40.0)
         );
-        assert!(matches!(&out[1], ParamOut::Save(t) if t.contains("COOP_DELTA = 40.0")));
         assert!(
-            matches!(&out[2], ParamOut::Changed(p, i) if *i == params::DELTA && p.get(params::DELTA) == 40.0)
+            matches!(&out[1], ParamOut::Changed(p, i) if *i == params::DELTA && p.get(params::DELTA) == 40.0)
         );
+        assert!(matches!(&out[2], ParamOut::Save(t) if t.contains("COOP_DELTA = 40.0")));
         // Component 0 with a COOP_ name is ours too; a bad value is refused with the old one.
-        let out = s.on_message(&set(0, "COOP_KAPPA", f32::NAN));
+        let out = s.on_message(0.0, &set(0, "COOP_KAPPA", f32::NAN));
         assert!(
             matches!(&out[0], ParamOut::Send(MavMessage::PARAM_VALUE(v)) if v.param_value == 0.5)
         );
         assert!(matches!(&out[1], ParamOut::Say(_, t) if t.starts_with("refused")));
         assert_eq!(out.len(), 2);
         // Reading an unknown name says so.
-        let out = s.on_message(&MavMessage::PARAM_REQUEST_READ(PARAM_REQUEST_READ_DATA {
-            param_index: -1,
+        let out = s.on_message(
+            0.0,
+            &MavMessage::PARAM_REQUEST_READ(PARAM_REQUEST_READ_DATA {
+                param_index: -1,
+                target_system: 2,
+                target_component: COMPONENT,
+                param_id: "COOP_NOPE".into(),
+            }),
+        );
+        assert!(matches!(&out[0], ParamOut::Say(_, t) if t.contains("no parameter COOP_NOPE")));
+    }
+
+    fn sends(out: &[ParamOut]) -> usize {
+        out.iter()
+            .filter(|o| matches!(o, ParamOut::Send(_)))
+            .count()
+    }
+
+    fn saves(out: &[ParamOut]) -> Vec<String> {
+        out.iter()
+            .filter_map(|o| match o {
+                ParamOut::Save(t) => Some(t.clone()),
+                _ => None,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_flood_of_list_requests_and_sets_is_merged_not_multiplied() {
+        let n = params::SPECS.len();
+        let mut s = ParamServer::new(2, CoopParams::default());
+        let list = MavMessage::PARAM_REQUEST_LIST(PARAM_REQUEST_LIST_DATA {
             target_system: 2,
             target_component: COMPONENT,
-            param_id: "COOP_NOPE".into(),
-        }));
-        assert!(matches!(&out[0], ParamOut::Say(_, t) if t.contains("no parameter COOP_NOPE")));
+        });
+        // 1,000 requests a second for 5 s, ticks every 50 ms as the shell ticks.
+        let (mut replies, mut t) = (0, 0.0);
+        for k in 0..5000 {
+            t = k as f64 * 0.001;
+            replies += sends(&s.on_message(t, &list));
+            if k % 50 == 0 {
+                replies += sends(&s.tick(t));
+            }
+        }
+        let lists = replies / n;
+        assert_eq!(replies % n, 0, "whole lists only");
+        let most = (5.0 / LIST_MIN_INTERVAL_S) as usize + 1;
+        assert!(
+            (most - 1..=most).contains(&lists),
+            "{lists} lists for 5,000 requests"
+        );
+        // Every request was merged but the first of each list (and one left pending).
+        assert!((5000 - lists - 1..=5000 - lists).contains(&(s.lists_merged as usize)));
+        s.tick(t + 0.5);
+        // A request after a quiet spell is answered at once, and one asked for during the
+        // interval goes when it ends.
+        assert_eq!(sends(&s.on_message(t + 1.0, &list)), n);
+        assert_eq!(sends(&s.on_message(t + 1.1, &list)), 0);
+        assert_eq!(sends(&s.tick(t + 1.2)), 0);
+        assert_eq!(sends(&s.tick(t + 1.25)), n);
+
+        // Sets: every one answered and applied, the file written at most once a second, the
+        // last value always (by a later tick, or flushed at shutdown).
+        let mut written = Vec::new();
+        for k in 0..1000 {
+            let t = 10.0 + k as f64 * 0.001;
+            let out = s.on_message(t, &set(COMPONENT, "COOP_DELTA", k as f32));
+            assert_eq!(sends(&out), 1);
+            written.extend(saves(&out));
+        }
+        assert_eq!(written.len(), 1, "one write in the first second");
+        let later = saves(&s.tick(11.0));
+        assert!(later[0].contains("COOP_DELTA = 999.0"), "{later:?}");
+        s.on_message(11.5, &set(COMPONENT, "COOP_DELTA", 7.0));
+        assert!(saves(&s.tick(11.6)).is_empty(), "deferred");
+        assert!(matches!(s.flush(), Some(ParamOut::Save(t)) if t.contains("COOP_DELTA = 7.0")));
+        assert!(s.flush().is_none());
     }
 }

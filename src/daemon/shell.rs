@@ -142,6 +142,8 @@ pub async fn run(cfg: DaemonConfig) -> Result<(), DaemonError> {
         exec.run(fx, &mut ap, node.autopilot_peer()).await;
     }
     tracing::info!("shutting down");
+    let fx = node.shutdown();
+    exec.run(fx, &mut ap, node.autopilot_peer()).await;
     drop(tlog);
     if let Some(t) = tlog_task {
         let _ = tokio::time::timeout(Duration::from_secs(2), t).await;

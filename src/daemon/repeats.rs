@@ -1,0 +1,140 @@
+//! Holding back repeated texts: a ground station flooding a command (MISSION_START 1,000 times a
+//! second, a refused PARAM_SET) would otherwise get a STATUSTEXT and a log line for each, a
+//! flood out for a flood in. The first of a kind is said at once; the same text again within
+//! [`REPEAT_WINDOW_S`] is counted, not said, and the count is said when the window ends, so
+//! nothing is lost but the copies.
+//!
+//! Pure: wall time in, what to say out.
+
+use std::collections::BTreeMap;
+
+use crate::dialect::cotiming::MavSeverity;
+
+/// The same text is said at most once in this long (wall s).
+pub const REPEAT_WINDOW_S: f64 = 5.0;
+/// Most distinct texts tracked at once: a flood of ever-new texts cannot grow memory without
+/// bound (past it, texts are said without the check).
+const MAX_TRACKED: usize = 64;
+
+#[derive(Debug, Clone, Default)]
+struct Seen {
+    since: f64,
+    held: u64,
+}
+
+#[derive(Debug, Clone, Default)]
+pub struct Repeats {
+    seen: BTreeMap<(u8, String), Seen>,
+    /// Copies held back in all, for the status and tests.
+    pub held_total: u64,
+}
+
+impl Repeats {
+    /// Whether to say `text` now (false: a copy within the window, counted).
+    pub fn admit(&mut self, now: f64, severity: MavSeverity, text: &str) -> bool {
+        let key = (severity as u8, text.to_string());
+        if let Some(s) = self.seen.get_mut(&key) {
+            if now - s.since < REPEAT_WINDOW_S {
+                s.held += 1;
+                self.held_total += 1;
+                return false;
+            }
+        }
+        if self.seen.len() >= MAX_TRACKED && !self.seen.contains_key(&key) {
+            return true;
+        }
+        self.seen.insert(
+            key,
+            Seen {
+                since: now,
+                held: 0,
+            },
+        );
+        true
+    }
+
+    /// Time passing: for each text whose window ended with copies held, what to say instead
+    /// of them.
+    pub fn tick(&mut self, now: f64) -> Vec<(MavSeverity, String)> {
+        let mut out = Vec::new();
+        self.seen.retain(|(sev, text), s| {
+            if now - s.since < REPEAT_WINDOW_S {
+                return true;
+            }
+            if s.held > 0 {
+                let severity = severity_of(*sev);
+                out.push((
+                    severity,
+                    format!("{text} (repeated {}x in {REPEAT_WINDOW_S:.0} s)", s.held),
+                ));
+            }
+            false
+        });
+        out
+    }
+}
+
+fn severity_of(v: u8) -> MavSeverity {
+    use MavSeverity::*;
+    [
+        MAV_SEVERITY_EMERGENCY,
+        MAV_SEVERITY_ALERT,
+        MAV_SEVERITY_CRITICAL,
+        MAV_SEVERITY_ERROR,
+        MAV_SEVERITY_WARNING,
+        MAV_SEVERITY_NOTICE,
+        MAV_SEVERITY_INFO,
+        MAV_SEVERITY_DEBUG,
+    ]
+    .get(v as usize)
+    .copied()
+    .unwrap_or(MAV_SEVERITY_INFO)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use MavSeverity::*;
+
+    #[test]
+    fn a_flood_of_one_text_is_said_once_then_counted() {
+        let mut r = Repeats::default();
+        let said = (0..5000)
+            .filter(|k| r.admit(*k as f64 * 0.001, MAV_SEVERITY_INFO, "already in progress"))
+            .count();
+        assert_eq!(said, 1);
+        // Another text, or the same at another severity, is not held back by it.
+        assert!(r.admit(4.9, MAV_SEVERITY_WARNING, "already in progress"));
+        assert!(r.admit(4.9, MAV_SEVERITY_INFO, "something else"));
+        assert!(r.tick(4.99).is_empty(), "window still open");
+        let summary = r.tick(5.0);
+        assert_eq!(summary.len(), 1);
+        assert_eq!(summary[0].0, MAV_SEVERITY_INFO);
+        assert_eq!(summary[0].1, "already in progress (repeated 4999x in 5 s)");
+        assert_eq!(r.held_total, 4999);
+        // The window over, the text is said again at once.
+        assert!(r.admit(5.1, MAV_SEVERITY_INFO, "already in progress"));
+    }
+
+    #[test]
+    fn ever_new_texts_do_not_grow_memory() {
+        let mut r = Repeats::default();
+        for k in 0..10_000 {
+            assert!(r.admit(0.0, MAV_SEVERITY_INFO, &format!("text {k}")));
+        }
+        assert!(r.seen.len() <= MAX_TRACKED);
+        assert!(r.tick(10.0).is_empty());
+        assert!(r.seen.is_empty());
+    }
+
+    #[test]
+    fn severities_round_trip() {
+        for s in [
+            MAV_SEVERITY_EMERGENCY,
+            MAV_SEVERITY_WARNING,
+            MAV_SEVERITY_DEBUG,
+        ] {
+            assert_eq!(severity_of(s as u8), s);
+        }
+    }
+}
