@@ -1,6 +1,8 @@
 //! The autopilot link's heartbeat and watch: the daemon's own HEARTBEAT once a second, and
-//! the link declared lost after [`LINK_TIMEOUT_S`] without one from the autopilot, up again at
-//! the next.
+//! the link up at the autopilot's first heartbeat, and declared lost after [`LINK_TIMEOUT_S`]
+//! without a frame from it. Any frame keeps it up, not only heartbeats: on a link losing 40% of
+//! its datagrams, three heartbeats in a row are lost every 16 s or so, and each false "link
+//! lost" used to restart the downloads.
 //!
 //! Pure: wall time is an argument.
 
@@ -54,6 +56,13 @@ impl LinkWatch {
         Some(LinkEvent::Up)
     }
 
+    /// Another frame from the autopilot: the link, once up, is alive.
+    pub fn alive(&mut self, now: f64) {
+        if self.up {
+            self.last_seen = Some(now);
+        }
+    }
+
     /// Time passing: whether our heartbeat is due, and a lost link.
     pub fn tick(&mut self, now: f64) -> (bool, Option<LinkEvent>) {
         let beat = now >= self.next_beat;
@@ -96,5 +105,23 @@ mod tests {
         assert!((events[1].0 - 6.0).abs() < 0.06, "{events:?}");
         assert_eq!(events[2].1, LinkEvent::Up);
         assert!((events[2].0 - 8.0).abs() < 0.06);
+    }
+
+    #[test]
+    fn other_frames_keep_the_link_up_but_do_not_bring_it_up() {
+        let mut w = LinkWatch::default();
+        w.alive(0.0);
+        assert_eq!(w.tick(0.1).1, None);
+        assert!(!w.up(), "only a heartbeat brings the link up");
+        assert_eq!(w.heard(1.0), Some(LinkEvent::Up));
+        // Heartbeats lost for 9 s, positions still coming: the link stays up.
+        for k in 0..90 {
+            let t = 1.0 + f64::from(k) * 0.1;
+            w.alive(t);
+            assert_eq!(w.tick(t).1, None, "at {t}");
+        }
+        // Then silence: lost 3 s after the last frame.
+        assert_eq!(w.tick(11.85).1, None);
+        assert_eq!(w.tick(12.95).1, Some(LinkEvent::Lost));
     }
 }

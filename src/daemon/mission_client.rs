@@ -1,7 +1,14 @@
 //! Downloading a mission or fence from the autopilot as the MAVLink mission protocol's client:
 //! MISSION_REQUEST_LIST, MISSION_COUNT, then MISSION_REQUEST_INT for each item in turn, and a
-//! MISSION_ACK at the end. Timeouts and retries are the spec's defaults (1500 ms for the list,
-//! 250 ms per item, 5 retries each).
+//! MISSION_ACK at the end. Items wait the spec's 250 ms, 5 retries each. The list request waits
+//! 0.5 s, then 1 s, then the spec's 1.5 s: an autopilot answers it at once, so a lost request
+//! should not cost 1.5 s (at 20% loss each way a third of them are lost, and a download of the
+//! paper's fence took up to 15.7 s).
+//!
+//! A download that fails part way keeps what it has ([`Partial`]); the next one resumes after
+//! the last item held when the autopilot reports the same list (same count and the same
+//! non-zero opaque id). Without ids (ArduPilot reports 0) a partial list cannot be told from a
+//! new one of the same length, so it starts again from item 0.
 //!
 //! Pure: wall time is an argument and messages go out as return values.
 
@@ -10,7 +17,10 @@ use crate::dialect::cotiming::{
     MavMessage, MavMissionResult, MavMissionType,
 };
 
-pub const LIST_TIMEOUT_S: f64 = 1.5;
+/// The list request's timeouts, try by try (the last repeats).
+pub const LIST_TIMEOUTS_S: [f64; 3] = [0.5, 1.0, SPEC_TIMEOUT_S];
+/// The mission protocol's default timeout for a reply to a list-level message (wall s).
+pub const SPEC_TIMEOUT_S: f64 = 1.5;
 pub const ITEM_TIMEOUT_S: f64 = 0.25;
 pub const RETRIES: u32 = 5;
 
@@ -21,6 +31,19 @@ pub struct Download {
     pub items: Vec<MISSION_ITEM_INT_DATA>,
     /// The store's opaque id from MISSION_COUNT (0 if the autopilot gives none).
     pub opaque_id: u32,
+}
+
+/// What a failed download had: resumed by the next download of the same list.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Partial {
+    pub kind: MavMissionType,
+    pub count: u16,
+    pub opaque_id: u32,
+    pub items: Vec<MISSION_ITEM_INT_DATA>,
+}
+
+fn list_timeout(tries: u32) -> f64 {
+    LIST_TIMEOUTS_S[(tries as usize).min(LIST_TIMEOUTS_S.len() - 1)]
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -48,20 +71,36 @@ pub struct Downloader {
     count: u16,
     opaque_id: u32,
     items: Vec<MISSION_ITEM_INT_DATA>,
+    /// A failed download's items, resumed if the list is the same.
+    resume: Option<Partial>,
+    /// Items taken from a partial download, for the log and tests.
+    pub resumed: u16,
 }
 
 impl Downloader {
     /// Starts downloading `kind` from the autopilot `target` (system, component).
     pub fn start(kind: MavMissionType, target: (u8, u8), now: f64) -> (Downloader, Event) {
+        Downloader::resume(kind, target, now, None)
+    }
+
+    /// As [`Downloader::start`], resuming `partial` if the autopilot's list is still that one.
+    pub fn resume(
+        kind: MavMissionType,
+        target: (u8, u8),
+        now: f64,
+        partial: Option<Partial>,
+    ) -> (Downloader, Event) {
         let d = Downloader {
             kind,
             target,
             state: State::WaitCount,
-            deadline: now + LIST_TIMEOUT_S,
+            deadline: now + list_timeout(0),
             tries: 0,
             count: 0,
             opaque_id: 0,
             items: Vec::new(),
+            resume: partial.filter(|p| p.kind == kind && p.opaque_id != 0 && !p.items.is_empty()),
+            resumed: 0,
         };
         let m = d.request_list();
         (d, Event::Send(Box::new(m)))
@@ -73,6 +112,19 @@ impl Downloader {
 
     pub fn finished(&self) -> bool {
         self.state == State::Finished
+    }
+
+    /// What a failed download had, for the next to resume (None once done, or with nothing).
+    pub fn take_partial(&mut self) -> Option<Partial> {
+        if self.items.is_empty() {
+            return None;
+        }
+        Some(Partial {
+            kind: self.kind,
+            count: self.count,
+            opaque_id: self.opaque_id,
+            items: std::mem::take(&mut self.items),
+        })
     }
 
     fn request_list(&self) -> MavMessage {
@@ -124,9 +176,19 @@ impl Downloader {
                 if c.count == 0 {
                     return self.finish();
                 }
-                self.state = State::WaitItem(0);
+                if let Some(p) = self.resume.take() {
+                    if p.opaque_id == c.opaque_id
+                        && p.count == c.count
+                        && p.items.len() < c.count as usize
+                    {
+                        self.resumed = p.items.len() as u16;
+                        self.items = p.items;
+                    }
+                }
+                let next = self.items.len() as u16;
+                self.state = State::WaitItem(next);
                 self.deadline = now + ITEM_TIMEOUT_S;
-                vec![Event::Send(Box::new(self.request(0)))]
+                vec![Event::Send(Box::new(self.request(next)))]
             }
             (State::WaitItem(seq), MavMessage::MISSION_ITEM_INT(it))
                 if it.mission_type == self.kind && it.seq == *seq =>
@@ -186,7 +248,7 @@ impl Downloader {
         self.tries += 1;
         match self.state {
             State::WaitCount => {
-                self.deadline = now + LIST_TIMEOUT_S;
+                self.deadline = now + list_timeout(self.tries);
                 vec![Event::Send(Box::new(self.request_list()))]
             }
             State::WaitItem(seq) => {
@@ -240,12 +302,12 @@ mod tests {
         assert!(
             matches!(first, Event::Send(m) if matches!(*m, MavMessage::MISSION_REQUEST_LIST(_)))
         );
-        // The list request is lost once: repeated after 1.5 s, not before.
-        assert!(d.on_tick(1.4).is_empty());
-        assert!(matches!(
-            &d.on_tick(1.5)[..],
-            [Event::Send(m)] if matches!(**m, MavMessage::MISSION_REQUEST_LIST(_))
-        ));
+        // The list request is lost twice: repeated after 0.5 s, then 1 s later, not before.
+        let list = |ev: &[Event]| matches!(ev, [Event::Send(m)] if matches!(**m, MavMessage::MISSION_REQUEST_LIST(_)));
+        assert!(d.on_tick(0.49).is_empty());
+        assert!(list(&d.on_tick(0.5)));
+        assert!(d.on_tick(1.49).is_empty());
+        assert!(list(&d.on_tick(1.5)));
         assert_eq!(requested(&d.on_message(1.6, &count(3))), Some(0));
         assert_eq!(requested(&d.on_message(1.7, &item(0))), Some(1));
         // A duplicate or out-of-order item is ignored; item 1 is re-requested after 250 ms.
@@ -311,5 +373,73 @@ mod tests {
             }),
         );
         assert!(matches!(&ev[..], [Event::Failed(_)]));
+    }
+
+    #[test]
+    fn list_requests_back_off_to_the_spec_timeout_and_give_up() {
+        let (mut d, _) = Downloader::start(FENCE, (1, 1), 0.0);
+        let mut at = Vec::new();
+        let (mut t, mut k) = (0.0, 0u32);
+        while !d.finished() && t < 20.0 {
+            k += 1;
+            t = f64::from(k) * 0.01;
+            for e in d.on_tick(t) {
+                if let Event::Send(_) = e {
+                    at.push((t * 100.0).round() / 100.0);
+                }
+            }
+        }
+        assert_eq!(at, vec![0.5, 1.5, 3.0, 4.5, 6.0]);
+        assert!((t - 7.5).abs() < 0.02, "gave up at {t}");
+    }
+
+    #[test]
+    fn a_failed_download_resumes_the_same_list_and_restarts_a_new_one() {
+        let (mut d, _) = Downloader::start(FENCE, (1, 1), 0.0);
+        d.on_message(0.0, &count(5));
+        d.on_message(0.0, &item(0));
+        d.on_message(0.0, &item(1));
+        let mut t = 0.0;
+        while !d.finished() {
+            t += 0.05;
+            d.on_tick(t);
+        }
+        let partial = d.take_partial();
+        assert_eq!(partial.as_ref().map(|p| p.items.len()), Some(2));
+        // The same list (count 5, id 77): on from item 2.
+        let (mut d, _) = Downloader::resume(FENCE, (1, 1), 10.0, partial.clone());
+        assert_eq!(requested(&d.on_message(10.0, &count(5))), Some(2));
+        assert_eq!(d.resumed, 2);
+        for seq in 2..4 {
+            d.on_message(10.0, &item(seq));
+        }
+        let end = d.on_message(10.0, &item(4));
+        assert!(matches!(&end[1], Event::Done(dl) if dl.items.len() == 5
+            && dl.items.iter().enumerate().all(|(i, it)| it.seq == i as u16)));
+        // Another list (a new id, or another count): from item 0.
+        for c in [
+            MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+                opaque_id: 78,
+                ..match count(5) {
+                    MavMessage::MISSION_COUNT(c) => c,
+                    _ => unreachable!(),
+                }
+            }),
+            count(6),
+        ] {
+            let (mut d, _) = Downloader::resume(FENCE, (1, 1), 10.0, partial.clone());
+            assert_eq!(requested(&d.on_message(10.0, &c)), Some(0));
+            assert_eq!(d.resumed, 0);
+        }
+        // Without ids nothing is resumed.
+        let mut no_id = partial.unwrap();
+        no_id.opaque_id = 0;
+        let (mut d, _) = Downloader::resume(FENCE, (1, 1), 10.0, Some(no_id));
+        let zero = MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+            count: 5,
+            mission_type: FENCE,
+            ..Default::default()
+        });
+        assert_eq!(requested(&d.on_message(10.0, &zero)), Some(0));
     }
 }

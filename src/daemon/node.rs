@@ -360,6 +360,8 @@ impl Node {
                 if let Some(e) = self.watch.heard(now) {
                     self.link_event(now, e, fx);
                 }
+            } else {
+                self.watch.alive(now);
             }
             if let Some(m) = &msg {
                 if let Some(tel) = self.telemetry.on_message(m) {

@@ -17,7 +17,7 @@
 
 use std::sync::Arc;
 
-use crate::daemon::mission_client::{Downloader, Event};
+use crate::daemon::mission_client::{Downloader, Event, Partial};
 use crate::dialect::cotiming::{MISSION_ITEM_INT_DATA, MavAutopilot, MavMessage, MavMissionType};
 use crate::mavframe::Frame;
 use mavlink_core::Message as _;
@@ -95,6 +95,8 @@ pub struct Sync {
     /// refresh generation it answers.
     active: Option<(Downloader, u32, u64)>,
     retry_at: [f64; 2],
+    /// What each store's last failed download had, resumed by the next.
+    partial: [Option<Partial>; 2],
     /// Polling: when each store is read again, refresh requests (generation asked, answered).
     poll_at: [f64; 2],
     asked: [u64; 2],
@@ -119,6 +121,7 @@ impl Sync {
             reported: [None, None],
             active: None,
             retry_at: [0.0; 2],
+            partial: [None, None],
             poll_at: [0.0; 2],
             asked: [0; 2],
             answered: [0; 2],
@@ -141,12 +144,20 @@ impl Sync {
         self.reported[i] == Some(0)
     }
 
-    /// The link came up or was lost; after a loss the stores may have changed unseen, so they
-    /// are downloaded again once it is back.
+    /// The link came up or was lost. After a loss the stores may have changed unseen: the
+    /// stores held stay (they are the last known good ones, and a download in progress goes
+    /// on), with ids MISSION_CURRENT says whether they are still current, and polled ones are
+    /// read again before they count as in sync.
     pub fn on_link(&mut self, now: f64, up: bool) -> Vec<SyncOut> {
         self.link_up = up;
         if up {
-            self.have = [None, None];
+            for i in 0..2 {
+                if self.polled(i) && self.have[i].is_some() {
+                    self.asked[i] += 1;
+                }
+            }
+            // The ids reported before the loss may be stale: the next MISSION_CURRENT tells.
+            self.reported = [None, None];
         }
         let mut out = Vec::new();
         self.advance(now, &mut out);
@@ -240,6 +251,9 @@ impl Sync {
                 Event::Send(m) => out.push(SyncOut::Send(*m)),
                 Event::Done(dl) => {
                     let (want, generation) = self.active.as_ref().map_or((0, 0), |a| (a.1, a.2));
+                    if let Some(r) = self.active.as_ref().map(|a| a.0.resumed).filter(|r| *r > 0) {
+                        tracing::info!("{:?} download resumed after item {}", dl.kind, r - 1);
+                    }
                     let i = idx(dl.kind);
                     let id = if dl.opaque_id != 0 {
                         dl.opaque_id
@@ -285,9 +299,14 @@ impl Sync {
                     }
                 }
                 Event::Failed(why) => {
-                    tracing::warn!("download failed: {why}; retrying in {RETRY_S} s");
-                    if let Some((d, _, _)) = &self.active {
-                        self.retry_at[idx(d.kind())] = now + RETRY_S;
+                    if let Some((d, _, _)) = &mut self.active {
+                        let i = idx(d.kind());
+                        self.retry_at[i] = now + RETRY_S;
+                        self.partial[i] = d.take_partial();
+                        let held = self.partial[i].as_ref().map_or(0, |p| p.items.len());
+                        tracing::warn!(
+                            "download failed: {why}; retrying in {RETRY_S} s (resuming after the {held} items held if the list is the same)"
+                        );
                     }
                     self.active = None;
                 }
@@ -327,7 +346,8 @@ impl Sync {
         for kind in [MISSION, FENCE] {
             let i = idx(kind);
             if self.due(now, i) && now >= self.retry_at[i] {
-                let (d, first) = Downloader::start(kind, self.autopilot, now);
+                let partial = self.partial[i].take();
+                let (d, first) = Downloader::resume(kind, self.autopilot, now, partial);
                 let want = self.reported[i].unwrap_or(0);
                 self.active = Some((d, want, self.asked[i]));
                 if let Event::Send(m) = first {
@@ -450,16 +470,33 @@ pub(super) mod tests {
                 .any(|o| matches!(o, SyncOut::Stores(st) if st.fence.len() == 2))
         );
         assert!(s.in_sync());
-        // After a link loss, everything again (the stores may have changed unseen); the same
-        // stores are not published twice.
+        // After a link loss the stores are kept, but not in sync until MISSION_CURRENT says
+        // they are still the autopilot's: the same ids, nothing downloaded again...
         s.on_link(2.0, false);
         let out = s.on_link(3.0, true);
-        let all = serve(&mut s, 3.0, out, &stores2, [5, 10]);
-        assert!(
+        assert_eq!(out, vec![SyncOut::InSync(false)]);
+        let out = s.on_frame(3.1, &frame(&current(5, 10)), Some(&current(5, 10)));
+        assert_eq!(out, vec![SyncOut::InSync(true)]);
+        // ...a changed mission id: the mission only, published once.
+        s.on_link(4.0, false);
+        s.on_link(5.0, true);
+        let stores3 = [vec![item(0, MISSION)], stores2[1].clone()];
+        let out = s.on_frame(5.1, &frame(&current(6, 10)), Some(&current(6, 10)));
+        let all = serve(&mut s, 5.1, out, &stores3, [6, 10]);
+        let lists: Vec<MavMissionType> = all
+            .iter()
+            .filter_map(|o| match o {
+                SyncOut::Send(MavMessage::MISSION_REQUEST_LIST(r)) => Some(r.mission_type),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(lists, vec![MISSION]);
+        assert_eq!(
             all.iter()
-                .any(|o| matches!(o, SyncOut::Send(MavMessage::MISSION_REQUEST_LIST(_))))
+                .filter(|o| matches!(o, SyncOut::Stores(st) if st.mission.len() == 1))
+                .count(),
+            1
         );
-        assert!(!all.iter().any(|o| matches!(o, SyncOut::Stores(_))));
         assert!(s.in_sync());
     }
 

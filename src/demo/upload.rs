@@ -8,7 +8,7 @@
 //! Pure: wall time is an argument and messages go out as return values (the house style of
 //! `daemon::mission_client`, the download side).
 
-use crate::daemon::mission_client::{LIST_TIMEOUT_S, RETRIES};
+use crate::daemon::mission_client::{RETRIES, SPEC_TIMEOUT_S};
 use crate::dialect::cotiming::{
     MISSION_COUNT_DATA, MISSION_ITEM_INT_DATA, MavMessage, MavMissionResult, MavMissionType,
 };
@@ -54,7 +54,7 @@ impl Uploader {
             kind,
             target,
             items,
-            deadline: now + LIST_TIMEOUT_S,
+            deadline: now + SPEC_TIMEOUT_S,
             tries: 0,
             finished: false,
         };
@@ -77,7 +77,7 @@ impl Uploader {
     }
 
     fn item(&mut self, now: f64, seq: u16) -> Vec<Event> {
-        self.deadline = now + LIST_TIMEOUT_S;
+        self.deadline = now + SPEC_TIMEOUT_S;
         self.tries = 0;
         match self.items.get(usize::from(seq)) {
             Some(it) => vec![Event::Send(Box::new(MavMessage::MISSION_ITEM_INT(
@@ -135,7 +135,7 @@ impl Uploader {
             ))];
         }
         self.tries += 1;
-        self.deadline = now + LIST_TIMEOUT_S;
+        self.deadline = now + SPEC_TIMEOUT_S;
         vec![Event::Send(Box::new(self.count()))]
     }
 }
