@@ -1,9 +1,16 @@
 //! Downloading a mission or fence from the autopilot as the MAVLink mission protocol's client:
 //! MISSION_REQUEST_LIST, MISSION_COUNT, then MISSION_REQUEST_INT for each item in turn, and a
-//! MISSION_ACK at the end. Items wait the spec's 250 ms, 5 retries each. The list request waits
-//! 0.5 s, then 1 s, then the spec's 1.5 s: an autopilot answers it at once, so a lost request
-//! should not cost 1.5 s (at 20% loss each way a third of them are lost, and a download of the
-//! paper's fence took up to 15.7 s).
+//! MISSION_ACK at the end, 5 retries each.
+//!
+//! Timeouts follow the link's round trip (RFC 6298's estimator, timed only on requests answered
+//! at the first try): an item waits the estimate plus four deviations, no less than 50 ms and
+//! no more than the spec's 250 ms, for three tries, then doubling up to 250 ms (loss, not a
+//! slow peer, is what a timeout usually means here); [`ITEM_RETRIES`] retries per item, the
+//! spec's [`RETRIES`] for the list. The list request waits twice
+//! that, doubling up to the spec's 1.5 s. Before any round trip is timed: 250 ms, and for the
+//! list 0.25 s, 0.5 s, 1 s, 1.5 s. A stop-and-wait download loses a timeout per lost datagram: at 20%
+//! loss each way a third of the requests go unanswered, and with fixed spec timeouts a
+//! download of the paper's fence took up to 15.7 s.
 //!
 //! A download that fails part way keeps what it has ([`Partial`]); the next one resumes after
 //! the last item held when the autopilot reports the same list (same count and the same
@@ -18,11 +25,15 @@ use crate::dialect::cotiming::{
 };
 
 /// The list request's timeouts, try by try (the last repeats).
-pub const LIST_TIMEOUTS_S: [f64; 3] = [0.5, 1.0, SPEC_TIMEOUT_S];
+pub const LIST_TIMEOUTS_S: [f64; 4] = [0.25, 0.5, 1.0, SPEC_TIMEOUT_S];
 /// The mission protocol's default timeout for a reply to a list-level message (wall s).
 pub const SPEC_TIMEOUT_S: f64 = 1.5;
 pub const ITEM_TIMEOUT_S: f64 = 0.25;
 pub const RETRIES: u32 = 5;
+/// An item is asked for this many times more before the download fails: a lost request costs
+/// only a timeout of about the round trip, so more tries are cheap, and on a link losing 40%
+/// each way six tries still fail one item in 15.
+pub const ITEM_RETRIES: u32 = 10;
 
 /// A finished download.
 #[derive(Debug, Clone, PartialEq)]
@@ -42,8 +53,58 @@ pub struct Partial {
     pub items: Vec<MISSION_ITEM_INT_DATA>,
 }
 
-fn list_timeout(tries: u32) -> f64 {
-    LIST_TIMEOUTS_S[(tries as usize).min(LIST_TIMEOUTS_S.len() - 1)]
+/// The shortest item timeout (wall s), whatever the round trip.
+pub const MIN_ITEM_TIMEOUT_S: f64 = 0.05;
+
+/// The link's round trip as requests see it (RFC 6298): the smoothed estimate and its mean
+/// deviation, carried from one download to the next.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Rtt {
+    srtt: Option<f64>,
+    var: f64,
+}
+
+impl Rtt {
+    pub fn sample(&mut self, r: f64) {
+        let r = r.max(0.0);
+        match self.srtt {
+            None => {
+                self.srtt = Some(r);
+                self.var = r / 2.0;
+            }
+            Some(s) => {
+                self.var = 0.75 * self.var + 0.25 * (s - r).abs();
+                self.srtt = Some(0.875 * s + 0.125 * r);
+            }
+        }
+    }
+
+    /// The smoothed round trip, once one was timed.
+    pub fn srtt(&self) -> Option<f64> {
+        self.srtt
+    }
+
+    /// An item's timeout at retry `tries`.
+    pub fn item_timeout(&self, tries: u32) -> f64 {
+        match self.srtt {
+            None => ITEM_TIMEOUT_S,
+            Some(s) => {
+                let base = (s + 4.0 * self.var).clamp(MIN_ITEM_TIMEOUT_S, ITEM_TIMEOUT_S);
+                (base * f64::from(1u32 << tries.saturating_sub(2).min(8))).min(ITEM_TIMEOUT_S)
+            }
+        }
+    }
+
+    /// The list request's timeout at retry `tries`.
+    pub fn list_timeout(&self, tries: u32) -> f64 {
+        match self.srtt {
+            None => LIST_TIMEOUTS_S[(tries as usize).min(LIST_TIMEOUTS_S.len() - 1)],
+            Some(_) => {
+                let base = 2.0 * self.item_timeout(0);
+                (base * f64::from(1u32 << tries.min(8))).min(SPEC_TIMEOUT_S)
+            }
+        }
+    }
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -68,6 +129,9 @@ pub struct Downloader {
     state: State,
     deadline: f64,
     tries: u32,
+    /// When the request now awaited was first sent (timed if answered at the first try).
+    sent_at: f64,
+    rtt: Rtt,
     count: u16,
     opaque_id: u32,
     items: Vec<MISSION_ITEM_INT_DATA>,
@@ -80,7 +144,7 @@ pub struct Downloader {
 impl Downloader {
     /// Starts downloading `kind` from the autopilot `target` (system, component).
     pub fn start(kind: MavMissionType, target: (u8, u8), now: f64) -> (Downloader, Event) {
-        Downloader::resume(kind, target, now, None)
+        Downloader::resume(kind, target, now, None, Rtt::default())
     }
 
     /// As [`Downloader::start`], resuming `partial` if the autopilot's list is still that one.
@@ -89,13 +153,16 @@ impl Downloader {
         target: (u8, u8),
         now: f64,
         partial: Option<Partial>,
+        rtt: Rtt,
     ) -> (Downloader, Event) {
         let d = Downloader {
             kind,
             target,
             state: State::WaitCount,
-            deadline: now + list_timeout(0),
+            deadline: now + rtt.list_timeout(0),
             tries: 0,
+            sent_at: now,
+            rtt,
             count: 0,
             opaque_id: 0,
             items: Vec::new(),
@@ -112,6 +179,21 @@ impl Downloader {
 
     pub fn finished(&self) -> bool {
         self.state == State::Finished
+    }
+
+    /// The round trip as this download measured it, for the next.
+    pub fn rtt(&self) -> Rtt {
+        self.rtt
+    }
+
+    /// A request answered: timed if it was not repeated (Karn), and the next one goes now.
+    fn answered(&mut self, now: f64) {
+        if self.tries == 0 {
+            self.rtt.sample(now - self.sent_at);
+        }
+        self.tries = 0;
+        self.sent_at = now;
+        self.deadline = now + self.rtt.item_timeout(0);
     }
 
     /// What a failed download had, for the next to resume (None once done, or with nothing).
@@ -172,7 +254,7 @@ impl Downloader {
             (State::WaitCount, MavMessage::MISSION_COUNT(c)) if c.mission_type == self.kind => {
                 self.count = c.count;
                 self.opaque_id = c.opaque_id;
-                self.tries = 0;
+                self.answered(now);
                 if c.count == 0 {
                     return self.finish();
                 }
@@ -187,20 +269,18 @@ impl Downloader {
                 }
                 let next = self.items.len() as u16;
                 self.state = State::WaitItem(next);
-                self.deadline = now + ITEM_TIMEOUT_S;
                 vec![Event::Send(Box::new(self.request(next)))]
             }
             (State::WaitItem(seq), MavMessage::MISSION_ITEM_INT(it))
                 if it.mission_type == self.kind && it.seq == *seq =>
             {
                 self.items.push(it.clone());
-                self.tries = 0;
                 let next = seq + 1;
+                self.answered(now);
                 if next == self.count {
                     return self.finish();
                 }
                 self.state = State::WaitItem(next);
-                self.deadline = now + ITEM_TIMEOUT_S;
                 vec![Event::Send(Box::new(self.request(next)))]
             }
             (State::WaitCount | State::WaitItem(_), MavMessage::MISSION_ACK(a))
@@ -237,22 +317,27 @@ impl Downloader {
         if self.state == State::Finished || now < self.deadline {
             return Vec::new();
         }
-        if self.tries >= RETRIES {
+        let most = if self.state == State::WaitCount {
+            RETRIES
+        } else {
+            ITEM_RETRIES
+        };
+        if self.tries >= most {
             self.state = State::Finished;
             return vec![Event::Failed(format!(
                 "{:?} download timed out ({} tries)",
                 self.kind,
-                RETRIES + 1
+                most + 1
             ))];
         }
         self.tries += 1;
         match self.state {
             State::WaitCount => {
-                self.deadline = now + list_timeout(self.tries);
+                self.deadline = now + self.rtt.list_timeout(self.tries);
                 vec![Event::Send(Box::new(self.request_list()))]
             }
             State::WaitItem(seq) => {
-                self.deadline = now + ITEM_TIMEOUT_S;
+                self.deadline = now + self.rtt.item_timeout(self.tries);
                 vec![Event::Send(Box::new(self.request(seq)))]
             }
             State::Finished => Vec::new(),
@@ -302,12 +387,12 @@ mod tests {
         assert!(
             matches!(first, Event::Send(m) if matches!(*m, MavMessage::MISSION_REQUEST_LIST(_)))
         );
-        // The list request is lost twice: repeated after 0.5 s, then 1 s later, not before.
+        // The list request is lost twice: repeated after 0.25 s, then 0.5 s later, not before.
         let list = |ev: &[Event]| matches!(ev, [Event::Send(m)] if matches!(**m, MavMessage::MISSION_REQUEST_LIST(_)));
-        assert!(d.on_tick(0.49).is_empty());
-        assert!(list(&d.on_tick(0.5)));
-        assert!(d.on_tick(1.49).is_empty());
-        assert!(list(&d.on_tick(1.5)));
+        assert!(d.on_tick(0.24).is_empty());
+        assert!(list(&d.on_tick(0.25)));
+        assert!(d.on_tick(0.74).is_empty());
+        assert!(list(&d.on_tick(0.75)));
         assert_eq!(requested(&d.on_message(1.6, &count(3))), Some(0));
         assert_eq!(requested(&d.on_message(1.7, &item(0))), Some(1));
         // A duplicate or out-of-order item is ignored; item 1 is re-requested after 250 ms.
@@ -354,8 +439,46 @@ mod tests {
             }
         }
         assert!(failed);
-        assert_eq!(sent, RETRIES as usize);
-        assert!((t - 6.0 * ITEM_TIMEOUT_S).abs() < 0.02, "{t}");
+        assert_eq!(sent, ITEM_RETRIES as usize);
+        // The list answered at once: 50 ms three times, then doubling to 250 ms, 11 waits.
+        assert!(
+            (t - (0.15 + 0.1 + 0.2 + 6.0 * ITEM_TIMEOUT_S)).abs() < 0.02,
+            "{t}"
+        );
+    }
+
+    #[test]
+    fn timeouts_follow_the_round_trip_within_the_spec() {
+        let mut r = Rtt::default();
+        assert_eq!(
+            (r.item_timeout(0), r.list_timeout(0), r.list_timeout(9)),
+            (0.25, 0.25, 1.5)
+        );
+        // A loopback link: the floor, doubling per retry up to the spec's 250 ms.
+        r.sample(0.001);
+        let items: Vec<f64> = (0..7).map(|k| r.item_timeout(k)).collect();
+        assert!((items[2] - MIN_ITEM_TIMEOUT_S).abs() < 1e-12, "{items:?}");
+        assert!(
+            (items[3] - 2.0 * MIN_ITEM_TIMEOUT_S).abs() < 1e-12,
+            "{items:?}"
+        );
+        assert_eq!(items[6], ITEM_TIMEOUT_S);
+        assert!((r.list_timeout(0) - 0.1).abs() < 1e-12);
+        assert_eq!(r.list_timeout(8), SPEC_TIMEOUT_S);
+        // A slow radio (300 ms): never past the spec's timeouts.
+        let mut slow = Rtt::default();
+        for _ in 0..20 {
+            slow.sample(0.3);
+        }
+        assert_eq!(slow.item_timeout(0), ITEM_TIMEOUT_S);
+        assert_eq!(slow.list_timeout(0), 0.5);
+        // Mid-range: the estimate plus four deviations.
+        let mut mid = Rtt::default();
+        for k in 0..50 {
+            mid.sample(if k % 2 == 0 { 0.02 } else { 0.04 });
+        }
+        let t = mid.item_timeout(0);
+        assert!(t > 0.06 && t < 0.12, "{t}");
     }
 
     #[test]
@@ -389,8 +512,8 @@ mod tests {
                 }
             }
         }
-        assert_eq!(at, vec![0.5, 1.5, 3.0, 4.5, 6.0]);
-        assert!((t - 7.5).abs() < 0.02, "gave up at {t}");
+        assert_eq!(at, vec![0.25, 0.75, 1.75, 3.25, 4.75]);
+        assert!((t - 6.25).abs() < 0.02, "gave up at {t}");
     }
 
     #[test]
@@ -407,7 +530,7 @@ mod tests {
         let partial = d.take_partial();
         assert_eq!(partial.as_ref().map(|p| p.items.len()), Some(2));
         // The same list (count 5, id 77): on from item 2.
-        let (mut d, _) = Downloader::resume(FENCE, (1, 1), 10.0, partial.clone());
+        let (mut d, _) = Downloader::resume(FENCE, (1, 1), 10.0, partial.clone(), Rtt::default());
         assert_eq!(requested(&d.on_message(10.0, &count(5))), Some(2));
         assert_eq!(d.resumed, 2);
         for seq in 2..4 {
@@ -427,14 +550,15 @@ mod tests {
             }),
             count(6),
         ] {
-            let (mut d, _) = Downloader::resume(FENCE, (1, 1), 10.0, partial.clone());
+            let (mut d, _) =
+                Downloader::resume(FENCE, (1, 1), 10.0, partial.clone(), Rtt::default());
             assert_eq!(requested(&d.on_message(10.0, &c)), Some(0));
             assert_eq!(d.resumed, 0);
         }
         // Without ids nothing is resumed.
         let mut no_id = partial.unwrap();
         no_id.opaque_id = 0;
-        let (mut d, _) = Downloader::resume(FENCE, (1, 1), 10.0, Some(no_id));
+        let (mut d, _) = Downloader::resume(FENCE, (1, 1), 10.0, Some(no_id), Rtt::default());
         let zero = MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
             count: 5,
             mission_type: FENCE,

@@ -17,7 +17,7 @@
 
 use std::sync::Arc;
 
-use crate::daemon::mission_client::{Downloader, Event, Partial};
+use crate::daemon::mission_client::{Downloader, Event, Partial, Rtt};
 use crate::dialect::cotiming::{MISSION_ITEM_INT_DATA, MavAutopilot, MavMessage, MavMissionType};
 use crate::mavframe::Frame;
 use mavlink_core::Message as _;
@@ -97,6 +97,8 @@ pub struct Sync {
     retry_at: [f64; 2],
     /// What each store's last failed download had, resumed by the next.
     partial: [Option<Partial>; 2],
+    /// The autopilot link's round trip, as the downloads time it.
+    rtt: Rtt,
     /// Polling: when each store is read again, refresh requests (generation asked, answered).
     poll_at: [f64; 2],
     asked: [u64; 2],
@@ -122,6 +124,7 @@ impl Sync {
             active: None,
             retry_at: [0.0; 2],
             partial: [None, None],
+            rtt: Rtt::default(),
             poll_at: [0.0; 2],
             asked: [0; 2],
             answered: [0; 2],
@@ -246,6 +249,9 @@ impl Sync {
     }
 
     fn apply(&mut self, now: f64, events: Vec<Event>, out: &mut Vec<SyncOut>) {
+        if let (Some((d, _, _)), false) = (&self.active, events.is_empty()) {
+            self.rtt = d.rtt();
+        }
         for e in events {
             match e {
                 Event::Send(m) => out.push(SyncOut::Send(*m)),
@@ -347,7 +353,7 @@ impl Sync {
             let i = idx(kind);
             if self.due(now, i) && now >= self.retry_at[i] {
                 let partial = self.partial[i].take();
-                let (d, first) = Downloader::resume(kind, self.autopilot, now, partial);
+                let (d, first) = Downloader::resume(kind, self.autopilot, now, partial, self.rtt);
                 let want = self.reported[i].unwrap_or(0);
                 self.active = Some((d, want, self.asked[i]));
                 if let Event::Send(m) = first {

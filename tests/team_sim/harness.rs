@@ -1,8 +1,8 @@
 //! A whole team in one process, in simulated time: the SITL's vehicles (the library, the same
 //! code `cotiming-sitl` runs) and one daemon core ([`Node`]) per UAV, stepped together at the
 //! simulator's 100 Hz, every message through its MAVLink frame. The autopilot links are
-//! direct; the team link is an in-memory network that drops, delays and duplicates on a seeded
-//! schedule. Planning jobs run at once and their results arrive 20 ms of simulated time later.
+//! direct, or drop frames both ways on a seeded schedule ([`Sim::set_autopilot_loss`]); the
+//! team link is an in-memory network that drops, delays and duplicates on a seeded schedule. Planning jobs run at once and their results arrive 20 ms of simulated time later.
 //! The daemons' wall clock is the simulated clock (speedup 1), so the team's timers (3 s of
 //! silence, 0.2 s re-sends) keep their real meaning. No sockets, no wall clock: exact and
 //! repeatable.
@@ -91,6 +91,8 @@ pub struct Seen {
     pub status: Option<COOP_STATUS_DATA>,
     pub team_frames: u64,
     pub team_bytes: u64,
+    /// Every team frame sent: (time, message id, datagrams).
+    pub team_sent: Vec<(f64, u32, usize)>,
     /// Truth: the closest approach to the target (distance m, vehicle unix s).
     pub closest: (f64, f64),
     prev: Option<(f64, V2, V2)>,
@@ -111,6 +113,10 @@ pub struct Sim {
     /// Last state file text written by each daemon (for restarts).
     pub state_files: Vec<String>,
     pub params_files: Vec<String>,
+    /// The autopilot links' loss (each frame, each way) and what it dropped.
+    ap_loss: f64,
+    ap_rng: Rng,
+    pub ap_dropped: u64,
 }
 
 /// Vehicle `i`'s MAVLink endpoint (0-based), as its daemon's `autopilot` names it.
@@ -247,7 +253,26 @@ impl Sim {
             steps: 0,
             state_files: vec![String::new(); n],
             params_files: vec![String::new(); n],
+            ap_loss: 0.0,
+            ap_rng: Rng(0x5DEE_CE66_D1CE_4E5B),
+            ap_dropped: 0,
         }
+    }
+
+    /// Every autopilot link (daemon to vehicle and back) drops each frame with probability
+    /// `loss`, on a schedule seeded by `seed`.
+    pub fn set_autopilot_loss(&mut self, seed: u64, loss: f64) {
+        self.ap_loss = loss;
+        self.ap_rng = Rng(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1);
+    }
+
+    /// Whether the autopilot link loses this frame.
+    fn ap_lost(&mut self) -> bool {
+        if self.ap_loss > 0.0 && self.ap_rng.uniform() < self.ap_loss {
+            self.ap_dropped += 1;
+            return true;
+        }
+        false
     }
 
     fn geo(&self, p: V2) -> (f64, f64) {
@@ -425,7 +450,11 @@ impl Sim {
                 match e {
                     Effect::Autopilot(bytes) => {
                         for f in mavframe::frames(&bytes).into_iter().flatten() {
-                            let replies = self.route_to_vehicle(i, &f);
+                            if self.ap_lost() {
+                                continue;
+                            }
+                            let mut replies = self.route_to_vehicle(i, &f);
+                            replies.retain(|_| !self.ap_lost());
                             if !replies.is_empty() {
                                 let t = self.t;
                                 if let Some(n) = &mut self.nodes[i] {
@@ -439,6 +468,9 @@ impl Sim {
                         }
                     }
                     Effect::Team(addrs, bytes) => {
+                        if let Some(Ok(f)) = mavframe::frames(&bytes).into_iter().next() {
+                            self.seen[i].team_sent.push((self.t, f.msgid, addrs.len()));
+                        }
                         self.seen[i].team_frames += addrs.len() as u64;
                         self.seen[i].team_bytes += (addrs.len() * bytes.len()) as u64;
                         for a in addrs {
@@ -545,7 +577,8 @@ impl Sim {
         let t = self.t;
         for i in 0..self.vehicles.len() {
             self.vehicles[i].step();
-            let msgs = self.vehicles[i].streams();
+            let mut msgs = self.vehicles[i].streams();
+            msgs.retain(|_| !self.ap_lost());
             let sysid = self.vehicles[i].sysid;
             self.track_truth(i);
             if let Some(n) = &mut self.nodes[i] {
@@ -589,7 +622,7 @@ impl Sim {
             for i in 0..self.vehicles.len() {
                 let out = self.vehicles[i].tick(t);
                 let sysid = self.vehicles[i].sysid;
-                let replies: Vec<Vec<u8>> = out
+                let mut replies: Vec<Vec<u8>> = out
                     .into_iter()
                     .filter_map(|(d, r)| match (d, r) {
                         (Dest::To(p), Reply::Msg(m)) if p.compid == 191 => {
@@ -598,6 +631,7 @@ impl Sim {
                         _ => None,
                     })
                     .collect();
+                replies.retain(|_| !self.ap_lost());
                 if let Some(node) = &mut self.nodes[i] {
                     let mut fx = node.tick(t);
                     for r in replies {

@@ -1,0 +1,228 @@
+//! Reliability on the in-process team (`team_sim/harness.rs`), in simulated time: lossy
+//! autopilot links, a lossy team link, repeated and flooded commands. Each test asserts the
+//! figure the README claims and prints it (`--nocapture`).
+
+#[path = "team_sim/harness.rs"]
+mod harness;
+#[path = "team_sim/missions.rs"]
+mod missions;
+
+use cotiming::dialect::cotiming::{COOP_FUNCTION_DATA, MavCmd, MavResult};
+use cotiming::geom::V2;
+use harness::*;
+use mavlink_core::MessageData as _;
+use missions::*;
+
+/// The paper's simultaneous mission, its fence uploaded, with every autopilot link losing
+/// `ap_loss` of its frames each way; the time until every daemon has the mission and fence.
+fn downloaded(seed: u64, ap_loss: f64) -> (Sim, f64) {
+    let sc = scenario("simultaneous");
+    let mut common = common_params(&sc);
+    common.push(("COOP_TURN_RATE", 10.0));
+    let mut sim = Sim::new(
+        &sc,
+        &common,
+        &timing_params(&sc),
+        Net::new(seed, 0.0, 0.0, 0.0),
+    );
+    sim.set_autopilot_loss(seed, ap_loss);
+    sim.upload_mission(sc.uavs[0].vehicle.target);
+    let area = sc
+        .area
+        .map_or((V2::zeros(), V2::new(5000.0, 5000.0)), |a| (a.min, a.max));
+    let threats: Vec<(V2, f64)> = sc.threats.iter().map(|&h| (h, KEEP_OUT_M)).collect();
+    let fence = sim.fence_items(area, &threats);
+    for i in 0..sc.uavs.len() {
+        sim.upload_fence(i, &fence);
+    }
+    let t0 = sim.t;
+    let done = sim.run_until(60.0, |s| {
+        s.nodes
+            .iter()
+            .flatten()
+            .all(|n| n.flight().world().is_some_and(|w| w.keep_out.len() == 33))
+    });
+    assert!(
+        done,
+        "seed {seed}, {ap_loss} loss: no download\n{}",
+        sim.texts()
+    );
+    let took = sim.t - t0;
+    (sim, took)
+}
+
+fn worlds(sim: &Sim) -> Vec<String> {
+    sim.nodes
+        .iter()
+        .flatten()
+        .map(|n| format!("{:?}", n.flight().world()))
+        .collect()
+}
+
+fn quantiles(mut v: Vec<f64>) -> (f64, f64, f64) {
+    v.sort_by(f64::total_cmp);
+    (v[0], v[v.len() / 2], v[v.len() - 1])
+}
+
+/// The daemons' downloads through a lossy autopilot link complete, exactly (the same world as
+/// over a clean link), and fast: the issue measured 3.6-15.7 s at 20% loss (1.2 s lossless)
+/// before list requests backed off from 0.5 s and failed downloads resumed.
+#[test]
+fn downloads_through_a_lossy_autopilot_link_complete_exactly() {
+    let (clean, lossless) = downloaded(1, 0.0);
+    let reference = worlds(&clean);
+    for (loss, runs, worst_allowed) in [(0.2, 12, 8.0), (0.4, 6, 60.0)] {
+        let mut took = Vec::new();
+        let mut dropped = 0;
+        for seed in 1..=runs {
+            let (sim, t) = downloaded(seed, loss);
+            assert_eq!(
+                worlds(&sim),
+                reference,
+                "seed {seed}, {loss} loss: not the same world"
+            );
+            took.push(t);
+            if std::env::var("FAULTS_VERBOSE").is_ok() {
+                println!("seed {seed} loss {loss}: {t:.2} s");
+            }
+            dropped += sim.ap_dropped;
+        }
+        let (lo, median, hi) = quantiles(took);
+        println!(
+            "downloads at {:.0}% loss each way ({runs} runs x 3 daemons, {dropped} frames dropped): \
+             {lo:.1} / {median:.1} / {hi:.1} s (min / median / max); lossless {lossless:.1} s",
+            loss * 100.0
+        );
+        assert!(
+            hi <= worst_allowed,
+            "{loss} loss: {hi:.1} s, over {worst_allowed} s"
+        );
+    }
+}
+
+fn start_count(sim: &Sim, i: usize, result: MavResult) -> usize {
+    sim.seen[i]
+        .acks
+        .iter()
+        .filter(|(_, c, r)| *c == MavCmd::MAV_CMD_MISSION_START && *r == result)
+        .count()
+}
+
+/// A start repeated (a ground station re-sending after a lost ACK) or flooded (1,000 a second)
+/// while the mission is in flight changes nothing: every start is answered ACCEPTED, the
+/// agreement keeps its round and its Ts to the bit, and the "already in progress" text goes
+/// out once, with the copies counted, not 1,000 times.
+#[test]
+fn a_repeated_or_flooded_mission_start_changes_nothing() {
+    let (mut sim, sc) = paper_sim("tight", Net::new(3, 0.4, 0.05, 0.02));
+    sim.set_autopilot_loss(3, 0.2);
+    sim.command(0, MavCmd::MAV_CMD_MISSION_START);
+    assert!(
+        sim.run_until(30.0, |s| same_agreement_or_none(s).is_some()),
+        "no agreement\n{}",
+        sim.texts()
+    );
+    sim.run_for(5.0);
+    let first = same_agreement(&sim);
+    // Repeats to the member that started it and to another one.
+    for i in [0, 0, 0, 1] {
+        sim.command(i, MavCmd::MAV_CMD_MISSION_START);
+        sim.run_for(0.5);
+    }
+    // The flood: ten a step, 1,000 a second for 2 s.
+    for _ in 0..200 {
+        for _ in 0..10 {
+            sim.command(0, MavCmd::MAV_CMD_MISSION_START);
+        }
+        sim.step();
+    }
+    sim.run_for(6.0);
+    let after = same_agreement(&sim);
+    assert_eq!(
+        (after.mission, after.round, after.decision.ts.to_bits()),
+        (first.mission, first.round, first.decision.ts.to_bits()),
+        "the agreement moved\n{}",
+        sim.texts()
+    );
+    // Every answer is ACCEPTED (a fifth are lost on the way back, as the link loses them).
+    let accepted = start_count(&sim, 0, MavResult::MAV_RESULT_ACCEPTED);
+    let answers = sim.seen[0]
+        .acks
+        .iter()
+        .filter(|(_, c, _)| *c == MavCmd::MAV_CMD_MISSION_START)
+        .count();
+    assert_eq!(accepted, answers);
+    assert!(accepted > 2004 * 7 / 10, "{accepted} of 2,004 answered");
+    let said = |i: usize, what: &str| {
+        sim.seen[i]
+            .texts
+            .iter()
+            .filter(|(_, t)| t.contains(what))
+            .count()
+    };
+    let in_progress = said(0, "already in progress");
+    assert!(
+        (1..=3).contains(&in_progress),
+        "said {in_progress} times\n{}",
+        sim.texts()
+    );
+    assert_eq!(said(0, "repeated"), in_progress - 1);
+    println!(
+        "2,004 repeated starts: Ts unchanged (round {}), {in_progress} texts said",
+        after.round
+    );
+    let flown = fly_to_the_end(&mut sim, &sc, "tight after the flood");
+    assert_eq!(flown.errors.len(), 3);
+}
+
+fn same_agreement_or_none(sim: &Sim) -> Option<()> {
+    let n = sim.nodes.iter().flatten().count();
+    let a: Vec<_> = sim
+        .nodes
+        .iter()
+        .flatten()
+        .filter_map(|n| n.flight().team().agreed())
+        .collect();
+    (a.len() == n
+        && a.iter()
+            .all(|b| b.decision.ts.to_bits() == a[0].decision.ts.to_bits()))
+    .then_some(())
+}
+
+/// At 30% loss on the team link the team agrees within 3 s of the last coordination function
+/// sent, every member on the same Ts, and arrives on time.
+#[test]
+fn at_30_percent_team_loss_the_team_agrees_within_3_s_and_arrives_on_time() {
+    let mut lags = Vec::new();
+    for (seed, name) in [(11, "simultaneous"), (12, "tight"), (13, "loose")] {
+        let (mut sim, sc) = paper_sim(name, Net::new(seed, 0.3, 0.05, 0.02));
+        let t_start = sim.t;
+        sim.command(0, MavCmd::MAV_CMD_MISSION_START);
+        assert!(
+            sim.run_until(30.0, |s| same_agreement_or_none(s).is_some()),
+            "{name}: no agreement\n{}",
+            sim.texts()
+        );
+        let agreed_at = sim.t;
+        let a = same_agreement(&sim);
+        // When each member first sent its function for the agreed round (after the start).
+        let last_function = (0..3)
+            .filter_map(|i| {
+                sim.seen[i]
+                    .team_sent
+                    .iter()
+                    .find(|(t, id, _)| *t >= t_start && *id == COOP_FUNCTION_DATA::ID)
+                    .map(|(t, _, _)| *t)
+            })
+            .fold(f64::NEG_INFINITY, f64::max);
+        let lag = agreed_at - last_function;
+        println!(
+            "{name} at 30% team loss: agreed (round {}) {lag:.2} s after the last function was first sent, {:.2} s after the start",
+            a.round,
+            agreed_at - t_start
+        );
+        assert!(lag < 3.0, "{name}: {lag:.2} s\n{}", sim.texts());
+        lags.push(lag);
+        fly_to_the_end(&mut sim, &sc, name);
+    }
+}
