@@ -169,14 +169,24 @@ impl Sync {
 
     /// Asks for both stores to be read again now (polled stores; with ids they are known to be
     /// current). Until they are, the stores are not in sync.
+    ///
+    /// The answer is always an InSync(true) once they are: also when nothing needed reading
+    /// (the autopilot began reporting ids since the stores were published as polled, as the
+    /// SITL does once a first upload gives its lists ids), which a start waiting on the
+    /// refresh would otherwise wait for in vain.
     pub fn refresh(&mut self, now: f64) -> Vec<SyncOut> {
+        let mut asked = false;
         for i in 0..2 {
             if self.polled(i) {
                 self.asked[i] += 1;
+                asked = true;
             }
         }
         let mut out = Vec::new();
         self.advance(now, &mut out);
+        if !asked && self.in_sync && !out.contains(&SyncOut::InSync(true)) {
+            out.push(SyncOut::InSync(true));
+        }
         out
     }
 
@@ -600,5 +610,27 @@ mod poll_tests {
         let out = s.on_frame(3.5, &frame(&cur), Some(&cur));
         let all = serve(&mut s, 3.5, out, &stores, [0, 0]);
         assert_eq!(stores_of(&all)[0].mission.len(), 3);
+    }
+
+    #[test]
+    fn a_refresh_with_nothing_to_read_still_answers_in_sync() {
+        let mut s = Sync::new(1, 191);
+        let stores = [vec![item(0, MISSION)], vec![item(0, FENCE)]];
+        s.on_link(0.0, true);
+        // Published as polled (the autopilot reported no ids yet)...
+        let cur = current_with_total(0, 0, 1);
+        let out = s.on_frame(0.1, &frame(&cur), Some(&cur));
+        let all = serve(&mut s, 0.1, out, &stores, [0, 0]);
+        assert!(
+            all.iter()
+                .any(|o| matches!(o, SyncOut::Stores(st) if st.polled))
+        );
+        // ...then ids appear: read again (new ids), in sync, no store polled now.
+        let cur = current_with_total(5, 9, 1);
+        let out = s.on_frame(0.2, &frame(&cur), Some(&cur));
+        serve(&mut s, 0.2, out, &stores, [5, 9]);
+        assert!(s.in_sync());
+        // A start's refresh: nothing to read, and the answer comes at once.
+        assert_eq!(s.refresh(0.3), vec![SyncOut::InSync(true)]);
     }
 }
