@@ -118,42 +118,19 @@ pub fn smooth_assignment(
 
 /// Plans the whole team.
 pub fn plan_team(sc: &Scenario) -> Result<TeamPlan, PlanError> {
-    let area = operating_area(sc);
-    // Room at the graph's edge for the widest corner of the team.
-    let room = crate::wpp::EDGE_ROOM
-        * sc.uavs
-            .iter()
-            .map(|u| u.vehicle.entry_radius())
-            .fold(0.0, f64::max);
-    let mut planner =
-        Planner::with_margin(&sc.threats, area, sc.planner.margin, room).map_err(|source| {
-            PlanError::Area {
-                location: format!("{}:1:1", sc.file),
-                source,
-            }
-        })?;
-    let params = SearchParams {
-        k: sc.planner.k_paths,
-        weights: sc.planner.weights,
-        search_speed: sc.planner.search_speed,
-    };
-    let mut found = Vec::with_capacity(sc.uavs.len());
-    let mut offers = Vec::with_capacity(sc.uavs.len());
-    for (i, u) in sc.uavs.iter().enumerate() {
-        let (cands, stats) =
-            planner
-                .plan(&u.vehicle, &params)
-                .map_err(|source| PlanError::Uav {
-                    location: sc.uav_location(i),
-                    id: u.id,
-                    source,
-                })?;
-        let pieces: Vec<Piece> = cands.iter().map(|c| c.piece).collect();
-        let delta = sc.timing.delta[i] as f32;
-        let tau = sc.timing.tau[i] as f32;
-        offers.push((u.id, offer(&pieces, 0.0, None, delta, tau)));
-        found.push((cands, stats));
-    }
+    let (area, found) = plan_candidates(sc)?;
+    let offers: Vec<(u8, Offer)> = sc
+        .uavs
+        .iter()
+        .zip(&found)
+        .enumerate()
+        .map(|(i, (u, (cands, _)))| {
+            let pieces: Vec<Piece> = cands.iter().map(|c| c.piece).collect();
+            let delta = sc.timing.delta[i] as f32;
+            let tau = sc.timing.tau[i] as f32;
+            (u.id, offer(&pieces, 0.0, None, delta, tau))
+        })
+        .collect();
     let agreement = team::agree_offline(&offers).map_err(|source| PlanError::Timing {
         location: sc.timing_location(),
         source,
@@ -193,6 +170,45 @@ pub fn plan_team(sc: &Scenario) -> Result<TeamPlan, PlanError> {
         decision,
         uavs,
     })
+}
+
+/// One UAV's candidate paths and the search's statistics.
+pub type Found = (Vec<Candidate>, SearchStats);
+
+/// Step 1 for every UAV: the operating area and each UAV's candidate paths (the WPP's), in
+/// the scenario's order.
+pub fn plan_candidates(sc: &Scenario) -> Result<(Rect, Vec<Found>), PlanError> {
+    let area = operating_area(sc);
+    // Room at the graph's edge for the widest corner of the team.
+    let room = crate::wpp::EDGE_ROOM
+        * sc.uavs
+            .iter()
+            .map(|u| u.vehicle.entry_radius())
+            .fold(0.0, f64::max);
+    let mut planner =
+        Planner::with_margin(&sc.threats, area, sc.planner.margin, room).map_err(|source| {
+            PlanError::Area {
+                location: format!("{}:1:1", sc.file),
+                source,
+            }
+        })?;
+    let params = SearchParams {
+        k: sc.planner.k_paths,
+        weights: sc.planner.weights,
+        search_speed: sc.planner.search_speed,
+    };
+    let mut found = Vec::with_capacity(sc.uavs.len());
+    for (i, u) in sc.uavs.iter().enumerate() {
+        let f = planner
+            .plan(&u.vehicle, &params)
+            .map_err(|source| PlanError::Uav {
+                location: sc.uav_location(i),
+                id: u.id,
+                source,
+            })?;
+        found.push(f);
+    }
+    Ok((area, found))
 }
 
 /// The trajectory sampled at `hz` from the path's exact arcs, as the daemon samples its
@@ -454,10 +470,10 @@ mod tests {
                 let threat = w.threat_cost(c.exposure, u.speed);
                 let fuel = w.fuel_cost(c.length, u.speed);
                 let ratio = threat / fuel;
-                // The README: 1.1 to 1.7 on every chosen path (measured 1.10-1.66).
+                // The README: 1.09 to 1.7 on every chosen path (measured 1.098-1.66).
                 assert!(
-                    (1.0..=2.0).contains(&ratio),
-                    "{name} UAV {}: threat {threat:.3} vs fuel {fuel:.3}",
+                    (1.09..=1.7).contains(&ratio),
+                    "{name} UAV {}: threat {threat:.3} vs fuel {fuel:.3} ({ratio:.4})",
                     u.spec.id
                 );
             }
@@ -561,35 +577,121 @@ mod tests {
             })
     }
 
-    proptest::proptest! {
-        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(150))]
+    /// The oracle for "timing constraints cannot be met": the Ts at which every UAV can arrive
+    /// inside its window on some candidate, by intersecting interval sets. Each piece's
+    /// arrival range `[theta_min, theta_max]` allows `Ts` in `[theta_min - delta - tau,
+    /// theta_max - delta]`; ranges are grown by `grow` (s) on both sides. Whether any Ts is
+    /// left.
+    fn some_ts_fits(sc: &Scenario, grow: f64) -> bool {
+        let Ok((_, found)) = plan_candidates(sc) else {
+            return false;
+        };
+        let mut ts: Vec<(f64, f64)> = vec![(f64::NEG_INFINITY, f64::INFINITY)];
+        for (i, (cands, _)) in found.iter().enumerate() {
+            let (d, t) = (sc.timing.delta[i], sc.timing.tau[i]);
+            let mine: Vec<(f64, f64)> = cands
+                .iter()
+                .map(|c| {
+                    (
+                        c.piece.theta_min - d - t - grow,
+                        c.piece.theta_max - d + grow,
+                    )
+                })
+                .collect();
+            ts = ts
+                .iter()
+                .flat_map(|a| mine.iter().map(move |b| (a.0.max(b.0), a.1.min(b.1))))
+                .filter(|r| r.0 <= r.1)
+                .collect();
+        }
+        !ts.is_empty()
+    }
 
-        /// Random missions either plan consistently or fail with a located error; never a panic.
-        #[test]
-        fn random_missions(sc in random_scenario()) {
-            use proptest::prop_assert;
-            match plan_team(&sc) {
-                Ok(plan) => {
-                    let ts = plan.decision.ts;
-                    for (i, u) in plan.uavs.iter().enumerate() {
-                        let lo = ts + sc.timing.delta[i];
-                        prop_assert!(u.assignment.arrival >= lo - 1e-6);
-                        prop_assert!(u.assignment.arrival <= lo + sc.timing.tau[i] + 1e-6);
-                        prop_assert!(u.speed >= u.spec.vehicle.v_min - 1e-9 && u.speed <= u.spec.vehicle.v_max + 1e-9);
-                        prop_assert!((u.path.duration() - u.assignment.theta).abs() < 1e-6);
-                        for c in &u.candidates {
-                            prop_assert!((c.piece.theta_min - c.length / c.v_hi).abs() < 1e-9 * c.piece.theta_min);
-                            prop_assert!(c.route.max_speed(u.spec.vehicle.turn_rate) >= c.v_hi * (1.0 - 1e-9));
-                        }
-                        let rows = trajectory(&u.path, 5.0);
-                        let last = rows[rows.len() - 1];
-                        prop_assert!((V2::new(last[1], last[2]) - u.spec.vehicle.target).norm() < 0.1);
-                        prop_assert!(rows.iter().all(|r| r[5].abs() <= u.spec.vehicle.turn_rate * (1.0 + 1e-12)));
+    /// Random missions plan consistently, or fail with a located error, and a failure is
+    /// justified: a timing failure only where the interval oracle finds no common Ts (with a
+    /// millisecond to spare for the wire's f32 windows). About half the random teams cannot
+    /// meet their windows; both outcomes must each be common, or the property tests little.
+    #[test]
+    fn random_missions() {
+        use proptest::strategy::{Strategy, ValueTree};
+        use proptest::test_runner::TestRunner;
+        // A fixed seed: the same 150 missions on every run, so the counts below are stable.
+        let mut runner = TestRunner::deterministic();
+        let strategy = random_scenario();
+        let (mut planned, mut timing, mut other) = (0, 0, 0);
+        for _ in 0..150 {
+            let sc = match strategy.new_tree(&mut runner) {
+                Ok(t) => t.current(),
+                Err(e) => panic!("{e}"),
+            };
+            match random_mission(&sc) {
+                Ok(Outcome::Planned) => planned += 1,
+                Ok(Outcome::Timing) => timing += 1,
+                Ok(Outcome::Other) => other += 1,
+                Err(e) => panic!("{e}\n{sc:?}"),
+            }
+        }
+        println!(
+            "random missions: {planned} planned, {timing} timing cannot be met, {other} other errors"
+        );
+        assert!(
+            planned >= 40 && timing >= 20,
+            "{planned} planned, {timing} infeasible"
+        );
+        assert_eq!(other, 0, "only timing may make a random mission fail");
+    }
+
+    enum Outcome {
+        Planned,
+        Timing,
+        Other,
+    }
+
+    fn random_mission(sc: &Scenario) -> Result<Outcome, proptest::test_runner::TestCaseError> {
+        use proptest::prop_assert;
+        match plan_team(sc) {
+            Ok(plan) => {
+                let ts = plan.decision.ts;
+                for (i, u) in plan.uavs.iter().enumerate() {
+                    let lo = ts + sc.timing.delta[i];
+                    prop_assert!(u.assignment.arrival >= lo - 1e-6);
+                    prop_assert!(u.assignment.arrival <= lo + sc.timing.tau[i] + 1e-6);
+                    prop_assert!(
+                        u.speed >= u.spec.vehicle.v_min - 1e-9
+                            && u.speed <= u.spec.vehicle.v_max + 1e-9
+                    );
+                    prop_assert!((u.path.duration() - u.assignment.theta).abs() < 1e-6);
+                    for c in &u.candidates {
+                        prop_assert!(
+                            (c.piece.theta_min - c.length / c.v_hi).abs()
+                                < 1e-9 * c.piece.theta_min
+                        );
+                        prop_assert!(
+                            c.route.max_speed(u.spec.vehicle.turn_rate) >= c.v_hi * (1.0 - 1e-9)
+                        );
                     }
+                    let rows = trajectory(&u.path, 5.0);
+                    let last = rows[rows.len() - 1];
+                    prop_assert!((V2::new(last[1], last[2]) - u.spec.vehicle.target).norm() < 0.1);
+                    prop_assert!(
+                        rows.iter()
+                            .all(|r| r[5].abs() <= u.spec.vehicle.turn_rate * (1.0 + 1e-12))
+                    );
                 }
-                Err(e) => {
-                    let msg = e.to_string();
-                    prop_assert!(msg.starts_with("random.toml:"), "{}", msg);
+                prop_assert!(
+                    some_ts_fits(sc, 1e-3),
+                    "planned, but the oracle finds no Ts"
+                );
+                Ok(Outcome::Planned)
+            }
+            Err(e) => {
+                let msg = e.to_string();
+                prop_assert!(msg.starts_with("random.toml:"), "{}", msg);
+                if let PlanError::Timing { .. } = e {
+                    prop_assert!(!some_ts_fits(sc, -1e-3), "{msg}: the oracle finds a Ts");
+                    Ok(Outcome::Timing)
+                } else {
+                    Ok(Outcome::Other)
                 }
             }
         }

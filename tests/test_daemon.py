@@ -236,7 +236,7 @@ class Arrival(unittest.TestCase):
                 first_setpoint = m._timestamp
         latency = (first_setpoint - start) * 1e3
         print("MISSION_START to first setpoint (daemon tlog): %.1f ms" % latency)
-        self.assertLess(latency, 500.0)  # the target is 50 ms; this guards against gross regressions
+        self.assertLess(latency, 50.0)  # the README's target (measured 3.8 ms; the bench times it too)
         self.assertGreater(kinds.get("COMMAND_INT", 0), 100)
         self.assertGreater(kinds.get("GLOBAL_POSITION_INT", 0), 100)
         self.assertGreater(kinds.get("COOP_STATUS", 0), 10)

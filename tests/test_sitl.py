@@ -321,17 +321,22 @@ class Missions(unittest.TestCase):
 
 class Speedup(unittest.TestCase):
     def test_timestamps_are_simulated_time(self):
+        """`--speedup X` runs simulated time at X times the wall clock (the README): within 5%
+        over 3 s, timed on 10 Hz positions as they arrive; and the vehicle's unix clock is the
+        simulated clock, to the millisecond, read from one SYSTEM_TIME at each end."""
         for speedup in (1, 20):
             with Sitl(speedup=speedup) as s:
                 c = connect(s.port())
-                t0, w0 = sim_seconds(c), time.time()
-                u0 = fresh(c, "SYSTEM_TIME").time_unix_usec
-                time.sleep(2.0)
-                t1, w1 = sim_seconds(c), time.time()
-                u1 = fresh(c, "SYSTEM_TIME").time_unix_usec
-                rate = (t1 - t0) / (w1 - w0)
-                self.assertAlmostEqual(rate, speedup, delta=0.25 * speedup)
-                self.assertAlmostEqual((u1 - u0) / 1e6, t1 - t0, delta=0.5 * speedup)
+                g0, w0 = fresh(c, "GLOBAL_POSITION_INT"), time.time()
+                st0 = fresh(c, "SYSTEM_TIME")
+                time.sleep(3.0)
+                g1, w1 = fresh(c, "GLOBAL_POSITION_INT"), time.time()
+                st1 = fresh(c, "SYSTEM_TIME")
+                rate = (g1.time_boot_ms - g0.time_boot_ms) / 1e3 / (w1 - w0)
+                self.assertAlmostEqual(rate, speedup, delta=0.05 * speedup)
+                sim = (st1.time_boot_ms - st0.time_boot_ms) / 1e3
+                self.assertAlmostEqual((st1.time_unix_usec - st0.time_unix_usec) / 1e6, sim, delta=0.001)
+                print("speedup %s: simulated/wall %.3f" % (speedup, rate))
 
 
 class MavProxy(unittest.TestCase):
