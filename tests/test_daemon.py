@@ -405,6 +405,32 @@ class Restart(unittest.TestCase):
         check_arrival(self, f, "daemon killed and restarted mid-flight, speedup 20")
 
 
+class CorruptState(unittest.TestCase):
+    def test_a_corrupt_state_file_is_said_and_kept_not_ignored(self):
+        """No silent fallback: a state file that does not parse is reported by STATUSTEXT (at
+        link up and 3 times 10 s apart, for a ground station that connects later: this one
+        connects after the daemon) and in the log, kept as uav1.corrupt, and the daemon starts
+        without a mission."""
+        import tempfile
+        workdir = tempfile.mkdtemp(prefix="cotiming-daemon-")
+        with open(os.path.join(workdir, "uav1.state"), "w") as f:
+            f.write('{"mission": 3, "plan": [1, 2')  # cut off mid-write
+        with Sitl(speedup="5") as sitl:
+            d = Daemon(sitl, workdir=workdir, params=PARAMS).start()
+            try:
+                gcs = connect(sitl.port(1))
+                t = wait_for(gcs, "STATUSTEXT", lambda m: "corrupt" in m.text, timeout=15)
+                self.assertIsNotNone(t, d.output())
+                self.assertEqual(t.severity, mav.MAV_SEVERITY_ERROR)
+                st = wait_for(gcs, "COOP_STATUS", timeout=10)
+                self.assertEqual(st.state, mav.COOP_STATE_IDLE)
+            finally:
+                d.stop()
+        self.assertIn("is corrupt", d.output())
+        with open(os.path.join(workdir, "uav1.corrupt")) as f:
+            self.assertIn('"plan": [1, 2', f.read())
+
+
 class Link(unittest.TestCase):
     def test_waits_quietly_for_the_autopilot_and_notices_it_go_and_come_back(self):
         sitl = Sitl(speedup="10")  # ports chosen, not started yet

@@ -50,6 +50,11 @@ pub enum Effect {
     Write(FileKind, String),
 }
 
+/// A notice from the start is said again this often...
+pub const NOTICE_EVERY_S: f64 = 10.0;
+/// ...this many times after the first.
+pub const NOTICE_REPEATS: u32 = 3;
+
 /// STATUSTEXT messages for `text`, split into 50-byte chunks (MAVLink 2 chunk ids when long).
 pub fn statustext(severity: MavSeverity, text: &str, id: u16) -> Vec<MavMessage> {
     let bytes = text.as_bytes();
@@ -104,6 +109,10 @@ pub struct Node {
     now: f64,
     text_id: u16,
     repeats: Repeats,
+    /// Said (logged at once) before the autopilot link was up: STATUSTEXT once it is, and
+    /// again [`NOTICE_REPEATS`] times [`NOTICE_EVERY_S`] apart for a ground station that
+    /// connects later: (severity, text, times said, next at).
+    notices: Vec<(MavSeverity, String, u32, f64)>,
     bad_frames: u64,
     has_geojson: bool,
 }
@@ -149,6 +158,7 @@ impl Node {
             now: 0.0,
             text_id: 0,
             repeats: Repeats::default(),
+            notices: Vec::new(),
             bad_frames: 0,
             has_geojson: cfg.geojson.is_some(),
         }
@@ -279,7 +289,36 @@ impl Node {
         }
     }
 
+    /// Something the ground station must hear about from before the link was up (a corrupt
+    /// state file at start): logged now, said by STATUSTEXT when the autopilot link comes up.
+    pub fn notice(&mut self, severity: MavSeverity, text: String) {
+        log(severity, &text);
+        self.notices.push((severity, text, 0, f64::INFINITY));
+    }
+
+    /// The notices due now (all of them when the link comes up).
+    fn say_notices(&mut self, now: f64, link_up: bool, fx: &mut Vec<Effect>) {
+        let mut due = Vec::new();
+        for n in &mut self.notices {
+            if (link_up && n.2 == 0) || now >= n.3 {
+                n.2 += 1;
+                n.3 = now + NOTICE_EVERY_S;
+                due.push((n.0, n.1.clone()));
+            }
+        }
+        self.notices.retain(|n| n.2 <= NOTICE_REPEATS);
+        for (severity, text) in due {
+            self.text_id = self.text_id.wrapping_add(1).max(1);
+            for m in statustext(severity, &text, self.text_id) {
+                self.send_autopilot(&m, fx);
+            }
+        }
+    }
+
     fn link_event(&mut self, now: f64, e: LinkEvent, fx: &mut Vec<Effect>) {
+        if e == LinkEvent::Up {
+            self.say_notices(now, true, fx);
+        }
         match e {
             LinkEvent::Up => tracing::info!("autopilot link up"),
             LinkEvent::Lost => tracing::warn!(
@@ -485,6 +524,7 @@ impl Node {
         for (severity, text) in self.repeats.tick(now) {
             self.say_now(severity, &text, &mut fx);
         }
+        self.say_notices(now, false, &mut fx);
         let out = self.flight.tick(now);
         self.flight_out(out, &mut fx);
         fx

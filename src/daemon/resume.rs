@@ -98,7 +98,18 @@ impl Resume {
 
     /// The state file read back; `None` for an empty or unreadable one.
     pub fn from_text(text: &str) -> Option<Resume> {
-        serde_json::from_str(text).ok()
+        Resume::parse(text).ok().flatten()
+    }
+
+    /// The state file read back: `Ok(None)` when no mission was in flight (empty, or `{}` as
+    /// [`Resume::to_text`] writes it), and an error saying why for a file that is neither,
+    /// which the daemon must say rather than start as if there had been no mission.
+    pub fn parse(text: &str) -> Result<Option<Resume>, String> {
+        let t = text.trim();
+        if t.is_empty() || t == "{}" {
+            return Ok(None);
+        }
+        serde_json::from_str(t).map(Some).map_err(|e| e.to_string())
     }
 }
 
@@ -153,5 +164,11 @@ mod tests {
         assert!(bad.plan().is_err());
         assert!(Resume::from_text("{}").is_none());
         assert!(Resume::from_text("garbage").is_none());
+        assert_eq!(Resume::parse(""), Ok(None));
+        assert_eq!(Resume::parse(" {}\n"), Ok(None));
+        let text = Resume::to_text(Some(&back));
+        for bad in ["garbage", &text[..text.len() / 2], "{\"plan\": 3}"] {
+            assert!(Resume::parse(bad).is_err(), "{bad:.40}");
+        }
     }
 }

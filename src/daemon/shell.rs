@@ -54,9 +54,37 @@ pub async fn run(cfg: DaemonConfig) -> Result<(), DaemonError> {
             source,
         })?;
     let params = load_params(&cfg).await?;
+    let mut notices = Vec::new();
     let resume = match tokio::fs::read_to_string(&cfg.state_file).await {
-        Ok(text) => Resume::from_text(&text),
-        Err(_) => None,
+        Ok(text) => match Resume::parse(&text) {
+            Ok(r) => r,
+            Err(why) => {
+                // Said, and kept for a look: not resumed, and not overwritten by the next save.
+                let kept = cfg.state_file.with_extension("corrupt");
+                let moved = tokio::fs::rename(&cfg.state_file, &kept).await;
+                let text = match moved {
+                    Ok(()) => format!(
+                        "state file {} is corrupt ({why}): no mission resumed; kept as {}",
+                        cfg.state_file.display(),
+                        kept.display()
+                    ),
+                    Err(e) => format!(
+                        "state file {} is corrupt ({why}): no mission resumed (cannot keep it: {e})",
+                        cfg.state_file.display()
+                    ),
+                };
+                notices.push(text);
+                None
+            }
+        },
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
+        Err(e) => {
+            notices.push(format!(
+                "cannot read the state file {}: {e}; no mission resumed",
+                cfg.state_file.display()
+            ));
+            None
+        }
     };
     let (tlog, tlog_task) = match &cfg.tlog {
         Some(p) => {
@@ -79,6 +107,9 @@ pub async fn run(cfg: DaemonConfig) -> Result<(), DaemonError> {
         None => None,
     };
     let mut node = Node::new(&cfg, params, resume);
+    for n in notices {
+        node.notice(crate::dialect::cotiming::MavSeverity::MAV_SEVERITY_ERROR, n);
+    }
     tracing::info!(
         system_id = cfg.system_id,
         autopilot = %cfg.autopilot,
