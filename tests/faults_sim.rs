@@ -71,7 +71,7 @@ fn quantiles(mut v: Vec<f64>) -> (f64, f64, f64) {
 fn downloads_through_a_lossy_autopilot_link_complete_exactly() {
     let (clean, lossless) = downloaded(1, 0.0);
     let reference = worlds(&clean);
-    for (loss, runs, worst_allowed) in [(0.2, 12, 8.0), (0.4, 6, 60.0)] {
+    for (loss, runs, worst_allowed) in [(0.2, 34, 8.0), (0.4, 6, 60.0)] {
         let mut took = Vec::new();
         let mut dropped = 0;
         for seed in 1..=runs {
