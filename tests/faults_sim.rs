@@ -226,3 +226,51 @@ fn at_30_percent_team_loss_the_team_agrees_within_3_s_and_arrives_on_time() {
         fly_to_the_end(&mut sim, &sc, name);
     }
 }
+
+/// The autopilot link lost for 10 s mid-flight (every frame dropped both ways): the daemon
+/// says it (logged, and over the link when it is back), the autopilot flies the last
+/// setpoints in GUIDED meanwhile, and on return the daemon tracks again and the team still
+/// arrives on time.
+#[test]
+fn ten_seconds_without_the_autopilot_link_mid_flight() {
+    let (mut sim, sc) = paper_sim("simultaneous", Net::new(21, 0.0, 0.0, 0.01));
+    sim.command(0, MavCmd::MAV_CMD_MISSION_START);
+    assert!(
+        sim.run_until(30.0, |s| same_agreement_or_none(s).is_some()),
+        "no agreement\n{}",
+        sim.texts()
+    );
+    sim.run_for(60.0);
+    let before = same_agreement(&sim);
+    sim.set_autopilot_loss(21, 1.0);
+    let cut = sim.t;
+    sim.run_for(10.0);
+    for v in &sim.vehicles {
+        assert_eq!(v.mode(), 15, "UAV {} left GUIDED in the outage", v.sysid);
+    }
+    sim.set_autopilot_loss(21, 0.0);
+    assert!(
+        sim.run_until(10.0, |s| (0..3)
+            .all(|i| s.seen[i].texts.iter().any(
+                |(t, x)| *t > cut && x.starts_with("autopilot link back after")
+            ))),
+        "no word of the link coming back\n{}",
+        sim.texts()
+    );
+    let back: Vec<String> = sim.seen[0]
+        .texts
+        .iter()
+        .filter(|(t, x)| *t > cut && x.starts_with("autopilot link"))
+        .map(|(_, x)| x.clone())
+        .collect();
+    println!("10 s outage: UAV 1 said {back:?}");
+    let flown = fly_to_the_end(&mut sim, &sc, "after a 10 s autopilot-link outage");
+    let after = same_agreement(&sim);
+    println!(
+        "after the outage: round {} -> {}, Ts moved {:+.2} s, worst arrival error {:.2} s",
+        before.round,
+        after.round,
+        after.decision.ts - before.decision.ts,
+        flown.errors.iter().fold(0.0f64, |m, e| m.max(e.abs()))
+    );
+}

@@ -113,6 +113,8 @@ pub struct Node {
     /// again [`NOTICE_REPEATS`] times [`NOTICE_EVERY_S`] apart for a ground station that
     /// connects later: (severity, text, times said, next at).
     notices: Vec<(MavSeverity, String, u32, f64)>,
+    /// When the autopilot link was declared lost, while it is.
+    lost_at: Option<f64>,
     bad_frames: u64,
     has_geojson: bool,
 }
@@ -159,6 +161,7 @@ impl Node {
             text_id: 0,
             repeats: Repeats::default(),
             notices: Vec::new(),
+            lost_at: None,
             bad_frames: 0,
             has_geojson: cfg.geojson.is_some(),
         }
@@ -319,12 +322,29 @@ impl Node {
         if e == LinkEvent::Up {
             self.say_notices(now, true, fx);
         }
-        match e {
-            LinkEvent::Up => tracing::info!("autopilot link up"),
-            LinkEvent::Lost => tracing::warn!(
-                "autopilot link lost (no heartbeat for {} s)",
-                heartbeat::LINK_TIMEOUT_S
+        match (e, self.lost_at.take()) {
+            (LinkEvent::Up, None) => tracing::info!("autopilot link up"),
+            // Said over the link once it is back (the ground station hears it through the
+            // autopilot), with how long it was gone: the autopilot flew the last setpoints.
+            (LinkEvent::Up, Some(lost)) => self.say(
+                MavSeverity::MAV_SEVERITY_WARNING,
+                &format!(
+                    "autopilot link back after {:.1} s without a frame; tracking again",
+                    now - lost + heartbeat::LINK_TIMEOUT_S
+                ),
+                fx,
             ),
+            (LinkEvent::Lost, _) => {
+                self.lost_at = Some(now);
+                self.say(
+                    MavSeverity::MAV_SEVERITY_WARNING,
+                    &format!(
+                        "autopilot link lost (no frame for {} s)",
+                        heartbeat::LINK_TIMEOUT_S
+                    ),
+                    fx,
+                );
+            }
         }
         if e == LinkEvent::Lost {
             self.gate.unlink();
