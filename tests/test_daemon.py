@@ -468,9 +468,11 @@ class Link(unittest.TestCase):
                 gcs = connect(again.port(1))
                 self.assertEqual(upload(gcs, items(MISSION), mav.MAV_MISSION_TYPE_MISSION).type, mav.MAV_MISSION_ACCEPTED)
                 deadline = time.time() + 10
-                while time.time() < deadline and d.output().count("autopilot link up") < 2:
+                # Up once, then back (said with how long it was gone).
+                ups = lambda: (d.output().count("autopilot link up"), d.output().count("autopilot link back after"))
+                while time.time() < deadline and ups() != (1, 1):
                     time.sleep(0.2)
-                self.assertEqual(d.output().count("autopilot link up"), 2, d.output()[-2000:])
+                self.assertEqual(ups(), (1, 1), d.output()[-2000:])
         finally:
             d.stop()
         self.assertNotIn("panicked", d.output())
