@@ -8,7 +8,6 @@ mod harness;
 mod missions;
 
 use cotiming::dialect::cotiming::{COOP_FUNCTION_DATA, MavCmd, MavResult};
-use cotiming::geom::V2;
 use harness::*;
 use mavlink_core::MessageData as _;
 use missions::*;
@@ -16,25 +15,8 @@ use missions::*;
 /// The paper's simultaneous mission, its fence uploaded, with every autopilot link losing
 /// `ap_loss` of its frames each way; the time until every daemon has the mission and fence.
 fn downloaded(seed: u64, ap_loss: f64) -> (Sim, f64) {
-    let sc = scenario("simultaneous");
-    let mut common = common_params(&sc);
-    common.push(("COOP_TURN_RATE", 10.0));
-    let mut sim = Sim::new(
-        &sc,
-        &common,
-        &timing_params(&sc),
-        Net::new(seed, 0.0, 0.0, 0.0),
-    );
+    let (mut sim, _) = paper_uploaded("simultaneous", Net::new(seed, 0.0, 0.0, 0.0));
     sim.set_autopilot_loss(seed, ap_loss);
-    sim.upload_mission(sc.uavs[0].vehicle.target);
-    let area = sc
-        .area
-        .map_or((V2::zeros(), V2::new(5000.0, 5000.0)), |a| (a.min, a.max));
-    let threats: Vec<(V2, f64)> = sc.threats.iter().map(|&h| (h, KEEP_OUT_M)).collect();
-    let fence = sim.fence_items(area, &threats);
-    for i in 0..sc.uavs.len() {
-        sim.upload_fence(i, &fence);
-    }
     let t0 = sim.t;
     let done = sim.run_until(60.0, |s| {
         s.nodes

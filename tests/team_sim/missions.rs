@@ -12,7 +12,9 @@ use crate::harness::*;
 /// The fence of the paper missions: the 5 km battle area and each radar site a 100 m keep-out.
 pub const KEEP_OUT_M: f64 = 100.0;
 
-pub fn paper_sim(name: &str, net: Net) -> (Sim, cotiming::scenario::Scenario) {
+/// The paper mission `name` set up, mission and fence uploaded to every vehicle, before any
+/// step: nothing downloaded yet.
+pub fn paper_uploaded(name: &str, net: Net) -> (Sim, cotiming::scenario::Scenario) {
     let sc = scenario(name);
     // As configs/team: 10 deg/s, which the Aerosonde's 30 degree bank holds at 28 m/s.
     let mut common = common_params(&sc);
@@ -27,6 +29,12 @@ pub fn paper_sim(name: &str, net: Net) -> (Sim, cotiming::scenario::Scenario) {
     for i in 0..sc.uavs.len() {
         sim.upload_fence(i, &fence);
     }
+    (sim, sc)
+}
+
+/// [`paper_uploaded`], then run until every daemon has its world and sees the whole team.
+pub fn paper_sim(name: &str, net: Net) -> (Sim, cotiming::scenario::Scenario) {
+    let (mut sim, sc) = paper_uploaded(name, net);
     // Downloads and the team's heartbeats.
     let synced = sim.run_until(10.0, |s| {
         s.nodes
