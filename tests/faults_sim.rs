@@ -98,12 +98,7 @@ fn start_count(sim: &Sim, i: usize, result: MavResult) -> usize {
 fn a_repeated_or_flooded_mission_start_changes_nothing() {
     let (mut sim, sc) = paper_sim("tight", Net::new(3, 0.4, 0.05, 0.02));
     sim.set_autopilot_loss(3, 0.2);
-    sim.command(0, MavCmd::MAV_CMD_MISSION_START);
-    assert!(
-        sim.run_until(30.0, |s| same_agreement_or_none(s).is_some()),
-        "no agreement\n{}",
-        sim.texts()
-    );
+    start_and_agree(&mut sim, "start");
     sim.run_for(5.0);
     let first = same_agreement(&sim);
     // Repeats to the member that started it and to another one.
@@ -157,34 +152,26 @@ fn a_repeated_or_flooded_mission_start_changes_nothing() {
     assert_eq!(flown.errors.len(), 3);
 }
 
-fn same_agreement_or_none(sim: &Sim) -> Option<()> {
-    let n = sim.nodes.iter().flatten().count();
-    let a: Vec<_> = sim
-        .nodes
-        .iter()
-        .flatten()
-        .filter_map(|n| n.flight().team().agreed())
-        .collect();
-    (a.len() == n
-        && a.iter()
-            .all(|b| b.decision.ts.to_bits() == a[0].decision.ts.to_bits()))
-    .then_some(())
+/// MISSION_START to UAV 1, then run until every live member has agreed on the same Ts.
+fn start_and_agree(sim: &mut Sim, label: &str) {
+    sim.command(0, MavCmd::MAV_CMD_MISSION_START);
+    let agreed = sim.run_until(30.0, |s| {
+        let a = agreements(s);
+        a.len() == s.nodes.iter().flatten().count()
+            && a.iter()
+                .all(|b| b.decision.ts.to_bits() == a[0].decision.ts.to_bits())
+    });
+    assert!(agreed, "{label}: no agreement\n{}", sim.texts());
 }
 
 /// At 30% loss on the team link the team agrees within 3 s of the last coordination function
 /// sent, every member on the same Ts, and arrives on time.
 #[test]
 fn at_30_percent_team_loss_the_team_agrees_within_3_s_and_arrives_on_time() {
-    let mut lags = Vec::new();
     for (seed, name) in [(11, "simultaneous"), (12, "tight"), (13, "loose")] {
         let (mut sim, sc) = paper_sim(name, Net::new(seed, 0.3, 0.05, 0.02));
         let t_start = sim.t;
-        sim.command(0, MavCmd::MAV_CMD_MISSION_START);
-        assert!(
-            sim.run_until(30.0, |s| same_agreement_or_none(s).is_some()),
-            "{name}: no agreement\n{}",
-            sim.texts()
-        );
+        start_and_agree(&mut sim, name);
         let agreed_at = sim.t;
         let a = same_agreement(&sim);
         // When each member first sent its function for the agreed round (after the start).
@@ -204,7 +191,6 @@ fn at_30_percent_team_loss_the_team_agrees_within_3_s_and_arrives_on_time() {
             agreed_at - t_start
         );
         assert!(lag < 3.0, "{name}: {lag:.2} s\n{}", sim.texts());
-        lags.push(lag);
         fly_to_the_end(&mut sim, &sc, name);
     }
 }
@@ -216,12 +202,7 @@ fn at_30_percent_team_loss_the_team_agrees_within_3_s_and_arrives_on_time() {
 #[test]
 fn ten_seconds_without_the_autopilot_link_mid_flight() {
     let (mut sim, sc) = paper_sim("simultaneous", Net::new(21, 0.0, 0.0, 0.01));
-    sim.command(0, MavCmd::MAV_CMD_MISSION_START);
-    assert!(
-        sim.run_until(30.0, |s| same_agreement_or_none(s).is_some()),
-        "no agreement\n{}",
-        sim.texts()
-    );
+    start_and_agree(&mut sim, "start");
     sim.run_for(60.0);
     let before = same_agreement(&sim);
     sim.set_autopilot_loss(21, 1.0);

@@ -194,6 +194,11 @@ impl Node {
 
     fn say_now(&mut self, severity: MavSeverity, text: &str, fx: &mut Vec<Effect>) {
         log(severity, text);
+        self.send_text(severity, text, fx);
+    }
+
+    /// STATUSTEXT to the autopilot link (and on to the ground station), not logged.
+    fn send_text(&mut self, severity: MavSeverity, text: &str, fx: &mut Vec<Effect>) {
         self.text_id = self.text_id.wrapping_add(1).max(1);
         for m in statustext(severity, text, self.text_id) {
             self.send_autopilot(&m, fx);
@@ -217,7 +222,7 @@ impl Node {
     /// Stopping: what must still be written (a parameter set less than a second ago).
     pub fn shutdown(&mut self) -> Vec<Effect> {
         let mut fx = Vec::new();
-        if let Some(ParamOut::Save(text)) = self.params.flush() {
+        if let Some(text) = self.params.flush() {
             fx.push(Effect::Write(FileKind::Params, text));
         }
         fx
@@ -311,10 +316,7 @@ impl Node {
         }
         self.notices.retain(|n| n.2 <= NOTICE_REPEATS);
         for (severity, text) in due {
-            self.text_id = self.text_id.wrapping_add(1).max(1);
-            for m in statustext(severity, &text, self.text_id) {
-                self.send_autopilot(&m, fx);
-            }
+            self.send_text(severity, &text, fx);
         }
     }
 

@@ -90,8 +90,8 @@ impl ParamServer {
     }
 
     /// The file's text not written yet, to write now (shutdown).
-    pub fn flush(&mut self) -> Option<ParamOut> {
-        self.unsaved.take().map(ParamOut::Save)
+    pub fn flush(&mut self) -> Option<String> {
+        self.unsaved.take()
     }
 
     fn due(&mut self, now: f64, out: &mut Vec<ParamOut>) {
@@ -104,7 +104,7 @@ impl ParamServer {
         }
         if self.unsaved.is_some() && now - self.saved_at >= SAVE_MIN_INTERVAL_S {
             self.saved_at = now;
-            out.extend(self.flush());
+            out.extend(self.flush().map(ParamOut::Save));
         }
     }
 
@@ -298,7 +298,7 @@ mod tests {
         assert!(later[0].contains("COOP_DELTA = 999.0"), "{later:?}");
         s.on_message(11.5, &set(COMPONENT, "COOP_DELTA", 7.0));
         assert!(saves(&s.tick(11.6)).is_empty(), "deferred");
-        assert!(matches!(s.flush(), Some(ParamOut::Save(t)) if t.contains("COOP_DELTA = 7.0")));
+        assert!(s.flush().is_some_and(|t| t.contains("COOP_DELTA = 7.0")));
         assert!(s.flush().is_none());
     }
 }
