@@ -152,18 +152,6 @@ fn a_repeated_or_flooded_mission_start_changes_nothing() {
     assert_eq!(flown.errors.len(), 3);
 }
 
-/// MISSION_START to UAV 1, then run until every live member has agreed on the same Ts.
-fn start_and_agree(sim: &mut Sim, label: &str) {
-    sim.command(0, MavCmd::MAV_CMD_MISSION_START);
-    let agreed = sim.run_until(30.0, |s| {
-        let a = agreements(s);
-        a.len() == s.nodes.iter().flatten().count()
-            && a.iter()
-                .all(|b| b.decision.ts.to_bits() == a[0].decision.ts.to_bits())
-    });
-    assert!(agreed, "{label}: no agreement\n{}", sim.texts());
-}
-
 /// At 30% loss on the team link the team agrees within 3 s of the last coordination function
 /// sent, every member on the same Ts, and arrives on time.
 #[test]

@@ -16,6 +16,10 @@
 //! [team]                               # optional
 //! bind = "0.0.0.0:14600"               # the team link's own UDP socket
 //! peers = ["127.0.0.1:14601"]          # teammates' team sockets
+//! signing_key = "team.key"             # optional: MAVLink 2 signing of the team link with the
+//!                                      # key in this file (64 hex digits, mode 600; relative
+//!                                      # to this file's directory); unsigned frames are refused
+//! signing_link_id = 0                  # optional: this link's id in the signatures (0..=255)
 //! [airframe]                           # optional; these are the defaults
 //! airspeed_min = 15.0                  # m/s, the autopilot's limits (AIRSPEED_MIN/MAX)
 //! airspeed_max = 35.0
@@ -36,6 +40,7 @@ use serde::Deserialize;
 
 use crate::daemon::endpoint::Endpoint;
 use crate::daemon::params::CoopParams;
+use crate::daemon::signing::Key;
 use crate::geodesy::Geodetic;
 
 /// A problem in the daemon's configuration, located.
@@ -66,6 +71,8 @@ struct RawTeam {
     bind: toml::Spanned<String>,
     #[serde(default)]
     peers: Vec<toml::Spanned<String>>,
+    signing_key: Option<toml::Spanned<String>>,
+    signing_link_id: Option<toml::Spanned<i64>>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -87,6 +94,14 @@ pub struct Airframe {
 pub struct Team {
     pub bind: SocketAddr,
     pub peers: Vec<SocketAddr>,
+    /// MAVLink 2 signing of every team frame, both ways.
+    pub signing: Option<TeamSigning>,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct TeamSigning {
+    pub key: Key,
+    pub link_id: u8,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -167,6 +182,7 @@ impl DaemonConfig {
                     .iter()
                     .map(|p| addr(p, "team peer"))
                     .collect::<Result<_, _>>()?,
+                signing: team_signing(t, file, &err)?,
             }),
         };
         let airframe = match &raw.airframe {
@@ -241,6 +257,36 @@ impl DaemonConfig {
     }
 }
 
+/// The team link's signing: the key file read now, so that a missing, unreadable or
+/// malformed key stops the daemon at start (never a silent fall back to unsigned).
+fn team_signing(
+    t: &RawTeam,
+    file: &str,
+    err: &dyn Fn(usize, String) -> ConfigError,
+) -> Result<Option<TeamSigning>, ConfigError> {
+    let link_id = match &t.signing_link_id {
+        None => 0,
+        Some(id) => u8::try_from(*id.get_ref())
+            .map_err(|_| err(id.span().start, "signing_link_id is 0..=255".into()))?,
+    };
+    let Some(path) = &t.signing_key else {
+        if let Some(id) = &t.signing_link_id {
+            return Err(err(
+                id.span().start,
+                "signing_link_id without a signing_key".into(),
+            ));
+        }
+        return Ok(None);
+    };
+    let p = PathBuf::from(path.get_ref());
+    let p = match Path::new(file).parent() {
+        Some(dir) if p.is_relative() => dir.join(p),
+        _ => p,
+    };
+    let key = Key::load(&p).map_err(|e| err(path.span().start, e.to_string()))?;
+    Ok(Some(TeamSigning { key, link_id }))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -281,5 +327,54 @@ COOP_V_MIN = 19.0
             let e = DaemonConfig::parse(&bad, "v.toml", None).unwrap_err();
             assert_eq!(e.line, line, "{e}");
         }
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn a_signing_key_is_read_at_start_and_every_problem_stops_the_daemon() {
+        use std::os::unix::fs::PermissionsExt;
+        let dir = std::env::temp_dir().join(format!("cotiming-cfg-key-{}", std::process::id()));
+        let _ = std::fs::create_dir_all(&dir);
+        let cfg = dir.join("uav.toml");
+        let cfg = cfg.to_str().unwrap();
+        let team = |extra: &str| {
+            format!("{GOOD}[team]\nbind = \"127.0.0.1:0\"\n{extra}")
+                .replace("[params]\nCOOP_V_MIN = 19.0\n", "")
+        };
+        // Relative to the configuration file's directory.
+        let key = dir.join("team.key");
+        std::fs::write(&key, "0f".repeat(32)).unwrap();
+        std::fs::set_permissions(&key, std::fs::Permissions::from_mode(0o600)).unwrap();
+        let c = DaemonConfig::parse(
+            &team("signing_key = \"team.key\"\nsigning_link_id = 4\n"),
+            cfg,
+            None,
+        )
+        .unwrap();
+        let s = c.team.unwrap().signing.unwrap();
+        assert_eq!((s.key, s.link_id), (Key::from_bytes([0x0f; 32]), 4));
+        for (extra, says) in [
+            (
+                "signing_key = \"missing.key\"\n",
+                "cannot read the signing key",
+            ),
+            (
+                "signing_key = \"team.key\"\nsigning_link_id = 256\n",
+                "0..=255",
+            ),
+            ("signing_link_id = 1\n", "without a signing_key"),
+        ] {
+            let e = DaemonConfig::parse(&team(extra), cfg, None).unwrap_err();
+            assert!(e.to_string().contains(says), "{e}");
+            assert!(e.line >= 9, "points at the team table: {e}");
+        }
+        std::fs::set_permissions(&key, std::fs::Permissions::from_mode(0o640)).unwrap();
+        let e = DaemonConfig::parse(&team("signing_key = \"team.key\"\n"), cfg, None).unwrap_err();
+        assert!(e.to_string().contains("chmod 600"), "{e}");
+        assert!(
+            !e.to_string().contains(&"0f".repeat(32)),
+            "the key is never printed: {e}"
+        );
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -26,6 +26,7 @@ pub mod repeats;
 pub mod resume;
 #[cfg(feature = "runtime")]
 mod shell;
+pub mod signing;
 pub mod streams;
 pub mod sync;
 pub mod telemetry;

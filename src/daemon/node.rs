@@ -20,6 +20,7 @@ use crate::daemon::params::CoopParams;
 use crate::daemon::planner::{Candidates, PlanError};
 use crate::daemon::repeats::Repeats;
 use crate::daemon::resume::Resume;
+use crate::daemon::signing::{Check, Signing};
 use crate::daemon::streams::Streams;
 use crate::daemon::sync::{Sync, SyncOut};
 use crate::daemon::telemetry::{ClockGuard, TelemetryState, Verdict};
@@ -117,6 +118,8 @@ pub struct Node {
     lost_at: Option<f64>,
     bad_frames: u64,
     has_geojson: bool,
+    /// MAVLink 2 signing of the team link, when a key is configured.
+    team_signing: Option<Signing>,
 }
 
 impl Node {
@@ -164,6 +167,34 @@ impl Node {
             lost_at: None,
             bad_frames: 0,
             has_geojson: cfg.geojson.is_some(),
+            team_signing: cfg
+                .team
+                .as_ref()
+                .and_then(|t| t.signing.as_ref())
+                .map(|s| Signing::new(s.key.clone(), s.link_id, 0.0)),
+        }
+    }
+
+    /// The unix time (s) of `now == 0`, for the team link's signing timestamps (which must
+    /// be wall time for other implementations to take them).
+    pub fn set_unix_epoch(&mut self, unix_s: f64) {
+        if let Some(s) = &mut self.team_signing {
+            s.set_epoch(unix_s);
+        }
+    }
+
+    /// The team link's signing, when on: its counts of accepted and rejected frames.
+    pub fn team_signing(&self) -> Option<&Signing> {
+        self.team_signing.as_ref()
+    }
+
+    /// One message for the team link: framed, and signed when the link is.
+    fn team_frame(&mut self, m: &MavMessage) -> Vec<u8> {
+        self.team_seq = self.team_seq.wrapping_add(1);
+        let bytes = mavframe::encode(self.system_id, COMPONENT, self.team_seq, m);
+        match &mut self.team_signing {
+            Some(s) => s.sign(self.now, &bytes),
+            None => bytes,
         }
     }
 
@@ -257,11 +288,8 @@ impl Node {
                     if addrs.is_empty() {
                         continue;
                     }
-                    self.team_seq = self.team_seq.wrapping_add(1);
-                    fx.push(Effect::Team(
-                        addrs,
-                        mavframe::encode(self.system_id, COMPONENT, self.team_seq, &m),
-                    ));
+                    let bytes = self.team_frame(&m);
+                    fx.push(Effect::Team(addrs, bytes));
                 }
                 Out::Plan(job) => fx.push(Effect::Plan(job)),
                 Out::Say(severity, text) => self.say(severity, &text, fx),
@@ -491,6 +519,11 @@ impl Node {
         for f in mavframe::frames(datagram) {
             match f {
                 Ok(frame) => {
+                    if let Some(s) = &mut self.team_signing
+                        && s.check(now, &frame.bytes) != Check::Good
+                    {
+                        continue; // counted, and reported by `tick`
+                    }
                     let Ok(msg) = frame.parse() else { continue };
                     if frame.sysid != self.system_id {
                         self.heard_at.insert(frame.sysid, from);
@@ -526,13 +559,7 @@ impl Node {
         if beat {
             self.send_autopilot(&heartbeat::heartbeat(), &mut fx);
             if self.team_link {
-                self.team_seq = self.team_seq.wrapping_add(1);
-                let bytes = mavframe::encode(
-                    self.system_id,
-                    COMPONENT,
-                    self.team_seq,
-                    &heartbeat::heartbeat(),
-                );
+                let bytes = self.team_frame(&heartbeat::heartbeat());
                 fx.push(Effect::Team(self.peers.clone(), bytes));
             }
         }
@@ -547,6 +574,9 @@ impl Node {
             self.say_now(severity, &text, &mut fx);
         }
         self.say_notices(now, false, &mut fx);
+        if let Some(text) = self.team_signing.as_mut().and_then(|s| s.report(now)) {
+            self.say(MavSeverity::MAV_SEVERITY_WARNING, &text, &mut fx);
+        }
         let out = self.flight.tick(now);
         self.flight_out(out, &mut fx);
         fx

@@ -116,8 +116,15 @@ pub async fn run(cfg: DaemonConfig) -> Result<(), DaemonError> {
         state_dir = %cfg.state_dir.display(),
         "cotiming daemon up (component {COMPONENT})"
     );
+    if let Some(s) = cfg.team.as_ref().and_then(|t| t.signing.as_ref()) {
+        tracing::info!(
+            link_id = s.link_id,
+            "team link signed (MAVLink 2): unsigned, badly signed and replayed frames are refused"
+        );
+    }
     let (plan_tx, mut plan_rx) = mpsc::channel::<Planned>(64);
     let started = Instant::now();
+    node.set_unix_epoch(link::wall_us() as f64 * 1e-6);
     let now = || started.elapsed().as_secs_f64();
     let mut tick = tokio::time::interval(TICK);
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);

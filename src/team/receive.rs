@@ -130,6 +130,14 @@ impl Team {
         }
         if let Some(func) = self.r.assemblies.get(&from).and_then(|a| a.function(from)) {
             self.r.assemblies.remove(&from);
+            if let Err(e) = func.plausible(self.vehicle_now(now)) {
+                out.push(Event::Note(format!(
+                    "team round {}: coordination function from UAV {from} refused ({e}): \
+                     waiting for a valid one",
+                    self.round
+                )));
+                return;
+            }
             self.r.functions.insert(from, func);
             self.try_decide(now, out);
         }

@@ -692,3 +692,97 @@ fn teammates_clocks_that_disagree_are_said() {
         "{ev:?}"
     );
 }
+
+/// A damaged or forged function (NaN, negative or absurd times; one made to be refused) is
+/// refused at reception and said as such; the real function that follows is taken and the
+/// round decides on it. The chunk count is one byte, so "10,000 pieces" cannot be sent: a
+/// function claiming more pieces than its chunks carry is refused as malformed.
+#[test]
+fn implausible_functions_are_refused_and_the_real_one_still_counts() {
+    let mut a = Team::new(1, 0b11);
+    a.set_ready(true);
+    a.set_clock(1.8e9, 0.0, 1.0);
+    let mut ev = Vec::new();
+    a.receive(
+        0.0,
+        2,
+        &MavMessage::COOP_PEER(COOP_PEER_DATA {
+            view: 0b11,
+            state: CoopPeerState::COOP_PEER_READY,
+            ..Default::default()
+        }),
+        &mut ev,
+    );
+    a.tick(0.0, &mut ev);
+    let mut ev = Vec::new();
+    assert!(a.start_mission(0.1, &mut ev));
+    let (mission, round) = (a.mission(), a.round());
+    let t0 = 1_800_000_000_000_000u64;
+    let f = |t0_us: u64, delta: f32, tau: f32, theta: (f64, f64)| {
+        Function::new(
+            2,
+            mission,
+            round,
+            0b11,
+            t0_us,
+            0,
+            delta,
+            tau,
+            0,
+            &[Piece {
+                theta_min: theta.0,
+                theta_max: theta.1,
+                a: 1.0,
+                b: 0.0,
+            }],
+        )
+    };
+    let offer = offer_of(vec![(100.0, 300.0, 1.0, 0.0)], 0.0, 0.0, t0);
+    let mut ev = Vec::new();
+    a.publish(0.2, mission, round, &offer, &mut ev);
+    let mut raw = f(t0, 0.0, 0.0, (100.0, 120.0));
+    raw.pieces[0][0] = f32::NAN;
+    let bad = [
+        ("NaN arrival", raw),
+        ("NaN delta", f(t0, f32::NAN, 0.0, (100.0, 120.0))),
+        ("negative tau", f(t0, 0.0, -1.0, (100.0, 120.0))),
+        ("negative arrival", f(t0, 0.0, 0.0, (-5.0, 120.0))),
+        ("absurd arrival", f(t0, 0.0, 0.0, (100.0, 1e30))),
+        ("absurd delta", f(t0, 1e9, 0.0, (100.0, 120.0))),
+        (
+            "time zero in 2286",
+            f(u64::MAX / 2, 0.0, 0.0, (100.0, 120.0)),
+        ),
+        ("time zero of 0", f(0, 0.0, 0.0, (100.0, 120.0))),
+    ];
+    for (what, func) in bad {
+        let mut ev = Vec::new();
+        for c in func.chunks() {
+            a.receive(0.3, 2, &MavMessage::COOP_FUNCTION(c), &mut ev);
+        }
+        assert!(
+            ev.iter()
+                .any(|e| matches!(e, Event::Note(n) if n.contains("from UAV 2 refused"))),
+            "{what}: {ev:?}"
+        );
+        assert!(a.r.own.is_none(), "{what}: decided on it");
+        assert!(!ev.iter().any(|e| matches!(e, Event::Failed { .. })));
+    }
+    // 255 pieces claimed in one chunk: malformed.
+    let mut c = f(t0, 0.0, 0.0, (100.0, 120.0)).chunks().remove(0);
+    c.count = 255;
+    let mut ev = Vec::new();
+    a.receive(0.35, 2, &MavMessage::COOP_FUNCTION(c), &mut ev);
+    assert!(
+        ev.iter()
+            .any(|e| matches!(e, Event::Note(n) if n.contains("refused"))),
+        "{ev:?}"
+    );
+    // The real one.
+    let mut ev = Vec::new();
+    for c in f(t0, 0.0, 0.0, (100.0, 120.0)).chunks() {
+        a.receive(0.4, 2, &MavMessage::COOP_FUNCTION(c), &mut ev);
+    }
+    let own = a.r.own.as_ref().expect("decided on the real function");
+    assert!(own.1.is_ok(), "{:?}", own.1);
+}

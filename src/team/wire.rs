@@ -25,6 +25,9 @@ pub const MAX_MEMBERS: usize = 24;
 pub const CIRCLES_PER_CHUNK: usize = 16;
 /// Most pieces one function may have (the count is one byte).
 pub const MAX_PIECES: usize = 255;
+/// No mission is longer than this (s, about 28 h): a function's arrivals and times beyond it
+/// are not a planner's.
+pub const MAX_HORIZON_S: f64 = 1e5;
 
 /// A piece as on the wire: `theta_min`, `theta_max`, `a`, `b`.
 pub type WirePiece = [f32; 4];
@@ -152,6 +155,36 @@ impl Function {
             tau: self.tau as f64,
             cf,
         })
+    }
+
+    /// Whether a function just received can be a real one, checked before it enters a round:
+    /// a valid function (as [`Function::member`] checks) whose times are within
+    /// [`MAX_HORIZON_S`] of each other and, when the vehicle clock is known, of now (unix s).
+    /// What no planner produces (NaN, negative or absurd times) is refused at reception, so a
+    /// damaged or forged function never displaces the real one, and is said for what it is,
+    /// not as "timing cannot be met".
+    pub fn plausible(&self, vehicle_now: Option<f64>) -> Result<(), CmError> {
+        let bad = |why| CmError::BadMember {
+            id: self.sender as u32,
+            why,
+        };
+        self.member()?;
+        let h = MAX_HORIZON_S as f32;
+        if self.delta.abs() > h || self.tau > h {
+            return Err(bad("delta or tau is beyond any mission's length"));
+        }
+        if self.pieces.iter().any(|p| p[0] > h || p[1] > h) {
+            return Err(bad("an arrival is beyond any mission's length"));
+        }
+        if let Some(now) = vehicle_now
+            && (self.t0() - now).abs() > MAX_HORIZON_S
+        {
+            return Err(bad("its time zero is nowhere near this UAV's clock"));
+        }
+        if self.ts_min_us != 0 && (self.ts_min_us as f64 * 1e-6 - self.t0()).abs() > MAX_HORIZON_S {
+            return Err(bad("its earliest Ts is nowhere near its time zero"));
+        }
+        Ok(())
     }
 
     /// The frames that carry it (at least one, also for an empty function).

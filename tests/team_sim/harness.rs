@@ -93,10 +93,17 @@ pub struct Seen {
     pub team_bytes: u64,
     /// Every team frame sent: (time, message id, datagrams).
     pub team_sent: Vec<(f64, u32, usize)>,
+    /// Team frames sent to an address that is no teammate's.
+    pub to_strangers: u64,
+    /// When each guidance setpoint (COMMAND_INT GUIDED_CHANGE_HEADING) went to the autopilot.
+    pub setpoints: Vec<f64>,
     /// Truth: the closest approach to the target (distance m, vehicle unix s).
     pub closest: (f64, f64),
     prev: Option<(f64, V2, V2)>,
 }
+
+/// A team datagram as a listener captured it: (time, from, to, bytes).
+pub type Tapped = (f64, usize, usize, Vec<u8>);
 
 pub struct Sim {
     pub vehicles: Vec<Vehicle>,
@@ -117,6 +124,9 @@ pub struct Sim {
     ap_loss: f64,
     ap_rng: Rng,
     pub ap_dropped: u64,
+    /// When on, every team datagram sent is kept here: (time, from, to, bytes), as a
+    /// listener on the network would capture them.
+    pub tap: Option<Vec<Tapped>>,
 }
 
 /// Vehicle `i`'s MAVLink endpoint (0-based), as its daemon's `autopilot` names it.
@@ -232,7 +242,9 @@ impl Sim {
             let mut p: Vec<(&str, f64)> = common.to_vec();
             p.extend(params.get(i).cloned().unwrap_or_default());
             let cfg = daemon_config(i, n, &p);
-            nodes.push(Some(Node::new(&cfg, cfg.params, None)));
+            let mut node = Node::new(&cfg, cfg.params, None);
+            node.set_unix_epoch(EPOCH_US as f64 * 1e-6);
+            nodes.push(Some(node));
             cfgs.push(cfg);
         }
         Sim {
@@ -256,6 +268,7 @@ impl Sim {
             ap_loss: 0.0,
             ap_rng: Rng(0x5DEE_CE66_D1CE_4E5B),
             ap_dropped: 0,
+            tap: None,
         }
     }
 
@@ -440,7 +453,35 @@ impl Sim {
             let _ = p.apply_file(&self.params_files[i], "params");
         }
         let resume = cotiming::daemon::resume::Resume::from_text(&self.state_files[i]);
-        self.nodes[i] = Some(Node::new(cfg, p, resume));
+        let mut node = Node::new(cfg, p, resume);
+        node.set_unix_epoch(EPOCH_US as f64 * 1e-6);
+        self.nodes[i] = Some(node);
+    }
+
+    /// Every daemon signs its team frames with `key` (link id: its index) and refuses
+    /// what is not signed with it. Call before the first step.
+    pub fn sign_team(&mut self, key: [u8; 32]) {
+        for i in 0..self.cfgs.len() {
+            if let Some(t) = &mut self.cfgs[i].team {
+                t.signing = Some(cotiming::daemon::config::TeamSigning {
+                    key: cotiming::daemon::signing::Key::from_bytes(key),
+                    link_id: i as u8,
+                });
+            }
+            let cfg = &self.cfgs[i];
+            let mut node = Node::new(cfg, cfg.params, None);
+            node.set_unix_epoch(EPOCH_US as f64 * 1e-6);
+            self.nodes[i] = Some(node);
+        }
+    }
+
+    /// A datagram on UAV `to`'s team socket now, from `from` (an attacker, a replay).
+    pub fn deliver_team(&mut self, to: usize, from: SocketAddr, bytes: &[u8]) {
+        let t = self.t;
+        if let Some(node) = &mut self.nodes[to] {
+            let fx = node.on_team(t, from, bytes);
+            self.effects(to, fx);
+        }
     }
 
     fn effects(&mut self, i: usize, fx: Vec<Effect>) {
@@ -450,6 +491,11 @@ impl Sim {
                 match e {
                     Effect::Autopilot(bytes) => {
                         for f in mavframe::frames(&bytes).into_iter().flatten() {
+                            if f.raw_command().is_some_and(|c| {
+                                f.msgid == 75 && c.0 == MavCmd::MAV_CMD_GUIDED_CHANGE_HEADING as u16
+                            }) {
+                                self.seen[i].setpoints.push(self.t);
+                            }
                             if self.ap_lost() {
                                 continue;
                             }
@@ -474,8 +520,11 @@ impl Sim {
                         self.seen[i].team_frames += addrs.len() as u64;
                         self.seen[i].team_bytes += (addrs.len() * bytes.len()) as u64;
                         for a in addrs {
-                            let j = (a.port() - 14_601) as usize;
-                            self.send_team(i, j, &bytes);
+                            match (0..self.nodes.len()).find(|&j| addr(j) == a) {
+                                Some(j) => self.send_team(i, j, &bytes),
+                                // Not a teammate's socket (an attacker's): gone.
+                                None => self.seen[i].to_strangers += 1,
+                            }
                         }
                     }
                     Effect::Plan(job) => {
@@ -493,6 +542,9 @@ impl Sim {
     }
 
     fn send_team(&mut self, from: usize, to: usize, bytes: &[u8]) {
+        if let Some(tap) = &mut self.tap {
+            tap.push((self.t, from, to, bytes.to_vec()));
+        }
         let net = &mut self.net;
         let copies = if net.rng.uniform() < net.dup { 2 } else { 1 };
         for _ in 0..copies {

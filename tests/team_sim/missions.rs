@@ -3,6 +3,7 @@
 
 #![allow(dead_code)]
 
+use cotiming::dialect::cotiming::MavCmd;
 use cotiming::geom::V2;
 use cotiming::team::Agreement;
 use cotiming::team::wire::ids;
@@ -35,7 +36,13 @@ pub fn paper_uploaded(name: &str, net: Net) -> (Sim, cotiming::scenario::Scenari
 /// [`paper_uploaded`], then run until every daemon has its world and sees the whole team.
 pub fn paper_sim(name: &str, net: Net) -> (Sim, cotiming::scenario::Scenario) {
     let (mut sim, sc) = paper_uploaded(name, net);
-    // Downloads and the team's heartbeats.
+    wait_ready(&mut sim);
+    (sim, sc)
+}
+
+/// Runs until every daemon has its world and sees the whole team (downloads and the team's
+/// heartbeats).
+pub fn wait_ready(sim: &mut Sim) {
     let synced = sim.run_until(10.0, |s| {
         s.nodes
             .iter()
@@ -44,7 +51,6 @@ pub fn paper_sim(name: &str, net: Net) -> (Sim, cotiming::scenario::Scenario) {
             && (0..3).all(|i| s.node(i).flight().team().view() == 0b111)
     });
     assert!(synced, "not ready: {}", sim.texts());
-    (sim, sc)
 }
 
 pub fn agreements(sim: &Sim) -> Vec<Agreement> {
@@ -72,6 +78,18 @@ pub fn same_agreement(sim: &Sim) -> Agreement {
         assert_eq!(b.decision.ts.to_bits(), a[0].decision.ts.to_bits());
     }
     a[0].clone()
+}
+
+/// MISSION_START to UAV 1, then run until every live member has agreed on the same Ts.
+pub fn start_and_agree(sim: &mut Sim, label: &str) {
+    sim.command(0, MavCmd::MAV_CMD_MISSION_START);
+    let agreed = sim.run_until(30.0, |s| {
+        let a = agreements(s);
+        a.len() == s.nodes.iter().flatten().count()
+            && a.iter()
+                .all(|b| b.decision.ts.to_bits() == a[0].decision.ts.to_bits())
+    });
+    assert!(agreed, "{label}: no agreement\n{}", sim.texts());
 }
 
 pub struct Flown {

@@ -6,6 +6,9 @@ use super::*;
 use crate::cf::Piece;
 use crate::team::{Agreement, Event, Offer, list};
 
+/// Without a fence area, a reported threat this far (m) beyond the target is ignored.
+pub const FAR_THREAT_M: f64 = 50_000.0;
+
 fn us(t: f64) -> u64 {
     (t * 1e6).round().max(0.0) as u64
 }
@@ -204,7 +207,23 @@ impl Flight {
                 continue;
             };
             let r = c.radius as f64;
-            if !(r.is_finite() && (0.0..1e5).contains(&r)) {
+            if !(r.is_finite() && (0.0..world::MAX_KEEP_OUT_RADIUS_M).contains(&r)) {
+                self.say(
+                    out,
+                    MavSeverity::MAV_SEVERITY_WARNING,
+                    format!("UAV {from} reports a threat of radius {r:.0} m: ignored"),
+                );
+                continue;
+            }
+            if let Some(far) = self.far_from_the_area(p, r) {
+                self.say(
+                    out,
+                    MavSeverity::MAV_SEVERITY_WARNING,
+                    format!(
+                        "UAV {from} reports a threat {:.1} km outside the operating area: ignored",
+                        far / 1000.0
+                    ),
+                );
                 continue;
             }
             if !self
@@ -224,6 +243,22 @@ impl Flight {
             );
             self.new_round(now, out);
         }
+    }
+
+    /// How far a threat disc lies outside where this UAV can fly (the fence's area, or
+    /// [`FAR_THREAT_M`] around the target without one), if it does: such a report cannot change
+    /// a path, and re-agreeing on it would let one bad report move the whole team.
+    fn far_from_the_area(&self, p: V2, r: f64) -> Option<f64> {
+        let own = self.own.as_ref()?;
+        let gap = match own.area {
+            Some(a) => {
+                let dx = (a.min.x - p.x).max(p.x - a.max.x).max(0.0);
+                let dy = (a.min.y - p.y).max(p.y - a.max.y).max(0.0);
+                dx.hypot(dy) - r
+            }
+            None => (p - own.target.pos).norm() - r - FAR_THREAT_M,
+        };
+        (gap > 0.0).then_some(gap)
     }
 
     pub(super) fn new_round(&mut self, now: f64, out: &mut Vec<Out>) {
