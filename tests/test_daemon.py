@@ -17,7 +17,8 @@ import unittest
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 from sitl_harness import (  # noqa: E402
-    Daemon, Sitl, connect, drain, load_dialect, set_param, items, start_mission, upload, wait_for, write,
+    COTIMING, Daemon, Sitl, connect, drain, free_base_port, load_dialect, set_param, items, start_mission, upload,
+    wait_for, write,
 )
 
 mav = load_dialect()
@@ -476,6 +477,105 @@ class Link(unittest.TestCase):
         finally:
             d.stop()
         self.assertNotIn("panicked", d.output())
+
+
+class TeamSigning(unittest.TestCase):
+    """MAVLink 2 signing of the team link against pymavlink's own signing, as a teammate (or
+    an attacker) would speak it: the daemon's frames pass pymavlink's check; of what a teammate
+    sends, the signed frames are taken and the unsigned, wrongly signed and replayed ones are
+    rejected, counted, and the counts reach the ground station by STATUSTEXT. The key never
+    appears in the log. A key others can read, or a missing one, stops the daemon at start
+    (exit 2), never a fall back to unsigned."""
+
+    def _config(self, workdir, sitl, key_mode=0o600, key=None):
+        port = free_base_port(2)
+        if key is not None:
+            path = os.path.join(workdir, "team.key")
+            with open(path, "w") as f:
+                f.write(key.hex() + "\n")
+            os.chmod(path, key_mode)
+        team = '[team]\nbind = "127.0.0.1:%d"\npeers = ["127.0.0.1:%d"]\nsigning_key = "team.key"' % (
+            port, port + 10)
+        return port + 10, Daemon(sitl, workdir=workdir, params=PARAMS, extra_config=team)
+
+    def test_signed_team_link_interoperates_with_pymavlink_and_counts_rejections(self):
+        import tempfile
+        key = os.urandom(32)
+        workdir = tempfile.mkdtemp(prefix="cotiming-signing-")
+        with Sitl(speedup="5") as sitl:
+            mate_port, d = self._config(workdir, sitl, key=key)
+            mate = mavutil.mavlink_connection(
+                "udpin:127.0.0.1:%d" % mate_port, source_system=2, source_component=191, dialect="cotiming")
+            mate.setup_signing(key, sign_outgoing=True, link_id=7)
+            d.start()
+            try:
+                gcs = connect(sitl.port(1))
+                # The daemon's team heartbeat, checked by pymavlink with the key.
+                hb = wait_for(mate, "HEARTBEAT", lambda m: m.get_srcSystem() == 1, timeout=10)
+                self.assertIsNotNone(hb, d.output())
+                self.assertTrue(hb.get_signed())
+                self.assertGreater(mate.mav.signing.goodsig_count, 0)
+                self.assertEqual(mate.mav.signing.badsig_count, 0)
+                # What an attacker sends: unsigned, and signed with another key.
+                plain = mav.MAVLink(None, srcSystem=2, srcComponent=191)
+                other = mav.MAVLink(None, srcSystem=2, srcComponent=191)
+                other.signing.secret_key = os.urandom(32)
+                other.signing.sign_outgoing = True
+                other.signing.link_id = 7
+                other.signing.timestamp = mate.mav.signing.timestamp
+                beat = lambda m: m.heartbeat_encode(mav.MAV_TYPE_FIXED_WING, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+                for _ in range(10):
+                    mate.write(beat(plain).pack(plain))
+                for _ in range(5):
+                    mate.write(beat(other).pack(other))
+                # Good frames, each sent twice: the copy is a replay.
+                for _ in range(5):
+                    buf = beat(mate.mav).pack(mate.mav)
+                    mate.write(buf)
+                    time.sleep(0.01)
+                    mate.write(buf)
+                # The reports (at most one per 10 s) as the ground station hears them.
+                # (Long texts come in 50-character chunks of one id.)
+                chunks = {}
+                said = []
+                deadline = time.time() + 25
+                while time.time() < deadline and not any("20 rejected" in x for x in said):
+                    gcs.mav.heartbeat_send(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+                    t = wait_for(gcs, "STATUSTEXT", timeout=1)
+                    if t is not None:
+                        chunks.setdefault(t.id, {})[t.chunk_seq] = t.text
+                        said = ["".join(c[k] for k in sorted(c)) for c in chunks.values()]
+                        said = [x for x in said if x.startswith("team link:")]
+                print("signed team link, the ground station heard: %r" % said)
+                self.assertTrue(any("20 rejected" in x and "accepted since start" in x for x in said), d.output())
+            finally:
+                d.stop()
+        out = d.output()
+        import re
+        totals = {}
+        for why in ("unsigned", "bad signature", "replayed"):
+            totals[why] = sum(int(n) for x in said for n in re.findall(r"(\d+) %s" % why, x))
+        self.assertEqual(totals, {"unsigned": 10, "bad signature": 5, "replayed": 5}, said)
+        self.assertIn("20 rejected, 5 accepted since start", out)
+        self.assertNotIn(key.hex(), out)
+        self.assertIn("team link signed", out)
+
+    def test_a_key_others_can_read_or_no_key_stops_the_daemon_at_start(self):
+        import subprocess
+        import tempfile
+        sitl = Sitl()  # only its ports
+        for mode, key, says in [(0o644, os.urandom(32), "chmod 600"), (0o600, None, "cannot read the signing key")]:
+            workdir = tempfile.mkdtemp(prefix="cotiming-signing-")
+            _, d = self._config(workdir, sitl, key_mode=mode, key=key)
+            r = subprocess.run(
+                [COTIMING, "daemon", "--config", d.config, "--state-dir", workdir],
+                capture_output=True, text=True, timeout=10)
+            print("key %s: exit %d: %s" % (oct(mode) if key else "missing", r.returncode, r.stderr.strip()))
+            self.assertEqual(r.returncode, 2, r.stderr)
+            self.assertIn(says, r.stderr)
+            self.assertIn("uav1.toml:", r.stderr)
+            if key:
+                self.assertNotIn(key.hex(), r.stderr)
 
 
 if __name__ == "__main__":

@@ -290,7 +290,8 @@ impl Signing {
         .map(|(n, why)| format!("{n} {why}"))
         .collect();
         let text = format!(
-            "team link: {new} frames rejected ({}); {} rejected, {} accepted since start",
+            "team link: {new} frame{} rejected ({}); {} rejected, {} accepted since start",
+            if new == 1 { "" } else { "s" },
             parts.join(", "),
             r.total(),
             self.accepted

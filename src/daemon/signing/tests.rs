@@ -133,7 +133,7 @@ fn rejections_are_reported_at_most_every_ten_seconds_with_totals() {
     assert_eq!(rx.report(5.0), None);
     let text = rx.report(10.5).expect("a report");
     assert!(
-        text.contains("1 frames rejected (1 unsigned); 6 rejected"),
+        text.contains("1 frame rejected (1 unsigned); 6 rejected"),
         "{text}"
     );
     assert_eq!(rx.report(30.0), None, "nothing new");
