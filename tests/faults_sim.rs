@@ -225,3 +225,63 @@ fn ten_seconds_without_the_autopilot_link_mid_flight() {
         flown.errors.iter().fold(0.0f64, |m, e| m.max(e.abs()))
     );
 }
+
+/// The SITL restarted under a running daemon, mid-flight (vehicle 2: a new aircraft at its
+/// start, boot time from 0, its lists empty, its streams at their defaults): the daemon notices
+/// within two SYSTEM_TIMEs and says so (not as a clock jump), asks for its streams again, reads
+/// the stores again and the team re-agrees from where the aircraft now is; the ground station
+/// puts the mission and fence back, and the team arrives on time.
+#[test]
+fn a_sitl_restart_under_the_daemon_is_noticed_and_re_planned() {
+    let (mut sim, sc) = paper_sim("simultaneous", Net::new(22, 0.0, 0.0, 0.01));
+    start_and_agree(&mut sim, "start");
+    sim.run_for(40.0);
+    let before = same_agreement(&sim);
+    let cut = sim.t;
+    sim.restart_vehicle(1);
+    let noticed = sim.run_until(5.0, |s| {
+        s.seen[1]
+            .texts
+            .iter()
+            .any(|(t, x)| *t >= cut && x.starts_with("autopilot restarted"))
+    });
+    assert!(noticed, "not noticed\n{}", sim.texts());
+    let t_noticed = sim.t - cut;
+    let agreed = sim.run_until(10.0, |s| {
+        let a = agreements(s);
+        a.len() == 3
+            && a.iter()
+                .all(|b| b.round > before.round && b.digest == a[0].digest)
+    });
+    assert!(agreed, "no re-agreement\n{}", sim.texts());
+    let t_agreed = sim.t - cut;
+    let said: Vec<String> = sim.seen[1]
+        .texts
+        .iter()
+        .filter(|(t, _)| *t >= cut)
+        .map(|(t, x)| format!("{:.1}: {x}", t - cut))
+        .collect();
+    println!(
+        "SITL restart under UAV 2's daemon: noticed {t_noticed:.1} s after, re-agreed (round {} -> {}) {t_agreed:.1} s after; it said {said:?}",
+        before.round,
+        same_agreement(&sim).round
+    );
+    assert!(
+        !said.iter().any(|x| x.contains("clock jumped")),
+        "a restart is not a clock jump: {said:?}"
+    );
+    // The ground station puts the lists back, as after any autopilot restart.
+    let area = sc.area.map_or(
+        (
+            cotiming::geom::V2::zeros(),
+            cotiming::geom::V2::new(5000.0, 5000.0),
+        ),
+        |a| (a.min, a.max),
+    );
+    let threats: Vec<_> = sc.threats.iter().map(|&h| (h, KEEP_OUT_M)).collect();
+    let fence = sim.fence_items(area, &threats);
+    sim.upload_mission(sc.uavs[0].vehicle.target);
+    sim.upload_fence(1, &fence);
+    let flown = fly_to_the_end(&mut sim, &sc, "after a SITL restart");
+    assert_eq!(flown.errors.len(), 3);
+}

@@ -82,13 +82,17 @@ def terminate(proc):
 class Sitl:
     """A running cotiming-sitl; use as a context manager."""
 
-    def __init__(self, vehicles=1, speedup="1", extra=(), base_port=None):
+    def __init__(self, vehicles=1, speedup="1", extra=(), base_port=None, prefix=(), host="127.0.0.1"):
+        """`prefix`: what to run it under (`ip netns exec NS`); `host`: the address it binds."""
         if not os.path.exists(SITL):
             raise RuntimeError(SITL + " is missing: run `cargo build --release` first")
         self.base = base_port or free_base_port(vehicles)
         self.vehicles = vehicles
-        self.args = [
+        self.host = host
+        self.args = list(prefix) + [
             SITL,
+            "--bind",
+            host,
             "--vehicles",
             str(vehicles),
             "--base-port",
@@ -125,14 +129,16 @@ class Daemon:
     """A running `cotiming daemon` for vehicle `sysid` of a Sitl, with its files in `workdir`
     (kept across restarts, as on a companion computer); use as a context manager."""
 
-    def __init__(self, sitl, sysid=1, workdir=None, params=None, extra_config="", autopilot=None):
+    def __init__(self, sitl, sysid=1, workdir=None, params=None, extra_config="", autopilot=None, prefix=()):
         self.sysid = sysid
+        self.prefix = list(prefix)
+        local = "127.0.0.1" if sitl.host == "127.0.0.1" else "0.0.0.0"
         self.workdir = workdir or tempfile.mkdtemp(prefix="cotiming-daemon-")
         self.config = os.path.join(self.workdir, "uav%d.toml" % sysid)
         lines = [
             "system_id = %d" % sysid,
-            'autopilot = "%s"' % (autopilot or "127.0.0.1:%d" % sitl.port(sysid)),
-            'bind = "127.0.0.1:0"',
+            'autopilot = "%s"' % (autopilot or "%s:%d" % (sitl.host, sitl.port(sysid))),
+            'bind = "%s:0"' % local,
             "origin = [40.2338, -111.6585, 1387.0]",
             'params_file = "uav%d.params"' % sysid,
             'state_file = "uav%d.state"' % sysid,
@@ -152,7 +158,7 @@ class Daemon:
     def start(self):
         self.log = open(self.log_path, "ab")
         self.proc = subprocess.Popen(
-            [COTIMING, "daemon", "--config", self.config, "--state-dir", self.workdir],
+            self.prefix + [COTIMING, "daemon", "--config", self.config, "--state-dir", self.workdir],
             stdout=self.log,
             stderr=subprocess.STDOUT,
         )
@@ -185,11 +191,11 @@ class Daemon:
         return False
 
 
-def connect(port, sysid=255, compid=190, wait=True):
+def connect(port, sysid=255, compid=190, wait=True, host="127.0.0.1"):
     """A GCS-like pymavlink connection to a vehicle's endpoint, after its first heartbeat."""
     load_dialect()
     conn = mavutil.mavlink_connection(
-        "udpout:127.0.0.1:%d" % port, source_system=sysid, source_component=compid, dialect="cotiming"
+        "udpout:%s:%d" % (host, port), source_system=sysid, source_component=compid, dialect="cotiming"
     )
     # A large receive buffer, so a test that falls behind a fast simulator for a moment (two
     # cores shared with the simulator and a daemon) catches up instead of losing telemetry.

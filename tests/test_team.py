@@ -93,10 +93,11 @@ def free_udp_port():
 class Monitor(threading.Thread):
     """A silent peer on the team link: decodes everything the daemons send to all peers."""
 
-    def __init__(self):
+    def __init__(self, host="127.0.0.1"):
         super().__init__(daemon=True)
+        self.host = host
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind(("127.0.0.1", 0))
+        self.sock.bind((host, 0))
         self.sock.settimeout(0.2)
         self.port = self.sock.getsockname()[1]
         self.parser = mav.MAVLink(None)

@@ -78,6 +78,48 @@ impl LinkWatch {
     }
 }
 
+/// Boot time going back by more than this (ms) is a restart, not jitter.
+pub const RESTART_BACK_MS: u32 = 2_000;
+
+/// Notices an autopilot that restarted under the daemon (a SITL started again, a flight
+/// controller rebooted, too fast for the link to be declared lost): its boot time in
+/// SYSTEM_TIME goes back, and stays back on the next report (a single frame going back, a
+/// forged or damaged one, is not believed). Pure: wall time is an argument.
+#[derive(Debug, Clone, Default)]
+pub struct BootWatch {
+    last: Option<u32>,
+    /// A boot time that went back, waiting for a second report to agree: (boot ms, wall s).
+    candidate: Option<(u32, f64)>,
+}
+
+impl BootWatch {
+    /// The boot time of a SYSTEM_TIME received at `now`: `Some((before_ms, after_ms))` once a
+    /// restart is certain.
+    pub fn on_boot_ms(&mut self, now: f64, ms: u32) -> Option<(u32, u32)> {
+        let Some(last) = self.last else {
+            self.last = Some(ms);
+            return None;
+        };
+        if ms.saturating_add(RESTART_BACK_MS) >= last {
+            self.candidate = None;
+            self.last = Some(last.max(ms));
+            return None;
+        }
+        match self.candidate {
+            // Advanced since the first report at up to 100x the wall clock (a fast SITL).
+            Some((c, at)) if ms >= c && ((ms - c) as f64) <= (now - at).max(0.0) * 1e5 + 2e3 => {
+                self.candidate = None;
+                self.last = Some(ms);
+                Some((last, ms))
+            }
+            _ => {
+                self.candidate = Some((ms, now));
+                None
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -123,5 +165,25 @@ mod tests {
         // Then silence: lost 3 s after the last frame.
         assert_eq!(w.tick(11.85).1, None);
         assert_eq!(w.tick(12.95).1, Some(LinkEvent::Lost));
+    }
+
+    #[test]
+    fn a_restart_is_boot_time_going_back_and_staying_back() {
+        let mut w = BootWatch::default();
+        assert_eq!(w.on_boot_ms(0.0, 300_000), None);
+        assert_eq!(w.on_boot_ms(1.0, 301_000), None);
+        // Jitter, and a single frame far back (forged or damaged): nothing.
+        assert_eq!(w.on_boot_ms(2.0, 300_500), None);
+        assert_eq!(w.on_boot_ms(2.1, 1_000), None);
+        assert_eq!(w.on_boot_ms(3.0, 303_000), None);
+        // Restarted: back, and the next report agrees.
+        assert_eq!(w.on_boot_ms(10.0, 500), None);
+        assert_eq!(w.on_boot_ms(11.0, 1_500), Some((303_000, 1_500)));
+        assert_eq!(w.on_boot_ms(12.0, 2_500), None);
+        // The same at 20x (a fast SITL): boot time runs ahead of the wall clock.
+        let mut w = BootWatch::default();
+        w.on_boot_ms(0.0, 600_000);
+        assert_eq!(w.on_boot_ms(1.0, 100), None);
+        assert_eq!(w.on_boot_ms(1.1, 2_100), Some((600_000, 2_100)));
     }
 }

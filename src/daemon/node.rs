@@ -14,7 +14,7 @@ use crate::daemon::COMPONENT;
 use crate::daemon::config::DaemonConfig;
 use crate::daemon::endpoint::Gate;
 use crate::daemon::flight::{Flight, FlightConfig, Out, PlanJob};
-use crate::daemon::heartbeat::{self, LinkEvent, LinkWatch};
+use crate::daemon::heartbeat::{self, BootWatch, LinkEvent, LinkWatch};
 use crate::daemon::param_server::{ParamOut, ParamServer};
 use crate::daemon::params::CoopParams;
 use crate::daemon::planner::{Candidates, PlanError};
@@ -120,6 +120,7 @@ pub struct Node {
     has_geojson: bool,
     /// MAVLink 2 signing of the team link, when a key is configured.
     team_signing: Option<Signing>,
+    boot: BootWatch,
 }
 
 impl Node {
@@ -172,6 +173,7 @@ impl Node {
                 .as_ref()
                 .and_then(|t| t.signing.as_ref())
                 .map(|s| Signing::new(s.key.clone(), s.link_id, 0.0)),
+            boot: BootWatch::default(),
         }
     }
 
@@ -348,6 +350,42 @@ impl Node {
         }
     }
 
+    /// The autopilot restarted (a SITL started again, a reboot quicker than the link timeout):
+    /// it has forgotten the streams asked of it and may hold other lists, and its clock starts
+    /// again. Said; the streams are asked again, the stores read again, the clock guard starts
+    /// afresh (so the new boot is not a "jump"), and in a mission the team re-agrees.
+    fn autopilot_restarted(
+        &mut self,
+        now: f64,
+        before_ms: u32,
+        after_ms: u32,
+        fx: &mut Vec<Effect>,
+    ) {
+        self.say(
+            MavSeverity::MAV_SEVERITY_WARNING,
+            &format!(
+                "autopilot restarted (boot time back from {:.1} s to {:.1} s): reading its mission and fence again{}",
+                before_ms as f64 * 1e-3,
+                after_ms as f64 * 1e-3,
+                if self.flight.in_mission() {
+                    "; re-agreeing from where the aircraft is"
+                } else {
+                    ""
+                }
+            ),
+            fx,
+        );
+        self.clock = ClockGuard::default();
+        for m in self.streams.on_link_up() {
+            self.send_autopilot(&m, fx);
+        }
+        for up in [false, true] {
+            let out = self.sync.on_link(now, up);
+            self.sync_out(now, out, fx);
+        }
+        self.flight.on_autopilot_restart();
+    }
+
     fn link_event(&mut self, now: f64, e: LinkEvent, fx: &mut Vec<Effect>) {
         if e == LinkEvent::Up {
             self.say_notices(now, true, fx);
@@ -451,6 +489,11 @@ impl Node {
                 }
             } else {
                 self.watch.alive(now);
+            }
+            if let Some(MavMessage::SYSTEM_TIME(st)) = &msg
+                && let Some((before, after)) = self.boot.on_boot_ms(now, st.time_boot_ms)
+            {
+                self.autopilot_restarted(now, before, after, fx);
             }
             if let Some(m) = &msg {
                 if let Some(tel) = self.telemetry.on_message(m) {

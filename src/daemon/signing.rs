@@ -29,6 +29,8 @@ pub const REPLAY_WINDOW: usize = 64;
 /// A frame this much (10 us units: 1 s) older than its stream's newest is a replay, seen or not.
 pub const REORDER_MAX: u64 = 100_000;
 const SIGNED: u8 = 0x01;
+/// A key file is 64 hex digits and a line end: anything much longer is not one.
+const KEY_FILE_MAX: u64 = 128;
 const SIGNATURE_LEN: usize = 13;
 
 /// A 32-byte secret key. Never printed: `Debug` says only that it is one.
@@ -70,6 +72,13 @@ impl Key {
             why: e.to_string(),
         };
         let meta = std::fs::metadata(path).map_err(unreadable)?;
+        // A device or a pipe (/dev/zero, say) would be read for ever.
+        if !meta.is_file() || meta.len() > KEY_FILE_MAX {
+            return Err(KeyError::Malformed {
+                path: shown,
+                why: format!("not a file of at most {KEY_FILE_MAX} bytes"),
+            });
+        }
         #[cfg(unix)]
         {
             use std::os::unix::fs::PermissionsExt;
@@ -80,7 +89,12 @@ impl Key {
         }
         #[cfg(not(unix))]
         let _ = meta;
-        let text = std::fs::read(path).map_err(unreadable)?;
+        let mut text = Vec::new();
+        std::fs::File::open(path)
+            .and_then(|f| {
+                std::io::Read::read_to_end(&mut std::io::Read::take(f, KEY_FILE_MAX + 1), &mut text)
+            })
+            .map_err(unreadable)?;
         Key::parse(&text).map_err(|why| KeyError::Malformed { path: shown, why })
     }
 

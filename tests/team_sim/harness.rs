@@ -127,6 +127,10 @@ pub struct Sim {
     /// When on, every team datagram sent is kept here: (time, from, to, bytes), as a
     /// listener on the network would capture them.
     pub tap: Option<Vec<Tapped>>,
+    /// How each vehicle was made (start, wind), to make it again.
+    made: Vec<(Start, Wind)>,
+    /// Each vehicle's unix time at its boot (us).
+    epochs: Vec<u64>,
 }
 
 /// Vehicle `i`'s MAVLink endpoint (0-based), as its daemon's `autopilot` names it.
@@ -217,6 +221,7 @@ impl Sim {
         let mut vehicles = Vec::new();
         let mut nodes = Vec::new();
         let mut cfgs = Vec::new();
+        let mut made = Vec::new();
         for (i, u) in sc.uavs.iter().enumerate() {
             let start = Start {
                 north: u.vehicle.start.x,
@@ -239,6 +244,7 @@ impl Sim {
                 Err(e) => panic!("{e}"),
             };
             vehicles.push(v);
+            made.push((start, wind(i)));
             let mut p: Vec<(&str, f64)> = common.to_vec();
             p.extend(params.get(i).cloned().unwrap_or_default());
             let cfg = daemon_config(i, n, &p);
@@ -269,6 +275,8 @@ impl Sim {
             ap_rng: Rng(0x5DEE_CE66_D1CE_4E5B),
             ap_dropped: 0,
             tap: None,
+            epochs: vec![EPOCH_US; made.len()],
+            made,
         }
     }
 
@@ -456,6 +464,28 @@ impl Sim {
         let mut node = Node::new(cfg, p, resume);
         node.set_unix_epoch(EPOCH_US as f64 * 1e-6);
         self.nodes[i] = Some(node);
+    }
+
+    /// Vehicle `i`'s autopilot restarts (a SITL process started again): a new vehicle at its
+    /// start, boot time from 0, the unix clock going on, and its mission and fence lists empty.
+    pub fn restart_vehicle(&mut self, i: usize) {
+        let (start, wind) = self.made[i].clone();
+        let origin = self.frame.origin();
+        let epoch = EPOCH_US + (self.t * 1e6).round() as u64;
+        self.epochs[i] = epoch;
+        self.vehicles[i] = match Vehicle::new(
+            i as u8 + 1,
+            Airframe::aerosonde(),
+            origin,
+            start,
+            wind,
+            &Design::default(),
+            epoch,
+            1.0,
+        ) {
+            Ok(v) => v,
+            Err(e) => panic!("{e}"),
+        };
     }
 
     /// Every daemon signs its team frames with `key` (link id: its index) and refuses
@@ -700,7 +730,7 @@ impl Sim {
         let pos = V2::new(s.pos.x, s.pos.y);
         let v = s.vel_ned();
         let vel = V2::new(v.x, v.y);
-        let now = EPOCH_US as f64 * 1e-6 + self.vehicles[i].t();
+        let now = self.epochs[i] as f64 * 1e-6 + self.vehicles[i].t();
         let seen = &mut self.seen[i];
         if let Some((pt, pp, pv)) = seen.prev {
             let e = pp - self.target;

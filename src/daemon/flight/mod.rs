@@ -203,6 +203,9 @@ pub struct Flight {
     /// The end-of-mission mode asked for and not yet seen: (mode, name, tries, next try at,
     /// vehicle s).
     end: Option<(u32, &'static str, u32, f64)>,
+    /// The autopilot restarted mid-mission: hold and re-agree from the first position report
+    /// of the new boot.
+    replan_on_fix: bool,
 }
 
 impl Flight {
@@ -256,6 +259,7 @@ impl Flight {
             start_pending: None,
             said_in_mission: false,
             end: None,
+            replan_on_fix: false,
         }
     }
 
@@ -518,7 +522,8 @@ impl Flight {
         out
     }
 
-    fn in_mission(&self) -> bool {
+    /// Whether a team mission is being flown (agreed or being agreed).
+    pub fn in_mission(&self) -> bool {
         matches!(self.mission, Mission::Active { .. })
     }
 

@@ -23,6 +23,14 @@ impl Flight {
         out
     }
 
+    /// The autopilot restarted under the daemon (its boot time went back): wherever the new
+    /// boot finds the aircraft, the plan it flew is no longer where it is, so in a mission it
+    /// holds and the team re-agrees from its first position report.
+    pub fn on_autopilot_restart(&mut self) {
+        self.replan_on_fix =
+            self.in_mission() && !matches!(self.mission, Mission::Active { arrived: true, .. });
+    }
+
     /// A measurement: tracking, arrival, the clock rate, falling behind, retries.
     pub fn on_telemetry(&mut self, now: f64, tel: Telemetry) -> Vec<Out> {
         let mut out = Vec::new();
@@ -38,6 +46,10 @@ impl Flight {
             self.update_ready();
         }
         self.pilot.set_air(tel.eas_per_tas, tel.wind);
+        if std::mem::take(&mut self.replan_on_fix) {
+            self.hold_here(&tel.m);
+            self.new_round(now, &mut out);
+        }
         let actions = self.pilot.on_measurement(&tel.m);
         if tel.mode == Some(GUIDED) {
             self.saw_guided = true;

@@ -174,6 +174,11 @@ fn a_key_file_others_can_read_is_refused() {
         "the error must not echo the file: {e}"
     );
     assert!(matches!(
+        Key::load(Path::new("/dev/zero")),
+        Err(KeyError::Malformed { .. })
+    ));
+    assert!(matches!(Key::load(&dir), Err(KeyError::Malformed { .. })));
+    assert!(matches!(
         Key::load(&dir.join("missing.key")),
         Err(KeyError::Unreadable { .. })
     ));
