@@ -20,8 +20,9 @@ import time
 
 
 class LossyRelay:
-    def __init__(self, target_port, loss=0.0, dup=0.0, max_delay=0.0, seed=1, host="127.0.0.1"):
-        self.target = (host, target_port)
+    def __init__(self, target_port, loss=0.0, dup=0.0, max_delay=0.0, seed=1, host="127.0.0.1", target_host=None):
+        """Listens on `host`; forwards to `target_host` (default: `host`) at `target_port`."""
+        self.target = (target_host or host, target_port)
         # Each way has its own generator, so one way's traffic does not shift the other's.
         self.rng = {"up": random.Random(seed * 2 + 1), "down": random.Random(seed * 2 + 2)}
         self.loss, self.dup, self.max_delay = loss, dup, max_delay

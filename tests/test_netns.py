@@ -4,6 +4,10 @@ reordering) and loss on every UAV's link each way. The team link is MAVLink 2 si
 crosses a real network stack, addresses and all, not loopback: the simultaneous mission must be
 agreed and flown on time as on loopback.
 
+Where the kernel has no netem (this sandbox's: "Specified qdisc kind is unknown"), the loss,
+delay and reordering go on the team link only, through one seeded relay per ordered pair of
+daemons (tests/lossy_relay.py, on the ground station's host), and the test says so.
+
 Needs root (or CAP_NET_ADMIN) and iproute2; where the machine refuses to create namespaces the
 test is skipped, saying so.
 
@@ -19,6 +23,7 @@ import unittest
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
+from lossy_relay import LossyRelay  # noqa: E402
 from sitl_harness import Daemon, Sitl, connect  # noqa: E402
 from test_team import TEAM, Monitor, TeamRun, mav  # noqa: E402
 
@@ -27,6 +32,7 @@ NET = "10.77.%d" % (os.getpid() % 200 + 20)
 SITL_IP = NET + ".1"
 GCS_IP = NET + ".254"
 NETEM = ["delay", "10ms", "3ms", "loss", "3%"]
+RELAY = dict(loss=0.05, dup=0.02, max_delay=0.02)
 
 
 def ip(*args, ns=None):
@@ -43,6 +49,8 @@ class Hosts:
     def __init__(self):
         self.made = []
         self.br = PREFIX + "-br"
+        self.netem = True
+        self.why_no_netem = None
 
     def add(self, name, addr, netem):
         ns = "%s-%s" % (PREFIX, name)
@@ -56,14 +64,25 @@ class Hosts:
         ip("link", "set", "lo", "up", ns=ns)
         ip("addr", "add", addr + "/24", "dev", a, ns=ns)
         ip("link", "set", a, "up", ns=ns)
-        if netem:
+        if netem and self.netem:
             # Each way: out of the host, and out of the bridge towards it.
             for where, dev in ((ns, a), (self.br, b)):
-                subprocess.run(["ip", "netns", "exec", where, "tc", "qdisc", "add", "dev", dev, "root", "netem"]
-                               + NETEM, check=True, capture_output=True)
+                r = subprocess.run(["ip", "netns", "exec", where, "tc", "qdisc", "add", "dev", dev, "root", "netem"]
+                                   + NETEM, capture_output=True, text=True)
+                if r.returncode != 0:
+                    self.netem = False
+                    self.why_no_netem = r.stderr.strip()
+                    break
         return ["ip", "netns", "exec", ns]
 
     def __enter__(self):
+        try:
+            return self._make()
+        except BaseException:
+            self.__exit__()
+            raise
+
+    def _make(self):
         ip("netns", "add", self.br)
         self.made.append(self.br)
         ip("link", "add", "br0", "type", "bridge", ns=self.br)
@@ -109,9 +128,22 @@ class NetnsTeamRun(TeamRun):
         self.monitor = Monitor(host=GCS_IP)
         self.monitor.start()
         key = os.urandom(32).hex()
+        # The monitor checks the signatures (pymavlink's own signing): what it decodes passed.
+        self.monitor.parser.signing.secret_key = bytes.fromhex(key)
+        self.relays = {}
+        if not h.netem:
+            for i in range(1, 4):
+                for j in range(1, 4):
+                    if i != j:
+                        r = LossyRelay(14600, loss=RELAY["loss"], dup=RELAY["dup"], max_delay=RELAY["max_delay"],
+                                       seed=10 * i + j, host=GCS_IP, target_host="%s.%d" % (NET, 10 + j))
+                        self.relays[(i, j)] = r.__enter__()
         self.daemons = []
         for i in range(1, 4):
-            peers = ['"%s.%d:14600"' % (NET, 10 + j) for j in range(1, 4) if j != i]
+            if self.relays:
+                peers = ['"%s:%d"' % (GCS_IP, self.relays[(i, j)].port) for j in range(1, 4) if j != i]
+            else:
+                peers = ['"%s.%d:14600"' % (NET, 10 + j) for j in range(1, 4) if j != i]
             peers.append('"%s:%d"' % (GCS_IP, self.monitor.port))
             workdir = tempfile.mkdtemp(prefix="cotiming-netns-")
             with open(os.path.join(workdir, "team.key"), "w") as f:
@@ -127,6 +159,12 @@ class NetnsTeamRun(TeamRun):
             g.target_system = k + 1
         return self
 
+    def __exit__(self, *exc):
+        super().__exit__(*exc)
+        for r in self.relays.values():
+            r.__exit__(*exc)
+        return False
+
 
 class SeparateHosts(unittest.TestCase):
     def test_a_signed_team_on_separate_hosts_through_netem_arrives_on_time(self):
@@ -138,18 +176,30 @@ class SeparateHosts(unittest.TestCase):
                 run.prepare(self)
                 w, t_agree = run.start(self)
                 a = run.check_agreement(self, w)
-                print("separate hosts (netem %s each way, signed): agreed in %.2f s of wall time (round %d)"
-                      % (" ".join(NETEM), t_agree, a["round"]))
+                if hosts.netem:
+                    how = "netem %s each way on every link" % " ".join(NETEM)
+                else:
+                    how = ("no netem in this kernel (%s): team link through relays, %s each way"
+                           % (hosts.why_no_netem, RELAY))
+                print("separate hosts (%s; signed): agreed in %.2f s of wall time (round %d)" % (how, t_agree, a["round"]))
                 ok = w.until(lambda w: all(s == mav.COOP_STATE_ARRIVED for s in w.states()), 600 / 10 + 60)
                 self.assertTrue(ok, "%s\n%s" % (w.summary(), run.outputs()))
                 w.until(lambda w: False, 0.5)
                 errs = run.check_arrivals(self, w, label="separate hosts")
                 out = run.outputs()
                 self.assertNotIn("panicked", out)
-                # The monitor is no teammate: it never signs, so nothing it could send is taken,
-                # and every daemon's frames reached it signed.
-                self.assertTrue(all(m.get_signed() for _, _, m in run.monitor.of("COOP_PEER")))
+                # Every frame the monitor decoded passed pymavlink's signature check, and none failed.
+                peers = run.monitor.of("COOP_PEER")
+                sig = run.monitor.parser.signing
+                print("monitor: %d COOP_PEER, signatures good %d, bad %d" % (len(peers), sig.goodsig_count, sig.badsig_count))
+                self.assertTrue(peers and all(m.get_signed() for _, _, m in peers))
+                self.assertEqual(sig.badsig_count, 0)
                 print("separate hosts: arrival errors %s s" % ["%+.2f" % e for e in errs])
+                if run.relays:
+                    dropped = sum(r.stats["dropped"] for r in run.relays.values())
+                    sent = sum(r.stats["up"] + r.stats["down"] for r in run.relays.values())
+                    print("team link relays: %d of %d datagrams dropped" % (dropped, sent))
+                    self.assertGreater(dropped, 0)
 
 
 if __name__ == "__main__":
