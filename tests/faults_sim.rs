@@ -285,3 +285,56 @@ fn a_sitl_restart_under_the_daemon_is_noticed_and_re_planned() {
     let flown = fly_to_the_end(&mut sim, &sc, "after a SITL restart");
     assert_eq!(flown.errors.len(), 3);
 }
+
+/// A wind the airframe cannot fly every leg of the plan in (14 m/s against 20-28 m/s over
+/// ground and 15-35 m/s of airspeed): coordination functions are built in still air, so the
+/// plan is flown, but said to need airspeeds outside the limits, not found out as lateness. In
+/// still air the same mission says nothing of the kind.
+#[test]
+fn a_wind_beyond_the_airframe_is_said_when_the_plan_is_flown() {
+    use cotiming_sitl::model::V3;
+    use cotiming_sitl::wind::Wind;
+    let said = |sim: &Sim| -> Vec<String> {
+        sim.seen
+            .iter()
+            .flat_map(|s| s.texts.iter())
+            .filter(|(_, x)| x.contains("needs airspeeds"))
+            .map(|(_, x)| x.clone())
+            .collect()
+    };
+    let (mut calm, _) = paper_sim("simultaneous", Net::new(23, 0.0, 0.0, 0.01));
+    start_and_agree(&mut calm, "calm");
+    calm.run_for(5.0);
+    assert!(said(&calm).is_empty(), "{:?}", said(&calm));
+    let sc = scenario("simultaneous");
+    let mut common = common_params(&sc);
+    common.push(("COOP_TURN_RATE", 10.0));
+    let mut sim = Sim::new_in_wind(
+        &sc,
+        &common,
+        &timing_params(&sc),
+        Net::new(24, 0.0, 0.0, 0.01),
+        |_| Wind::new(V3::new(-14.0, 0.0, 0.0), None, 1),
+    );
+    sim.upload_mission(sc.uavs[0].vehicle.target);
+    let area = sc.area.map_or(
+        (
+            cotiming::geom::V2::zeros(),
+            cotiming::geom::V2::new(5000.0, 5000.0),
+        ),
+        |a| (a.min, a.max),
+    );
+    let threats: Vec<_> = sc.threats.iter().map(|&h| (h, KEEP_OUT_M)).collect();
+    let fence = sim.fence_items(area, &threats);
+    for i in 0..3 {
+        sim.upload_fence(i, &fence);
+    }
+    wait_ready(&mut sim);
+    // The wind estimate settles before the start.
+    sim.run_for(10.0);
+    start_and_agree(&mut sim, "14 m/s wind");
+    sim.run_for(5.0);
+    let warned = said(&sim);
+    println!("14 m/s wind: {warned:?}");
+    assert!(!warned.is_empty(), "{}", sim.texts());
+}

@@ -132,12 +132,15 @@ class Daemon:
     def __init__(self, sitl, sysid=1, workdir=None, params=None, extra_config="", autopilot=None, prefix=()):
         self.sysid = sysid
         self.prefix = list(prefix)
-        local = "127.0.0.1" if sitl.host == "127.0.0.1" else "0.0.0.0"
+        # The autopilot's host: a Sitl's, or loopback for anything else with a `port` (an
+        # ArduPlane endpoint, say).
+        host = getattr(sitl, "host", "127.0.0.1")
+        local = "127.0.0.1" if host == "127.0.0.1" else "0.0.0.0"
         self.workdir = workdir or tempfile.mkdtemp(prefix="cotiming-daemon-")
         self.config = os.path.join(self.workdir, "uav%d.toml" % sysid)
         lines = [
             "system_id = %d" % sysid,
-            'autopilot = "%s"' % (autopilot or "%s:%d" % (sitl.host, sitl.port(sysid))),
+            'autopilot = "%s"' % (autopilot or "%s:%d" % (host, sitl.port(sysid))),
             'bind = "%s:0"' % local,
             "origin = [40.2338, -111.6585, 1387.0]",
             'params_file = "uav%d.params"' % sysid,

@@ -86,6 +86,27 @@ pub struct Plan {
     pub members: u32,
 }
 
+/// The least and most airspeed (EAS, m/s) flying `path` at its ground speed takes in `wind`
+/// (m/s, the way it blows), sampled once a second along it. Coordination functions are built
+/// in still air (the paper's model), so a plan the airframe cannot fly in this wind must be
+/// said when it is flown, not found out as lateness.
+pub fn airspeeds_needed(path: &Path, wind: V2, eas_per_tas: f64) -> (f64, f64) {
+    let d = path.duration();
+    let n = if d.is_finite() {
+        (d.ceil() as usize).clamp(1, 100_000)
+    } else {
+        1
+    };
+    let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
+    for k in 0..=n {
+        let r = path.sample(d * k as f64 / n as f64);
+        let eas = (crate::geom::unit(r.heading) * r.speed - wind).norm() * eas_per_tas;
+        lo = lo.min(eas);
+        hi = hi.max(eas);
+    }
+    (lo, hi)
+}
+
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum PlanError {
     #[error("path planner: {0}")]
@@ -593,6 +614,29 @@ mod tests {
         assert_eq!(
             smooth(&c, 99, 100.0, 0.0, 0.0, 0.0, &[], (0, 0, 0)).unwrap_err(),
             PlanError::NoSuchPiece(99)
+        );
+    }
+
+    /// North then east at 24 m/s over ground in 5 m/s blowing east: 24.5 m/s of air on the
+    /// first leg, 19 on the second, and within 24 +- 5 through the smoothed turn (which may
+    /// swing past north first).
+    #[test]
+    fn the_airspeeds_a_path_needs_in_wind() {
+        let route = crate::dts::Route::new(&[
+            V2::new(0.0, 0.0),
+            V2::new(3000.0, 0.0),
+            V2::new(3000.0, 3000.0),
+        ])
+        .unwrap();
+        let path = route.smooth(24.0, 8f64.to_radians()).unwrap();
+        let (lo, hi) = airspeeds_needed(&path, V2::new(0.0, 5.0), 1.0);
+        assert!((lo - 19.0).abs() < 0.01, "{lo}");
+        assert!(hi >= 24.0f64.hypot(5.0) - 0.01 && hi <= 29.0, "{hi}");
+        // Still air: the ground speed; at altitude EAS is less than TAS.
+        let (lo, hi) = airspeeds_needed(&path, V2::zeros(), 0.9);
+        assert!(
+            (lo - 21.6).abs() < 1e-9 && (hi - 21.6).abs() < 1e-9,
+            "{lo} {hi}"
         );
     }
 }

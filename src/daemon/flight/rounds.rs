@@ -322,6 +322,8 @@ impl Flight {
         // Where the plan flown will have the aircraft: on a straight long enough for any entry
         // turn, else on the next straight, else (a plan of turns) wherever it is then. The
         // plan flown is kept until the team agrees, so a failed round leaves it in place.
+        // Each step down that chain is said: the new plan starts somewhere less good.
+        let mut fallback = None;
         let spliced = self.pilot.latest().and_then(|f| {
             planner::splice(&f.plan, t_from, min_straight, &w.keep_out)
                 .or_else(|| planner::splice(&f.plan, t_from, 0.0, &w.keep_out))
@@ -329,13 +331,27 @@ impl Flight {
                     if f.hold {
                         None
                     } else {
+                        fallback = Some(format!(
+                            "re-planning from mid-turn: plan {} has no straight left clear of the keep-outs",
+                            f.id
+                        ));
                         planner::state_at(&f.plan, t_from)
                     }
                 })
         });
+        if let Some(text) = fallback.filter(|_| spliced.is_some()) {
+            self.say(out, MavSeverity::MAV_SEVERITY_NOTICE, text);
+        }
         let start = match spliced {
             Some(s) => s,
             None => {
+                if self.pilot.latest().is_some() {
+                    self.say(
+                        out,
+                        MavSeverity::MAV_SEVERITY_NOTICE,
+                        "re-planning from a hold here: the plan flown cannot be joined".into(),
+                    );
+                }
                 self.hold_here(&tel.m);
                 let held = self
                     .pilot
@@ -668,6 +684,11 @@ impl Flight {
                 &w,
             )));
         }
+        let wind = self.pilot.wind();
+        let (need_lo, need_hi) =
+            planner::airspeeds_needed(&plan.path, wind, self.pilot.eas_per_tas());
+        let af = &self.cfg.airframe;
+        let outside = need_lo < af.airspeed_min - 0.5 || need_hi > af.airspeed_max + 0.5;
         self.pilot.fly(Flown {
             id: self.plan_id,
             plan,
@@ -675,6 +696,20 @@ impl Flight {
             radius: w.target.radius,
             hold: false,
         });
+        if outside {
+            self.say(
+                out,
+                MavSeverity::MAV_SEVERITY_WARNING,
+                format!(
+                    "plan {} in the wind of {:.1} m/s needs airspeeds {need_lo:.1}..{need_hi:.1} m/s, outside the airframe's {:.0}..{:.0}: \
+                     where it cannot it will drift off its time, and re-agree",
+                    self.plan_id,
+                    wind.norm(),
+                    af.airspeed_min,
+                    af.airspeed_max
+                ),
+            );
+        }
         // GUIDED first (the autopilot refuses guided setpoints otherwise), then the altitude,
         // then the first course and speed from the latest measurement.
         if self.tel.and_then(|t| t.mode) != Some(GUIDED) {
