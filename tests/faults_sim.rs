@@ -271,17 +271,7 @@ fn a_sitl_restart_under_the_daemon_is_noticed_and_re_planned() {
         "a restart is not a clock jump: {said:?}"
     );
     // The ground station puts the lists back, as after any autopilot restart.
-    let area = sc.area.map_or(
-        (
-            cotiming::geom::V2::zeros(),
-            cotiming::geom::V2::new(5000.0, 5000.0),
-        ),
-        |a| (a.min, a.max),
-    );
-    let threats: Vec<_> = sc.threats.iter().map(|&h| (h, KEEP_OUT_M)).collect();
-    let fence = sim.fence_items(area, &threats);
-    sim.upload_mission(sc.uavs[0].vehicle.target);
-    sim.upload_fence(1, &fence);
+    upload_lists(&mut sim, &sc, [1]);
     let flown = fly_to_the_end(&mut sim, &sc, "after a SITL restart");
     assert_eq!(flown.errors.len(), 3);
 }
@@ -316,19 +306,7 @@ fn a_wind_beyond_the_airframe_is_said_when_the_plan_is_flown() {
         Net::new(24, 0.0, 0.0, 0.01),
         |_| Wind::new(V3::new(-14.0, 0.0, 0.0), None, 1),
     );
-    sim.upload_mission(sc.uavs[0].vehicle.target);
-    let area = sc.area.map_or(
-        (
-            cotiming::geom::V2::zeros(),
-            cotiming::geom::V2::new(5000.0, 5000.0),
-        ),
-        |a| (a.min, a.max),
-    );
-    let threats: Vec<_> = sc.threats.iter().map(|&h| (h, KEEP_OUT_M)).collect();
-    let fence = sim.fence_items(area, &threats);
-    for i in 0..3 {
-        sim.upload_fence(i, &fence);
-    }
+    upload_lists(&mut sim, &sc, 0..3);
     wait_ready(&mut sim);
     // The wind estimate settles before the start.
     sim.run_for(10.0);

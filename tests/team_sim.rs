@@ -382,13 +382,7 @@ fn in_six_metres_a_second_of_wind_the_team_still_arrives_on_time() {
         Net::new(9, 0.0, 0.0, 0.01),
         |i| Wind::new(V3::new(3.0, -5.2, 0.0), Some(Dryden::LIGHT), 40 + i as u64),
     );
-    sim.upload_mission(sc.uavs[0].vehicle.target);
-    let area = (V2::zeros(), V2::new(5000.0, 5000.0));
-    let threats: Vec<(V2, f64)> = sc.threats.iter().map(|&h| (h, KEEP_OUT_M)).collect();
-    let fence = sim.fence_items(area, &threats);
-    for i in 0..3 {
-        sim.upload_fence(i, &fence);
-    }
+    upload_lists(&mut sim, &sc, 0..3);
     assert!(sim.run_until(10.0, |s| {
         (0..3).all(|i| s.node(i).flight().team().view() == 0b111)
     }));

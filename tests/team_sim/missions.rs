@@ -21,16 +21,26 @@ pub fn paper_uploaded(name: &str, net: Net) -> (Sim, cotiming::scenario::Scenari
     let mut common = common_params(&sc);
     common.push(("COOP_TURN_RATE", 10.0));
     let mut sim = Sim::new(&sc, &common, &timing_params(&sc), net);
+    upload_lists(&mut sim, &sc, 0..sc.uavs.len());
+    (sim, sc)
+}
+
+/// The mission (to every vehicle) and, to `vehicles`, the fence of the paper missions: the
+/// battle area and each radar site a [`KEEP_OUT_M`] keep-out.
+pub fn upload_lists(
+    sim: &mut Sim,
+    sc: &cotiming::scenario::Scenario,
+    vehicles: impl IntoIterator<Item = usize>,
+) {
     sim.upload_mission(sc.uavs[0].vehicle.target);
     let area = sc
         .area
         .map_or((V2::zeros(), V2::new(5000.0, 5000.0)), |a| (a.min, a.max));
     let threats: Vec<(V2, f64)> = sc.threats.iter().map(|&h| (h, KEEP_OUT_M)).collect();
     let fence = sim.fence_items(area, &threats);
-    for i in 0..sc.uavs.len() {
+    for i in vehicles {
         sim.upload_fence(i, &fence);
     }
-    (sim, sc)
 }
 
 /// [`paper_uploaded`], then run until every daemon has its world and sees the whole team.
