@@ -297,8 +297,7 @@ fn a_wind_beyond_the_airframe_is_said_when_the_plan_is_flown() {
     calm.run_for(5.0);
     assert!(said(&calm).is_empty(), "{:?}", said(&calm));
     let sc = scenario("simultaneous");
-    let mut common = common_params(&sc);
-    common.push(("COOP_TURN_RATE", 10.0));
+    let common = paper_common(&sc);
     let mut sim = Sim::new_in_wind(
         &sc,
         &common,

@@ -242,8 +242,7 @@ fn a_lost_teammate_is_dropped_the_rest_re_agree_and_it_is_re_admitted() {
 fn without_ids_new_missions_and_pop_up_threats_are_still_seen() {
     use cotiming::dialect::cotiming::{MavCmd, MavResult};
     let sc = scenario("simultaneous");
-    let mut common = common_params(&sc);
-    common.push(("COOP_TURN_RATE", 10.0));
+    let common = paper_common(&sc);
     let mut sim = Sim::new(
         &sc,
         &common,
@@ -373,8 +372,7 @@ fn in_six_metres_a_second_of_wind_the_team_still_arrives_on_time() {
     use cotiming_sitl::model::V3;
     use cotiming_sitl::wind::{Dryden, Wind};
     let sc = scenario("tight");
-    let mut common = common_params(&sc);
-    common.push(("COOP_TURN_RATE", 10.0));
+    let common = paper_common(&sc);
     let mut sim = Sim::new_in_wind(
         &sc,
         &common,

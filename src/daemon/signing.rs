@@ -207,24 +207,24 @@ impl Signing {
     /// `frame` (one unsigned MAVLink 2 frame, as `mavframe::encode` makes it) signed at `now`.
     /// Anything else comes back unchanged: the receiver will reject it, and say so.
     pub fn sign(&mut self, now: f64, frame: &[u8]) -> Vec<u8> {
-        let Some(mut raw) = raw_v2(frame) else {
-            return frame.to_vec();
-        };
-        if frame[2] & SIGNED != 0 {
+        let len = frame.get(1).map_or(0, |&n| n as usize);
+        if raw_v2(frame).is_none() || frame.len() != 12 + len || frame[2] & SIGNED != 0 {
             return frame.to_vec();
         }
         // The flags are inside the checksum: set the flag, then checksum again.
-        let len = frame[1] as usize;
         let mut bytes = frame[..10 + len].to_vec();
         bytes[2] |= SIGNED;
-        let extra = crate::dialect::cotiming::MavMessage::extra_crc(raw.message_id());
+        let msgid = u32::from_le_bytes([frame[7], frame[8], frame[9], 0]);
+        let extra = crate::dialect::cotiming::MavMessage::extra_crc(msgid);
         let crc = mavlink_core::calculate_crc(&bytes[1..], extra);
         bytes.extend_from_slice(&crc.to_le_bytes());
         self.timestamp = (self.timestamp + 1).max(self.clock(now));
         bytes.push(self.link_id);
         bytes.extend_from_slice(&self.timestamp.to_le_bytes()[..6]);
         bytes.extend_from_slice(&[0; 6]);
-        raw.as_mut_slice()[..bytes.len()].copy_from_slice(&bytes);
+        let Some(raw) = raw_v2(&bytes) else {
+            return frame.to_vec();
+        };
         let mut sig = [0u8; 6];
         raw.calculate_signature(&self.key.0, &mut sig);
         let n = bytes.len();

@@ -171,6 +171,23 @@ pub fn daemon_config(i: usize, n: usize, params: &[(&str, f64)]) -> DaemonConfig
     }
 }
 
+/// Vehicle `i` (0-based): an Aerosonde at `start` in `wind`, booted at unix `epoch_us`.
+fn vehicle(i: usize, origin: Geodetic, start: Start, wind: Wind, epoch_us: u64) -> Vehicle {
+    match Vehicle::new(
+        i as u8 + 1,
+        Airframe::aerosonde(),
+        origin,
+        start,
+        wind,
+        &Design::default(),
+        epoch_us,
+        1.0,
+    ) {
+        Ok(v) => v,
+        Err(e) => panic!("{e}"),
+    }
+}
+
 fn item(
     seq: u16,
     command: MavCmd,
@@ -230,21 +247,9 @@ impl Sim {
                 heading: u.vehicle.heading,
                 airspeed: 25.0,
             };
-            let v = match Vehicle::new(
-                i as u8 + 1,
-                Airframe::aerosonde(),
-                origin,
-                start,
-                wind(i),
-                &Design::default(),
-                EPOCH_US,
-                1.0,
-            ) {
-                Ok(v) => v,
-                Err(e) => panic!("{e}"),
-            };
-            vehicles.push(v);
-            made.push((start, wind(i)));
+            let w = wind(i);
+            vehicles.push(vehicle(i, origin, start, w.clone(), EPOCH_US));
+            made.push((start, w));
             let mut p: Vec<(&str, f64)> = common.to_vec();
             p.extend(params.get(i).cloned().unwrap_or_default());
             let cfg = daemon_config(i, n, &p);
@@ -473,19 +478,7 @@ impl Sim {
         let origin = self.frame.origin();
         let epoch = EPOCH_US + (self.t * 1e6).round() as u64;
         self.epochs[i] = epoch;
-        self.vehicles[i] = match Vehicle::new(
-            i as u8 + 1,
-            Airframe::aerosonde(),
-            origin,
-            start,
-            wind,
-            &Design::default(),
-            epoch,
-            1.0,
-        ) {
-            Ok(v) => v,
-            Err(e) => panic!("{e}"),
-        };
+        self.vehicles[i] = vehicle(i, origin, start, wind, epoch);
     }
 
     /// Every daemon signs its team frames with `key` (link id: its index) and refuses

@@ -17,12 +17,18 @@ pub const KEEP_OUT_M: f64 = 100.0;
 /// step: nothing downloaded yet.
 pub fn paper_uploaded(name: &str, net: Net) -> (Sim, cotiming::scenario::Scenario) {
     let sc = scenario(name);
-    // As configs/team: 10 deg/s, which the Aerosonde's 30 degree bank holds at 28 m/s.
-    let mut common = common_params(&sc);
-    common.push(("COOP_TURN_RATE", 10.0));
+    let common = paper_common(&sc);
     let mut sim = Sim::new(&sc, &common, &timing_params(&sc), net);
     upload_lists(&mut sim, &sc, 0..sc.uavs.len());
     (sim, sc)
+}
+
+/// The COOP_* values every UAV of a paper mission shares: the scenario's, and as configs/team
+/// 10 deg/s, which the Aerosonde's 30 degree bank holds at 28 m/s.
+pub fn paper_common(sc: &cotiming::scenario::Scenario) -> Vec<(&'static str, f64)> {
+    let mut common = common_params(sc);
+    common.push(("COOP_TURN_RATE", 10.0));
+    common
 }
 
 /// The mission (to every vehicle) and, to `vehicles`, the fence of the paper missions: the
