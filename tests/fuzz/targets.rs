@@ -196,34 +196,15 @@ pub fn team_link(data: &[u8]) {
 
 /// The SITL's endpoint: every frame a client could send to vehicle 1, stepped in between.
 pub fn sitl_endpoint(data: &[u8]) {
-    use cotiming::geodesy::Geodetic;
-    use cotiming_sitl::airframe::Airframe;
-    use cotiming_sitl::autopilot::Design;
     use cotiming_sitl::mission::Peer;
-    use cotiming_sitl::vehicle::{Start, Vehicle};
-    use cotiming_sitl::wind::Wind;
-    let Ok(origin) = Geodetic::new(40.2338, -111.6585, 1387.0) else {
+    use cotiming_sitl::vehicle::Vehicle;
+    // One vehicle is built and trimmed once per process and cloned per input: building it is
+    // the trim's solve, which would otherwise be most of each input's time.
+    static TEMPLATE: OnceLock<Option<Vehicle>> = OnceLock::new();
+    let Some(template) = TEMPLATE.get_or_init(sitl_vehicle) else {
         return;
     };
-    let start = Start {
-        north: 0.0,
-        east: 0.0,
-        altitude: 100.0,
-        heading: 0.0,
-        airspeed: 25.0,
-    };
-    let Ok(mut v) = Vehicle::new(
-        1,
-        Airframe::aerosonde(),
-        origin,
-        start,
-        Wind::calm(),
-        &Design::default(),
-        1_800_000_000_000_000,
-        1.0,
-    ) else {
-        return;
-    };
+    let mut v = template.clone();
     let mut b = Bytes::new(data);
     let mut t = 0.0;
     while b.left() > 0 {
@@ -246,6 +227,34 @@ pub fn sitl_endpoint(data: &[u8]) {
             );
         }
     }
+}
+
+/// The fuzzed SITL vehicle: an Aerosonde trimmed at 25 m/s, 100 m up, over the paper's origin.
+fn sitl_vehicle() -> Option<cotiming_sitl::vehicle::Vehicle> {
+    use cotiming::geodesy::Geodetic;
+    use cotiming_sitl::airframe::Airframe;
+    use cotiming_sitl::autopilot::Design;
+    use cotiming_sitl::vehicle::{Start, Vehicle};
+    use cotiming_sitl::wind::Wind;
+    let origin = Geodetic::new(40.2338, -111.6585, 1387.0).ok()?;
+    let start = Start {
+        north: 0.0,
+        east: 0.0,
+        altitude: 100.0,
+        heading: 0.0,
+        airspeed: 25.0,
+    };
+    Vehicle::new(
+        1,
+        Airframe::aerosonde(),
+        origin,
+        start,
+        Wind::calm(),
+        &Design::default(),
+        1_800_000_000_000_000,
+        1.0,
+    )
+    .ok()
 }
 
 /// The coordination-function decoder and the agreement machine: COOP_* messages from

@@ -93,6 +93,7 @@ fn wrap(v: Msgs) -> Out {
     v.into_iter().map(|(d, m)| (d, Reply::Msg(m))).collect()
 }
 
+#[derive(Clone)]
 pub struct Vehicle {
     pub sysid: u8,
     pub aircraft: Aircraft,
