@@ -285,3 +285,40 @@ fn a_team_link_flood_leaves_the_tracker_its_rate() {
     let flown = fly_to_the_end(&mut sim, &sc, "after a team-link flood");
     assert_eq!(flown.errors.len(), 3);
 }
+
+/// A stream of threat reports (unsigned team): 300 distinct small discs along the battle
+/// area's southern edge, "from UAV 2", 10 a second, at UAV 1 in flight. UAV 1 keeps at most
+/// `MAX_REPORTED_THREATS` of them, says it ignored the rest, and the team still arrives.
+#[test]
+fn a_stream_of_threat_reports_is_bounded_and_said() {
+    use cotiming::daemon::flight::rounds::MAX_REPORTED_THREATS;
+    let (mut sim, sc) = paper_sim("simultaneous", Net::new(44, 0.0, 0.0, 0.01));
+    start_and_agree(&mut sim, "threat stream");
+    sim.run_for(10.0);
+    let a = same_agreement(&sim);
+    let t0 = sim.t;
+    for k in 0..300u32 {
+        let g = sim.frame.to_geodetic([5.0, 10.0 + 15.0 * k as f64, 0.0]);
+        let circle = Circle {
+            lat_e7: (g.lat_deg * 1e7).round() as i32,
+            lon_e7: (g.lon_deg * 1e7).round() as i32,
+            radius: 2.0,
+        };
+        let m =
+            MavMessage::COOP_THREAT(wire::threat_chunks(a.mission, 1000 + k, &[circle]).remove(0));
+        sim.deliver_team(0, attacker(), &mavframe::encode(2, 191, 0, &m));
+        sim.run_for(0.1);
+    }
+    let kept = sim.node(0).flight().world().map_or(0, |w| w.keep_out.len());
+    let said = texts_since(&sim, 0, t0, "kept from teammates");
+    let rounds = same_agreement(&sim).round - a.round;
+    println!(
+        "threat stream: 300 reports in {:.0} s; UAV 1 plans around {kept} keep-outs (33 its own), {rounds} rounds since; said {:?}",
+        sim.t - t0,
+        said.first()
+    );
+    assert_eq!(kept, 33 + MAX_REPORTED_THREATS, "{}", sim.texts());
+    assert!(!said.is_empty(), "{}", sim.texts());
+    let flown = fly_to_the_end(&mut sim, &sc, "after a threat stream");
+    assert_eq!(flown.errors.len(), 3);
+}

@@ -55,6 +55,9 @@ pub const CLOCK_SKEW_S: f64 = 2.0;
 /// A mission's first round waits this long at most (wall s) for teammates that are heard but
 /// not ready yet (still downloading their mission, say), so they plan in it from the start.
 pub const START_WAIT_S: f64 = 2.0;
+/// Threat report chunks remembered to answer repeats without re-announcing them: (sender,
+/// report, chunk). Bounded, so that a stream of reports cannot grow the team's memory.
+pub const MAX_THREAT_CHUNKS_SEEN: usize = 1024;
 
 /// Where a team message goes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -191,6 +191,11 @@ impl Team {
             ),
         ));
         if self.threats_seen.insert((from, t.report, t.chunk)) {
+            // Bounded: the lowest report numbers (a sender's oldest) are forgotten first; one
+            // of those arriving again is a repeat the flight recognises by its position.
+            while self.threats_seen.len() > MAX_THREAT_CHUNKS_SEEN {
+                self.threats_seen.pop_first();
+            }
             let circles = wire::threat_circles(t);
             if !circles.is_empty() {
                 out.push(Event::Threats { from, circles });

@@ -786,3 +786,32 @@ fn implausible_functions_are_refused_and_the_real_one_still_counts() {
     let own = a.r.own.as_ref().expect("decided on the real function");
     assert!(own.1.is_ok(), "{:?}", own.1);
 }
+
+#[test]
+fn a_stream_of_threat_reports_is_announced_once_each_in_bounded_memory() {
+    let mut team = Team::new(1, 0b11);
+    let mut out = Vec::new();
+    let circle = [wire::Circle {
+        lat_e7: 402_338_000,
+        lon_e7: -1_116_585_000,
+        radius: 100.0,
+    }];
+    let mut announced = 0;
+    for report in 1..=5_000u32 {
+        for c in wire::threat_chunks(0, report, &circle) {
+            // Each sent twice, as a lost ACK makes the sender repeat it.
+            for _ in 0..2 {
+                out.clear();
+                team.receive(0.0, 2, &MavMessage::COOP_THREAT(c.clone()), &mut out);
+                announced += out
+                    .iter()
+                    .filter(|e| matches!(e, Event::Threats { .. }))
+                    .count();
+            }
+        }
+    }
+    assert_eq!(announced, 5_000);
+    assert_eq!(team.threats_seen.len(), MAX_THREAT_CHUNKS_SEEN);
+    // The newest are the ones remembered.
+    assert_eq!(team.threats_seen.last(), Some(&(2, 5_000, 0)));
+}

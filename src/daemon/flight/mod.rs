@@ -11,7 +11,7 @@
 //! coordination function, flies the new decision) whenever the world, the parameters or the
 //! team change, or it falls too far behind.
 
-mod rounds;
+pub mod rounds;
 mod status;
 mod tracking;
 
@@ -327,7 +327,10 @@ impl Flight {
         );
     }
 
-    fn set_guided(&self, out: &mut Vec<Out>) {
+    /// Asks for GUIDED. Until the vehicle reports it, a report of the mode it had (a heartbeat
+    /// already on its way) is not someone else taking the vehicle back.
+    fn set_guided(&mut self, out: &mut Vec<Out>) {
+        self.saw_guided = false;
         self.send(
             out,
             MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
@@ -451,17 +454,28 @@ impl Flight {
                     tracing::info!("reported {n} new threat(s) to the team");
                 }
             }
-            self.say(
-                &mut out,
-                MavSeverity::MAV_SEVERITY_INFO,
-                "mission or fence changed: re-agreeing".into(),
-            );
-            // The round starts once the stores are in step with the autopilot (at once when
-            // they are already), so it plans against what the autopilot holds.
-            if self.in_sync {
-                self.new_round(now, &mut out);
+            if let Mission::Active { arrived: true, .. } = self.mission {
+                // This UAV's part is flown: a new mission is flown when it is started, not
+                // because it was uploaded (teammates still flying re-agree on what was
+                // reported to them, with this UAV's arrival fixed).
+                self.say(
+                    &mut out,
+                    MavSeverity::MAV_SEVERITY_INFO,
+                    "mission or fence changed after the arrival: MISSION_START flies it".into(),
+                );
             } else {
-                self.round_when_synced = true;
+                self.say(
+                    &mut out,
+                    MavSeverity::MAV_SEVERITY_INFO,
+                    "mission or fence changed: re-agreeing".into(),
+                );
+                // The round starts once the stores are in step with the autopilot (at once
+                // when they are already), so it plans against what the autopilot holds.
+                if self.in_sync {
+                    self.new_round(now, &mut out);
+                } else {
+                    self.round_when_synced = true;
+                }
             }
         }
         self.try_resume(now, &mut out);

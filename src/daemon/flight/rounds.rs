@@ -6,6 +6,11 @@ use super::*;
 use crate::cf::Piece;
 use crate::team::{Agreement, Event, Offer, list};
 
+/// Teammates' pop-up threats kept (for as long as the daemon runs): each is planned around,
+/// so without a bound a teammate gone wrong (or a forger on an unsigned team) could grow the
+/// world, and every plan's time, without end. The paper's field has 33 threats.
+pub const MAX_REPORTED_THREATS: usize = 256;
+
 /// Without a fence area, a reported threat this far (m) beyond the target is ignored.
 pub const FAR_THREAT_M: f64 = 50_000.0;
 
@@ -104,6 +109,9 @@ impl Flight {
         self.pilot.forget_last_plan();
         self.hold_here(&tel.m);
         self.set_guided(out);
+        // After an arrival the team still counts this member arrived (`begin` leaves that to
+        // the team): so the start is a new mission, not a new round of the one flown, whose
+        // arrived members would join it with their old times.
         let mut ev = Vec::new();
         if !self.team.start_mission(now, &mut ev) {
             self.team.new_round(now, &mut ev);
@@ -119,7 +127,6 @@ impl Flight {
             ts_min: (ts_min > 0.0).then_some(tel.m.t + ts_min),
             arrived: false,
         };
-        self.team.set_arrived(false);
         self.update_ready();
     }
 
@@ -202,6 +209,7 @@ impl Flight {
     /// A teammate's pop-up threats: planned around from now on; in a mission, a new round.
     fn on_threats(&mut self, now: f64, from: u8, circles: &[Circle], out: &mut Vec<Out>) {
         let mut added = 0;
+        let mut refused = 0;
         for c in circles {
             let Ok(p) = world::local(&self.cfg.frame, c.lat_e7, c.lon_e7) else {
                 continue;
@@ -226,14 +234,28 @@ impl Flight {
                 );
                 continue;
             }
-            if !self
+            if self
                 .reported
                 .iter()
                 .any(|&(q, qr)| (q - p).norm() < 1.0 && (qr - r).abs() < 1.0)
             {
-                self.reported.push((p, r));
-                added += 1;
+                continue;
             }
+            if self.reported.len() >= MAX_REPORTED_THREATS {
+                refused += 1;
+                continue;
+            }
+            self.reported.push((p, r));
+            added += 1;
+        }
+        if refused > 0 {
+            self.say(
+                out,
+                MavSeverity::MAV_SEVERITY_WARNING,
+                format!(
+                    "UAV {from} reports {refused} more threat(s) than the {MAX_REPORTED_THREATS} kept from teammates: ignored"
+                ),
+            );
         }
         if added > 0 && self.rebuild_world(out) && self.in_mission() {
             self.say(

@@ -411,6 +411,44 @@ fn someone_else_changing_the_mode_pauses_the_mission_and_leaves_the_team() {
     );
 }
 
+/// Started from LOITER (the vehicle was in GUIDED before, then an operator loitered it): a
+/// report of LOITER already on its way when the daemon asks for GUIDED is not someone else
+/// taking the vehicle back. Only leaving GUIDED after the vehicle reported it is.
+#[test]
+fn the_mode_reported_before_guided_took_effect_does_not_pause_the_mission() {
+    let mut f = flight(&[]);
+    ready(&mut f, T0, true);
+    let mut loiter = tel(T0 + 0.1, V2::zeros(), 0.0, true);
+    loiter.mode = Some(12);
+    f.on_telemetry(0.0, loiter);
+    // Holding while the plan is made, then flying it: LOITER still reported both times.
+    let first_out = start(&mut f, 0.0);
+    let mut late = tel(T0 + 0.2, V2::zeros(), 0.0, true);
+    late.mode = Some(12);
+    let out = f.on_telemetry(0.0, late);
+    assert!(
+        !texts(&out).iter().any(|x| x.contains("mission paused")),
+        "{:?}",
+        texts(&out)
+    );
+    settle(&mut f, 0.0, first_out);
+    let t0 = f.pilot().latest().unwrap().plan.t0;
+    let mut late = along(&f, t0, 0.0);
+    late.mode = Some(12);
+    let out = f.on_telemetry(0.0, late);
+    assert!(
+        !texts(&out).iter().any(|x| x.contains("mission paused")),
+        "{:?}",
+        texts(&out)
+    );
+    assert_eq!(f.state(), CoopState::COOP_STATE_FLYING);
+    f.on_telemetry(0.0, along(&f, t0 + 0.1, 0.0));
+    let mut m = along(&f, t0 + 0.2, 0.0);
+    m.mode = Some(12);
+    let out = f.on_telemetry(0.0, m);
+    assert!(texts(&out).iter().any(|x| x.contains("mission paused")));
+}
+
 /// A fence change in flight re-plans around the new circle once the stores are in step.
 #[test]
 fn a_new_fence_circle_in_flight_starts_a_round_around_it() {
