@@ -199,11 +199,25 @@ fn daemon(config: &std::path::Path, state_dir: Option<&std::path::Path>) -> Exit
         Ok(f) => f,
         Err(e) => return fail(&format!("{}: log_level {:?}: {e}", cfg.file, cfg.log_level)),
     };
-    tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_writer(std::io::stderr)
-        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
-        .init();
+    let log = tracing_subscriber::fmt().with_env_filter(filter);
+    match &cfg.log_file {
+        None => log
+            .with_writer(std::io::stderr)
+            .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
+            .init(),
+        Some(path) => {
+            use cotiming::daemon::rotation::{LogFile, RotatingFile};
+            let file = match RotatingFile::open(path, cfg.log_limit) {
+                Ok(f) => f,
+                Err(e) => {
+                    return fail(&format!("{}: log_file {}: {e}", cfg.file, path.display()));
+                }
+            };
+            log.with_writer(std::sync::Mutex::new(LogFile(file)))
+                .with_ansi(false)
+                .init();
+        }
+    }
     // One thread for the IO tasks (they only move messages; a second worker would cost more in
     // cross-thread wake-ups than it saves); planning runs on tokio's blocking pool.
     let rt = match tokio::runtime::Builder::new_current_thread()

@@ -11,6 +11,10 @@
 //! params_file = "uav1.params"          # optional: COOP_* values, kept over restarts
 //! state_file = "uav1.state"            # optional: the mission in flight, to resume after a restart
 //! tlog = "uav1.tlog"                   # optional: .tlog of both links
+//! tlog_max_mb = 100.0                  # optional: the tlog rotates past this size (0: never)
+//! log_file = "uav1.log"                # optional: the log to this file instead of stderr
+//! log_max_mb = 10.0                    # optional: the log file rotates past this size (0: never)
+//! rotate_keep = 4                      # optional: rotated copies kept of each (uav1.1.tlog, ...)
 //! geojson = "uav1.geojson"             # optional: the planned trajectory, rewritten per plan
 //! log_level = "info"                   # optional: tracing filter (RUST_LOG overrides)
 //! [team]                               # optional
@@ -28,7 +32,7 @@
 //! COOP_V_MIN = 20.0
 //! ```
 //!
-//! The runtime files (`params_file`, `state_file`, `tlog`, `geojson`) are relative to the state
+//! The runtime files (`params_file`, `state_file`, `tlog`, `log_file`, `geojson`) are relative to the state
 //! directory; `state_dir` itself is relative to the current directory. Without them the files
 //! are `uav<system_id>.params` and `uav<system_id>.state`, and no tlog or GeoJSON is written.
 
@@ -40,8 +44,15 @@ use serde::Deserialize;
 
 use crate::daemon::endpoint::Endpoint;
 use crate::daemon::params::CoopParams;
+use crate::daemon::rotation::Limit;
 use crate::daemon::signing::Key;
 use crate::geodesy::Geodetic;
+
+/// Default size limits (MB) of the tlog and the log file, and copies kept of each: at most
+/// 500 MB of tlog and 50 MB of log on the disk.
+pub const TLOG_MAX_MB: f64 = 100.0;
+pub const LOG_MAX_MB: f64 = 10.0;
+pub const ROTATE_KEEP: u32 = 4;
 
 /// A problem in the daemon's configuration, located.
 pub type ConfigError = crate::located::Located;
@@ -57,6 +68,10 @@ struct Raw {
     params_file: Option<String>,
     state_file: Option<String>,
     tlog: Option<String>,
+    tlog_max_mb: Option<toml::Spanned<f64>>,
+    log_file: Option<String>,
+    log_max_mb: Option<toml::Spanned<f64>>,
+    rotate_keep: Option<toml::Spanned<i64>>,
     geojson: Option<String>,
     log_level: Option<String>,
     team: Option<RawTeam>,
@@ -116,6 +131,10 @@ pub struct DaemonConfig {
     pub params_file: PathBuf,
     pub state_file: PathBuf,
     pub tlog: Option<PathBuf>,
+    pub tlog_limit: Limit,
+    /// The log's file; stderr without one.
+    pub log_file: Option<PathBuf>,
+    pub log_limit: Limit,
     pub geojson: Option<PathBuf>,
     pub log_level: String,
     pub team: Option<Team>,
@@ -238,6 +257,27 @@ impl DaemonConfig {
             .state_file
             .clone()
             .unwrap_or_else(|| format!("uav{system_id}.state"));
+        let keep = match &raw.rotate_keep {
+            None => ROTATE_KEEP,
+            Some(k) => match u32::try_from(*k.get_ref()) {
+                Ok(k) if k <= 100 => k,
+                _ => return Err(err(k.span().start, "rotate_keep is 0..=100".into())),
+            },
+        };
+        let limit = |mb: &Option<toml::Spanned<f64>>, default: f64, key: &str| match mb {
+            None => Ok(Limit {
+                max_bytes: (default * 1e6) as u64,
+                keep,
+            }),
+            Some(m) if m.get_ref().is_finite() && (0.0..=1e6).contains(m.get_ref()) => Ok(Limit {
+                max_bytes: (m.get_ref() * 1e6) as u64,
+                keep,
+            }),
+            Some(m) => Err(err(
+                m.span().start,
+                format!("{key} is a size in MB, 0 (no limit) to 1e6"),
+            )),
+        };
         Ok(DaemonConfig {
             file: file.to_string(),
             system_id,
@@ -247,6 +287,9 @@ impl DaemonConfig {
             params_file: rel(&params_file),
             state_file: rel(&state_file),
             tlog: raw.tlog.as_deref().map(rel),
+            tlog_limit: limit(&raw.tlog_max_mb, TLOG_MAX_MB, "tlog_max_mb")?,
+            log_file: raw.log_file.as_deref().map(rel),
+            log_limit: limit(&raw.log_max_mb, LOG_MAX_MB, "log_max_mb")?,
             geojson: raw.geojson.as_deref().map(rel),
             log_level: raw.log_level.unwrap_or_else(|| "info".into()),
             state_dir: dir.clone(),
@@ -313,6 +356,48 @@ COOP_V_MIN = 19.0
         assert_eq!(c.params_file, PathBuf::from("./uav1.params"));
         assert_eq!(c.state_file, PathBuf::from("./s.state"));
         assert_eq!(c.params.get(crate::daemon::params::V_MIN), 19.0);
+    }
+
+    #[test]
+    fn the_tlog_and_the_log_are_size_limited_by_default_and_as_configured() {
+        let c = DaemonConfig::parse(GOOD, "v.toml", Some(Path::new("/x"))).unwrap();
+        let default = |mb: f64| Limit {
+            max_bytes: (mb * 1e6) as u64,
+            keep: ROTATE_KEEP,
+        };
+        assert_eq!(c.tlog_limit, default(TLOG_MAX_MB));
+        assert_eq!(c.log_limit, default(LOG_MAX_MB));
+        assert_eq!(c.log_file, None);
+        let set = GOOD.replace(
+            "[params]",
+            "tlog = \"a.tlog\"\ntlog_max_mb = 0.5\nlog_file = \"a.log\"\nlog_max_mb = 0\nrotate_keep = 9\n[params]",
+        );
+        let c = DaemonConfig::parse(&set, "v.toml", Some(Path::new("/x"))).unwrap();
+        assert_eq!(
+            (c.tlog_limit, c.log_limit),
+            (
+                Limit {
+                    max_bytes: 500_000,
+                    keep: 9
+                },
+                Limit {
+                    max_bytes: 0,
+                    keep: 9
+                }
+            )
+        );
+        assert_eq!(c.log_file, Some(PathBuf::from("/x/a.log")));
+        for (bad, line) in [
+            ("tlog_max_mb = -1", 7),
+            ("log_max_mb = nan", 7),
+            ("tlog_max_mb = 1e7", 7),
+            ("rotate_keep = 101", 7),
+            ("rotate_keep = -1", 7),
+        ] {
+            let text = GOOD.replace("[params]", &format!("{bad}\n[params]"));
+            let e = DaemonConfig::parse(&text, "v.toml", None).unwrap_err();
+            assert_eq!(e.line, line, "{bad}: {e}");
+        }
     }
 
     #[test]

@@ -24,6 +24,7 @@ pub mod pilot;
 pub mod planner;
 pub mod repeats;
 pub mod resume;
+pub mod rotation;
 #[cfg(feature = "runtime")]
 mod shell;
 pub mod signing;

@@ -86,13 +86,10 @@ pub async fn run(cfg: DaemonConfig) -> Result<(), DaemonError> {
             None
         }
     };
-    let (tlog, tlog_task) = match &cfg.tlog {
+    let (tlog, tlog_thread) = match &cfg.tlog {
         Some(p) => {
-            let (tx, rx) = mpsc::channel(16_384);
-            (
-                Some(tx),
-                Some(tokio::spawn(link::tlog_writer(p.clone(), rx))),
-            )
+            let (tx, thread) = link::tlog(p.clone(), cfg.tlog_limit, 16_384);
+            (Some(tx), Some(thread))
         }
         None => (None, None),
     };
@@ -183,8 +180,9 @@ pub async fn run(cfg: DaemonConfig) -> Result<(), DaemonError> {
     let fx = node.shutdown();
     exec.run(fx, &mut ap, node.autopilot_peer()).await;
     drop(tlog);
-    if let Some(t) = tlog_task {
-        let _ = tokio::time::timeout(Duration::from_secs(2), t).await;
+    if let Some(t) = tlog_thread {
+        let done = tokio::task::spawn_blocking(move || t.finish());
+        let _ = tokio::time::timeout(Duration::from_secs(2), done).await;
     }
     Ok(())
 }

@@ -18,7 +18,8 @@ use super::ground::{Effect, Ground, Phase};
 use super::report::{self, MissionReport};
 use super::teamlink::TeamLink;
 use super::{Prepared, Wind};
-use crate::daemon::link::{self, TlogTx};
+use crate::daemon::link::{self, TlogThread, TlogTx};
+use crate::daemon::rotation::Limit;
 use crate::mavframe;
 
 /// The ground station's MAVLink identity (a GCS: system 255, MAV_COMP_ID_MISSIONPLANNER).
@@ -201,9 +202,11 @@ fn free_ports(n: usize) -> Result<Vec<u16>, DemoError> {
         .map_err(setup("finding free UDP ports".into()))
 }
 
-fn tlog(path: PathBuf) -> TlogTx {
-    let (tx, rx) = mpsc::channel(65_536);
-    tokio::spawn(link::tlog_writer(path, rx));
+/// A tlog of the demo's own (without a size limit: a demo is minutes long), its writer kept
+/// in `threads` to be waited for at the end.
+fn tlog(path: PathBuf, threads: &mut Vec<TlogThread>) -> TlogTx {
+    let (tx, thread) = link::tlog(path, Limit::NONE, 65_536);
+    threads.push(thread);
     tx
 }
 
@@ -332,6 +335,7 @@ async fn fly(
     let (tx, mut rx) = mpsc::channel::<(usize, Vec<u8>)>(4096);
     let mut socks = Vec::new();
     let mut tlogs = Vec::new();
+    let mut writers = Vec::new();
     for k in 0..n {
         let s = UdpSocket::bind("127.0.0.1:0")
             .await
@@ -341,7 +345,10 @@ async fn fly(
             .map_err(setup("connecting a GCS socket".into()))?;
         let s = Arc::new(s);
         socks.push(s.clone());
-        tlogs.push(Some(tlog(dir.join(format!("gcs-uav{}.tlog", k + 1)))));
+        tlogs.push(Some(tlog(
+            dir.join(format!("gcs-uav{}.tlog", k + 1)),
+            &mut writers,
+        )));
         let tx = tx.clone();
         tokio::spawn(async move {
             let mut buf = vec![0u8; 65_536];
@@ -358,7 +365,7 @@ async fn fly(
             }
         });
     }
-    let team_tlog = Some(tlog(dir.join("team.tlog")));
+    let team_tlog = Some(tlog(dir.join("team.tlog"), &mut writers));
     {
         let tx = tx.clone();
         tokio::spawn(async move {
@@ -448,10 +455,12 @@ async fn fly(
     bars.show(&ground, t_start.elapsed().as_secs_f64());
     bars.finish();
     let problems = procs.stop();
-    // The tlogs flush as their senders go.
+    // The tlogs are written out and flushed once their senders are gone.
     drop(tlogs);
     drop(team_tlog);
-    tokio::time::sleep(Duration::from_millis(100)).await;
+    let written =
+        tokio::task::spawn_blocking(move || writers.into_iter().for_each(TlogThread::finish));
+    let _ = tokio::time::timeout(Duration::from_secs(5), written).await;
     if interrupted {
         return Err(DemoError::Interrupted);
     }
