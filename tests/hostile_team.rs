@@ -15,8 +15,8 @@ use std::net::SocketAddr;
 use cotiming::daemon::signing::{Key, Rejected, Signing};
 use cotiming::dialect::cotiming::*;
 use cotiming::mavframe;
-use cotiming::team::Agreement;
 use cotiming::team::wire::{self, Circle};
+use cotiming::team::{ANSWER_BURST, ANSWERS_PER_S, Agreement};
 use harness::*;
 use missions::*;
 
@@ -209,8 +209,9 @@ fn an_unsigned_team_survives_a_forged_round_and_ignores_a_far_threat() {
 
 /// A flood on the team link (unsigned): 1,000 forged frames a second for 10 s at UAV 1 in
 /// flight, heartbeats, peer states and stale functions claiming to be UAV 2. The tracker keeps
-/// its setpoint rate, what the daemon sends back is bounded (one acknowledgement per function,
-/// nothing per heartbeat), and the team arrives on time.
+/// its setpoint rate, what the daemon sends back is rate-limited (acknowledgements within the
+/// sender's answer budget, nothing per heartbeat; the rest withheld and said), and the team
+/// arrives on time.
 #[test]
 fn a_team_link_flood_leaves_the_tracker_its_rate() {
     let (mut sim, sc) = paper_sim("simultaneous", Net::new(43, 0.0, 0.0, 0.01));
@@ -276,11 +277,16 @@ fn a_team_link_flood_leaves_the_tracker_its_rate() {
         (flooded - quiet).abs() <= 0.05 * quiet,
         "setpoint rate {quiet:.2} -> {flooded:.2}"
     );
-    // One ack per forged function (a third of the flood) and the team's own traffic.
+    // Answers within the budget (a burst, then ANSWERS_PER_S), not one per forged function
+    // (a third of the flood), and the team's own traffic (about 10 frames a second).
+    let budget = ANSWER_BURST + ANSWERS_PER_S * (sim.t - t0);
     assert!(
-        answered < forged / 3 + 1000,
-        "{answered} frames sent for {forged}"
+        (answered as f64) < budget + 200.0,
+        "{answered} frames sent for {forged} (answer budget {budget:.0})"
     );
+    let withheld = texts_since(&sim, 0, t0, "that need an answer");
+    println!("flood: UAV 1 said {withheld:?}");
+    assert!(!withheld.is_empty(), "{}", sim.texts());
     assert!(same_round(&a, &same_agreement(&sim)), "{}", sim.texts());
     let flown = fly_to_the_end(&mut sim, &sc, "after a team-link flood");
     assert_eq!(flown.errors.len(), 3);

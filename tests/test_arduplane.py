@@ -40,7 +40,7 @@ mav = load_dialect()
 
 from pymavlink import mavutil  # noqa: E402
 
-SPEEDUP = 5
+SPEEDUP = 10
 # ArduPlane's SITL home (CMAC, Canberra).
 HOME = (-35.363261, 149.165230, 584.0)
 R_EARTH = 6378137.0

@@ -44,10 +44,17 @@ def geo(n, e):
 TARGET_NE = (2100.0, 2100.0)
 TARGET = geo(*TARGET_NE)
 
-MISSION = """QGC WPL 110
+
+def mission_to(target_ne):
+    return """QGC WPL 110
 0\t1\t0\t16\t0\t0\t0\t0\t40.2338\t-111.6585\t1387.0\t1
 1\t0\t3\t16\t0\t0\t0\t0\t%.7f\t%.7f\t100.0\t1
-""" % TARGET
+""" % geo(*target_ne)
+
+
+MISSION = mission_to(TARGET_NE)
+# A shorter one (about 1.4 km, through the same field), for the flights in real time.
+SHORT_TARGET_NE = (1000.0, 1000.0)
 
 # A field of radar threats (north, east, keep-out radius) between start and target.
 THREATS = [
@@ -160,7 +167,7 @@ def cpu_seconds(pid):
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def fly_mission(testcase, speedup, extra=(), fence=FENCE, during=None, result=None, link=None):
+def fly_mission(testcase, speedup, extra=(), fence=FENCE, during=None, result=None, link=None, target_ne=TARGET_NE):
     """Uploads, starts and follows the mission to its end; returns (flight, daemon output).
     `result` (a dict), if given, gets the daemon's CPU use in flight and its tlog path.
     `link(sitl)`, if given, opens the daemon's autopilot link: a context manager with the
@@ -173,7 +180,7 @@ def fly_mission(testcase, speedup, extra=(), fence=FENCE, during=None, result=No
             # The daemon is on the link once its heartbeat comes through the autopilot.
             heard = wait_for(gcs, "HEARTBEAT", lambda m: (m.get_srcSystem(), m.get_srcComponent()) == COMPANION, timeout=10)
             testcase.assertIsNotNone(heard, "the daemon's heartbeat through the autopilot:\n" + d.output())
-            testcase.assertEqual(upload(gcs, items(MISSION), mav.MAV_MISSION_TYPE_MISSION).type, mav.MAV_MISSION_ACCEPTED)
+            testcase.assertEqual(upload(gcs, items(mission_to(target_ne)), mav.MAV_MISSION_TYPE_MISSION).type, mav.MAV_MISSION_ACCEPTED)
             testcase.assertEqual(upload(gcs, items(fence, True), mav.MAV_MISSION_TYPE_FENCE).type, mav.MAV_MISSION_ACCEPTED)
             pv = set_param(gcs, "COOP_KAPPA", 0.9)
             testcase.assertIsNotNone(pv)
@@ -183,7 +190,7 @@ def fly_mission(testcase, speedup, extra=(), fence=FENCE, during=None, result=No
             ack = start_mission(gcs)
             testcase.assertIsNotNone(ack)
             testcase.assertEqual(ack.result, mav.MAV_RESULT_ACCEPTED)
-            f = Flight(gcs)
+            f = Flight(gcs, target=geo(*target_ne))
             testcase.assertTrue(f.until(lambda f: f.state() == mav.COOP_STATE_FLYING, 10), d.output())
             cpu0, wall0 = cpu_seconds(d.proc.pid), time.time()
             if during is not None:
@@ -248,12 +255,12 @@ class Arrival(unittest.TestCase):
 
     def test_speedup_1_flies_like_speedup_20(self):
         """Calm and windy, in real time (run side by side, they are independent), each against
-        the same case at speedup 20."""
+        the same case at speedup 20; on the shorter mission, to keep the test command short."""
         results = {}
 
         def run(key, speedup, extra):
             try:
-                f, _ = fly_mission(self, speedup, extra=extra)
+                f, _ = fly_mission(self, speedup, extra=extra, target_ne=SHORT_TARGET_NE)
                 results[key] = check_arrival(self, f, "%s, speedup %d" % (key, speedup))
             except BaseException as e:  # noqa: B902 - re-raised in the test's thread
                 results[key] = e
@@ -261,7 +268,7 @@ class Arrival(unittest.TestCase):
         threads = [threading.Thread(target=run, args=(k, 1, x)) for k, x in (("calm", ()), ("wind", WIND))]
         for t in threads:
             t.start()
-        fast = {k: check_arrival(self, fly_mission(self, 20, extra=x)[0], "%s, speedup 20" % k)
+        fast = {k: check_arrival(self, fly_mission(self, 20, extra=x, target_ne=SHORT_TARGET_NE)[0], "%s, speedup 20" % k)
                 for k, x in (("calm", ()), ("wind", WIND))}
         for t in threads:
             t.join()

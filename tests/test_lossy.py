@@ -26,7 +26,7 @@ import test_daemon as td  # noqa: E402
 
 ORIGIN = (40.2338, -111.6585)
 LOSS = 0.2
-VEHICLES = 4
+VEHICLES = 8
 RUNS = int(os.environ.get("LOSSY_RUNS", "100"))
 
 
@@ -121,7 +121,7 @@ class LossyTransfers(unittest.TestCase):
         with Sitl(vehicles=VEHICLES, speedup="1") as sitl:
             def worker(v):
                 try:
-                    results.extend(self.runs(sitl.port(v), v, RUNS // VEHICLES))
+                    results.extend(self.runs(sitl.port(v), v, RUNS // VEHICLES + (1 if v <= RUNS % VEHICLES else 0)))
                 except Exception as e:  # a broken worker fails the test with its reason
                     errors.append("vehicle %d: %r" % (v, e))
 
@@ -155,12 +155,12 @@ class LossyTransfers(unittest.TestCase):
     def runs(self, port, v, n):
         rng = random.Random(1000 + v)
         out = []
-        check = connect(port, sysid=250 + v, compid=190)
+        check = connect(port, sysid=230 + v, compid=190)
         # The lists as they stand before the first upload.
         held = {k: [key(i) for i in (download(check, k, target=(v, 1)) or [])]
                 for k in (mav.MAV_MISSION_TYPE_MISSION, mav.MAV_MISSION_TYPE_FENCE)}
         with LossyRelay(port, loss=LOSS, seed=v) as relay:
-            gcs = connect(relay.port, sysid=240 + v, compid=190)
+            gcs = connect(relay.port, sysid=210 + v, compid=190)
             for k in range(n):
                 kind = mav.MAV_MISSION_TYPE_MISSION if k % 2 == 0 else mav.MAV_MISSION_TYPE_FENCE
                 msgs = random_list(rng, kind)

@@ -213,6 +213,26 @@ pub struct Team {
     clock: Option<(f64, f64, f64)>,
     /// Teammates whose clock disagreement has been said.
     skewed: BTreeSet<u8>,
+    /// Per teammate, what is left of its answers' budget.
+    answers: BTreeMap<u8, Budget>,
+}
+
+/// Acknowledgements a teammate's frames earn, a second, and in a burst: a member's round is
+/// a few chunks resent every [`RESEND_S`], far below this; a flood of forged frames (on an
+/// unsigned team) or a teammate gone wrong would otherwise get one answer per frame.
+pub const ANSWERS_PER_S: f64 = 50.0;
+pub const ANSWER_BURST: f64 = 100.0;
+/// How often answers withheld are said, at most (wall s).
+pub const WITHHELD_SAY_S: f64 = 10.0;
+
+/// A token bucket of answers to one teammate.
+#[derive(Debug, Clone, Copy)]
+struct Budget {
+    tokens: f64,
+    at: f64,
+    /// Answers withheld since it was last said, and when that was.
+    withheld: u64,
+    said_at: f64,
 }
 
 fn ack(kind: CoopAckKind, to: u8, mission: u32, number: u32, chunk: u8) -> MavMessage {
@@ -258,6 +278,7 @@ impl Team {
             start_by: None,
             clock: None,
             skewed: BTreeSet::new(),
+            answers: BTreeMap::new(),
         }
     }
 

@@ -34,8 +34,43 @@ impl Team {
             MavMessage::COOP_FUNCTION(f) => self.on_function(now, from, f, out),
             MavMessage::COOP_DECISION(d) => self.on_decision(now, from, d, out),
             MavMessage::COOP_ACK(a) => self.on_ack(from, a),
-            MavMessage::COOP_THREAT(t) => self.on_threat(from, t, out),
+            MavMessage::COOP_THREAT(t) => self.on_threat(now, from, t, out),
             _ => {}
+        }
+    }
+
+    /// Sends `m` to teammate `from` in answer to its frame, within its budget
+    /// ([`ANSWERS_PER_S`], [`ANSWER_BURST`]); answers withheld are counted and said at most
+    /// every [`WITHHELD_SAY_S`]. A withheld acknowledgement only makes a real teammate send
+    /// its frame again.
+    fn answer(&mut self, now: f64, from: u8, m: MavMessage, out: &mut Vec<Event>) {
+        let b = self.answers.entry(from).or_insert(Budget {
+            tokens: ANSWER_BURST,
+            at: now,
+            withheld: 0,
+            said_at: f64::NEG_INFINITY,
+        });
+        b.tokens = (b.tokens + (now - b.at).max(0.0) * ANSWERS_PER_S).min(ANSWER_BURST);
+        b.at = now;
+        if b.tokens >= 1.0 {
+            b.tokens -= 1.0;
+            out.push(Event::Send(Dest::Member(from), m));
+            return;
+        }
+        b.withheld += 1;
+        let since = now - b.said_at;
+        if since >= WITHHELD_SAY_S {
+            let how_many = if since.is_finite() {
+                format!("{} answers withheld in the last {since:.0} s", b.withheld)
+            } else {
+                format!("answering at most {ANSWERS_PER_S:.0} a second")
+            };
+            out.push(Event::Note(format!(
+                "team link: UAV {from} sends more than {ANSWERS_PER_S:.0} frames a second that need an answer \
+                 (a flood, or a teammate gone wrong): {how_many}"
+            )));
+            b.withheld = 0;
+            b.said_at = now;
         }
     }
 
@@ -100,8 +135,9 @@ impl Team {
     }
 
     fn on_function(&mut self, now: f64, from: u8, f: &COOP_FUNCTION_DATA, out: &mut Vec<Event>) {
-        out.push(Event::Send(
-            Dest::Member(from),
+        self.answer(
+            now,
+            from,
             ack(
                 CoopAckKind::COOP_ACK_FUNCTION,
                 from,
@@ -109,7 +145,8 @@ impl Team {
                 f.round,
                 f.chunk,
             ),
-        ));
+            out,
+        );
         if !self.catch_up(now, from, f.team_mission, f.round, out) {
             return;
         }
@@ -144,8 +181,9 @@ impl Team {
     }
 
     fn on_decision(&mut self, now: f64, from: u8, d: &COOP_DECISION_DATA, out: &mut Vec<Event>) {
-        out.push(Event::Send(
-            Dest::Member(from),
+        self.answer(
+            now,
+            from,
             ack(
                 CoopAckKind::COOP_ACK_DECISION,
                 from,
@@ -153,7 +191,8 @@ impl Team {
                 d.round,
                 0,
             ),
-        ));
+            out,
+        );
         if !self.catch_up(now, from, d.team_mission, d.round, out) {
             return;
         }
@@ -179,9 +218,10 @@ impl Team {
         self.outbox.retain(|o| !o.pending.is_empty());
     }
 
-    fn on_threat(&mut self, from: u8, t: &COOP_THREAT_DATA, out: &mut Vec<Event>) {
-        out.push(Event::Send(
-            Dest::Member(from),
+    fn on_threat(&mut self, now: f64, from: u8, t: &COOP_THREAT_DATA, out: &mut Vec<Event>) {
+        self.answer(
+            now,
+            from,
             ack(
                 CoopAckKind::COOP_ACK_THREAT,
                 from,
@@ -189,7 +229,8 @@ impl Team {
                 t.report,
                 t.chunk,
             ),
-        ));
+            out,
+        );
         if self.threats_seen.insert((from, t.report, t.chunk)) {
             // Bounded: the lowest report numbers (a sender's oldest) are forgotten first; one
             // of those arriving again is a repeat the flight recognises by its position.

@@ -815,3 +815,58 @@ fn a_stream_of_threat_reports_is_announced_once_each_in_bounded_memory() {
     // The newest are the ones remembered.
     assert_eq!(team.threats_seen.last(), Some(&(2, 5_000, 0)));
 }
+
+#[test]
+fn answers_to_one_teammate_are_rate_limited_and_the_withheld_said() {
+    let mut team = Team::new(1, 0b111);
+    let f = Function::new(2, 1, 1, 0b111, 0, 0, 0.0, 0.0, 0, &[])
+        .chunks()
+        .remove(0);
+    let m = MavMessage::COOP_FUNCTION(f);
+    let mut sent = [0usize; 2];
+    let mut notes = Vec::new();
+    // 10 s of 1,000 frames a second from UAV 2, and a frame a second from UAV 3.
+    for k in 0..10_000 {
+        let now = k as f64 * 1e-3;
+        let mut out = Vec::new();
+        team.receive(now, 2, &m, &mut out);
+        if k % 1000 == 0 {
+            team.receive(now, 3, &m, &mut out);
+        }
+        for e in out {
+            match e {
+                Event::Send(Dest::Member(to), MavMessage::COOP_ACK(_)) => {
+                    sent[to as usize - 2] += 1
+                }
+                Event::Note(n) if n.contains("that need an answer") => notes.push(n),
+                _ => {}
+            }
+        }
+    }
+    let budget = ANSWER_BURST + ANSWERS_PER_S * 10.0;
+    assert!(sent[0] as f64 <= budget + 1.0, "{} answers", sent[0]);
+    assert!(sent[0] as f64 >= budget - 2.0, "{} answers", sent[0]);
+    // The other teammate is answered every time.
+    assert_eq!(sent[1], 10);
+    // Said at once, then 10 s later at the earliest (with the count): once in these 10 s.
+    assert_eq!(notes.len(), 1, "{notes:?}");
+    assert!(
+        notes[0].contains("answering at most 50 a second"),
+        "{notes:?}"
+    );
+    let mut out = Vec::new();
+    for k in 0..=500 {
+        team.receive(10.0 + k as f64 * 1e-3, 2, &m, &mut out);
+    }
+    let later: Vec<String> = out
+        .into_iter()
+        .filter_map(|e| match e {
+            Event::Note(n) => Some(n),
+            _ => None,
+        })
+        .collect();
+    assert!(
+        later.len() == 1 && later[0].contains("answers withheld in the last 10 s"),
+        "{later:?}"
+    );
+}
