@@ -125,7 +125,7 @@ fn tlog_writer(
 }
 
 /// Says a rotation in the log.
-pub fn say_rotated(path: &Path, limit: Limit, r: &Rotated) {
+fn say_rotated(path: &Path, limit: Limit, r: &Rotated) {
     let mb = limit.max_bytes as f64 / 1e6;
     match (&r.to, &r.deleted) {
         (Some(to), Some(old)) => tracing::info!(

@@ -81,7 +81,7 @@ impl RotatingFile {
     /// would take it past the limit (a record larger than the limit gets a file of its own).
     pub fn write_record(&mut self, parts: &[&[u8]]) -> io::Result<Option<Rotated>> {
         let n: u64 = parts.iter().map(|p| p.len() as u64).sum();
-        let rotated = if self.would_rotate(n as usize) {
+        let rotated = if self.would_rotate(n) {
             Some(self.rotate()?)
         } else {
             None
@@ -98,20 +98,18 @@ impl RotatingFile {
     }
 
     /// Whether a record of `n` bytes would rotate the file first.
-    pub fn would_rotate(&self, n: usize) -> bool {
-        self.limit.max_bytes > 0
-            && self.written > 0
-            && self.written + n as u64 > self.limit.max_bytes
+    pub fn would_rotate(&self, n: u64) -> bool {
+        self.limit.max_bytes > 0 && self.written > 0 && self.written + n > self.limit.max_bytes
     }
 
     fn rotate(&mut self) -> io::Result<Rotated> {
         self.out.flush()?;
         let keep = self.limit.keep;
         let mut deleted = None;
-        let oldest = rotated(&self.path, keep.max(1));
         if keep == 0 {
             std::fs::remove_file(&self.path)?;
         } else {
+            let oldest = rotated(&self.path, keep);
             if oldest.exists() {
                 std::fs::remove_file(&oldest)?;
                 deleted = Some(oldest);
@@ -147,7 +145,7 @@ pub struct LogFile(pub RotatingFile);
 
 impl Write for LogFile {
     fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
-        if self.0.would_rotate(buf.len()) {
+        if self.0.would_rotate(buf.len() as u64) {
             let limit = self.0.limit;
             let note = format!(
                 "(log rotated at {:.1} MB: earlier lines in {}, {} copies kept)\n",

@@ -416,6 +416,13 @@ fn someone_else_changing_the_mode_pauses_the_mission_and_leaves_the_team() {
 /// taking the vehicle back. Only leaving GUIDED after the vehicle reported it is.
 #[test]
 fn the_mode_reported_before_guided_took_effect_does_not_pause_the_mission() {
+    let not_paused = |out: &[Out]| {
+        let said = texts(out);
+        assert!(
+            !said.iter().any(|x| x.contains("mission paused")),
+            "{said:?}"
+        );
+    };
     let mut f = flight(&[]);
     ready(&mut f, T0, true);
     let mut loiter = tel(T0 + 0.1, V2::zeros(), 0.0, true);
@@ -426,21 +433,13 @@ fn the_mode_reported_before_guided_took_effect_does_not_pause_the_mission() {
     let mut late = tel(T0 + 0.2, V2::zeros(), 0.0, true);
     late.mode = Some(12);
     let out = f.on_telemetry(0.0, late);
-    assert!(
-        !texts(&out).iter().any(|x| x.contains("mission paused")),
-        "{:?}",
-        texts(&out)
-    );
+    not_paused(&out);
     settle(&mut f, 0.0, first_out);
     let t0 = f.pilot().latest().unwrap().plan.t0;
     let mut late = along(&f, t0, 0.0);
     late.mode = Some(12);
     let out = f.on_telemetry(0.0, late);
-    assert!(
-        !texts(&out).iter().any(|x| x.contains("mission paused")),
-        "{:?}",
-        texts(&out)
-    );
+    not_paused(&out);
     assert_eq!(f.state(), CoopState::COOP_STATE_FLYING);
     f.on_telemetry(0.0, along(&f, t0 + 0.1, 0.0));
     let mut m = along(&f, t0 + 0.2, 0.0);
