@@ -154,7 +154,8 @@ class Flight:
         return self.status.arrival_boot_ms / 1000.0
 
 
-# MISSION_START goes at this simulated time (ms).
+# MISSION_START goes at this simulated time (ms), or later: at speedup 20 the uploads
+# before it take more than 10 simulated seconds, so that flight starts later.
 START_MS = 10_000
 
 PARAMS = {"COOP_V_MIN": 20.0, "COOP_V_MAX": 28.0, "COOP_TURN_RATE": 8.0}
@@ -167,9 +168,12 @@ def cpu_seconds(pid):
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def fly_mission(testcase, speedup, extra=(), fence=FENCE, during=None, result=None, link=None, target_ne=TARGET_NE):
+def fly_mission(testcase, speedup, extra=(), fence=FENCE, during=None, result=None, link=None, target_ne=TARGET_NE,
+                start_ms=lambda: START_MS):
     """Uploads, starts and follows the mission to its end; returns (flight, daemon output).
     `result` (a dict), if given, gets the daemon's CPU use in flight and its tlog path.
+    `start_ms()` gives the simulated time (ms) from which MISSION_START may go; the
+    flight's `start_ms` is when it went (the vehicle's time in the SYSTEM_TIME before it).
     `link(sitl)`, if given, opens the daemon's autopilot link: a context manager with the
     daemon's `endpoint` (default: udpout straight to the SITL)."""
     wall_per_sim = 1.0 / speedup
@@ -186,11 +190,19 @@ def fly_mission(testcase, speedup, extra=(), fence=FENCE, during=None, result=No
             testcase.assertIsNotNone(pv)
             testcase.assertAlmostEqual(pv.param_value, 0.9, places=6)
             # Start at the same simulated time whatever the speedup, so runs compare.
-            testcase.assertTrue(wait_for(gcs, "SYSTEM_TIME", lambda m: m.time_boot_ms >= START_MS, timeout=30))
+            not_before = start_ms()
+            deadline = time.time() + 30 + not_before / 1000.0 / speedup
+            st = None
+            while st is None and time.time() < deadline:
+                # A GCS keeps sending its heartbeat, or the autopilot forgets it as a peer (30 s).
+                gcs.mav.heartbeat_send(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+                st = wait_for(gcs, "SYSTEM_TIME", lambda m: m.time_boot_ms >= not_before, timeout=1.0)
+            testcase.assertIsNotNone(st, "no SYSTEM_TIME at or after %d ms" % not_before)
             ack = start_mission(gcs)
             testcase.assertIsNotNone(ack)
             testcase.assertEqual(ack.result, mav.MAV_RESULT_ACCEPTED)
             f = Flight(gcs, target=geo(*target_ne))
+            f.start_ms = st.time_boot_ms
             testcase.assertTrue(f.until(lambda f: f.state() == mav.COOP_STATE_FLYING, 10), d.output())
             cpu0, wall0 = cpu_seconds(d.proc.pid), time.time()
             if during is not None:
@@ -255,28 +267,47 @@ class Arrival(unittest.TestCase):
 
     def test_speedup_1_flies_like_speedup_20(self):
         """Calm and windy, in real time (run side by side, they are independent), each against
-        the same case at speedup 20; on the shorter mission, to keep the test command short."""
-        results = {}
+        the same case at speedup 20; on the shorter mission, to keep the test command short.
+        Each real-time flight starts at the simulated time its speedup-20 twin started (the
+        uploads take longer than START_MS there), so both plan from the same state and must
+        agree on the arrival, not only on how well they keep it."""
+        results, fast = {}, {}
+        started = {k: threading.Event() for k in ("calm", "wind")}
+
+        def start_ms(key):
+            def wait():
+                self.assertTrue(started[key].wait(120), "the speedup-20 %s flight never started" % key)
+                return fast[key + " start"]
+            return wait
 
         def run(key, speedup, extra):
             try:
-                f, _ = fly_mission(self, speedup, extra=extra, target_ne=SHORT_TARGET_NE)
-                results[key] = check_arrival(self, f, "%s, speedup %d" % (key, speedup))
+                f, _ = fly_mission(self, speedup, extra=extra, target_ne=SHORT_TARGET_NE, start_ms=start_ms(key))
+                results[key] = (check_arrival(self, f, "%s, speedup %d" % (key, speedup)), f.planned_arrival(), f.start_ms)
             except BaseException as e:  # noqa: B902 - re-raised in the test's thread
                 results[key] = e
 
         threads = [threading.Thread(target=run, args=(k, 1, x)) for k, x in (("calm", ()), ("wind", WIND))]
         for t in threads:
             t.start()
-        fast = {k: check_arrival(self, fly_mission(self, 20, extra=x, target_ne=SHORT_TARGET_NE)[0], "%s, speedup 20" % k)
-                for k, x in (("calm", ()), ("wind", WIND))}
+        for k, x in (("calm", ()), ("wind", WIND)):
+            try:
+                f, _ = fly_mission(self, 20, extra=x, target_ne=SHORT_TARGET_NE)
+                fast[k + " start"] = f.start_ms
+            finally:
+                started[k].set()  # a failed twin lets the real-time flight go on and end
+            fast[k] = (check_arrival(self, f, "%s, speedup 20" % k), f.planned_arrival(), f.start_ms)
         for t in threads:
             t.join()
         for k in ("calm", "wind"):
             if isinstance(results[k], BaseException):
                 raise results[k]
-            print("%s: arrival error %+.2f s at speedup 1, %+.2f s at speedup 20" % (k, results[k], fast[k]))
-            self.assertLess(abs(results[k] - fast[k]), 0.5)
+            (e1, a1, s1), (e20, a20, s20) = results[k], fast[k]
+            print("%s: started at %.2f / %.2f s, planned arrival %.2f / %.2f s, arrival error %+.2f / %+.2f s "
+                  "(speedup 1 / 20)" % (k, s1 / 1000.0, s20 / 1000.0, a1, a20, e1, e20))
+            self.assertLess(abs(e1 - e20), 0.5)
+            # The same state at the start gives the same plan, whatever the speedup.
+            self.assertLess(abs(a1 - a20), 1.0, "%s: the plans differ" % k)
 
 
 def geojson_track(d):
