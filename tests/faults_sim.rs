@@ -315,3 +315,68 @@ fn a_wind_beyond_the_airframe_is_said_when_the_plan_is_flown() {
     println!("14 m/s wind: {warned:?}");
     assert!(!warned.is_empty(), "{}", sim.texts());
 }
+
+/// One aircraft's autopilot link lost for 40 s (UAV 1, 90 s into the flight): it flies its
+/// last course straight on, and when the link is back it is too far behind to make its time
+/// in the speed range. It says so and the team re-agrees from where it really is, on a later
+/// Ts, and every member arrives on time for that. (Outages of 10 and 20 s at any point, and
+/// 40 s early on, are made up by the speed range: see the note's table.)
+#[test]
+fn a_long_outage_that_loses_the_time_makes_the_team_re_agree() {
+    let (mut sim, sc) = paper_sim("simultaneous", Net::new(23, 0.0, 0.0, 0.01));
+    start_and_agree(&mut sim, "start");
+    sim.run_for(90.0);
+    let before = same_agreement(&sim);
+    let cut = sim.t;
+    sim.cut_autopilot_link(0, true);
+    sim.run_for(40.0);
+    assert_eq!(
+        sim.vehicles[0].mode(),
+        15,
+        "UAV 1 left GUIDED in the outage"
+    );
+    sim.cut_autopilot_link(0, false);
+    let back = sim.t;
+    let flown = fly_to_the_end(
+        &mut sim,
+        &sc,
+        "after a 40 s outage of UAV 1's autopilot link",
+    );
+    let after = same_agreement(&sim);
+    let said = |what: &str| {
+        sim.seen[0]
+            .texts
+            .iter()
+            .find(|(t, x)| *t > cut && x.contains(what))
+            .map(|(t, x)| (*t, x.clone()))
+    };
+    let (t_back, _) = said("autopilot link back after").expect("the link's return said");
+    let (t_behind, why) = said("behind the plan").expect("falling behind said");
+    let (t_agreed, _) =
+        said(&format!("team round {} agreed", after.round)).expect("the new round agreed");
+    println!(
+        "40 s outage of UAV 1: back said {:.1} s after the link returned, {why:?} {:.1} s after; round {} -> {} agreed {:.1} s after that; Ts moved {:+.2} s; worst arrival error {:.3} s",
+        t_back - back,
+        t_behind - t_back,
+        before.round,
+        after.round,
+        t_agreed - t_behind,
+        after.decision.ts - before.decision.ts,
+        flown.errors.iter().fold(0.0f64, |m, e| m.max(e.abs()))
+    );
+    assert!(
+        t_behind - t_back < 10.0,
+        "noticed {:.1} s after the return",
+        t_behind - t_back
+    );
+    assert!(after.round > before.round);
+    assert!(
+        after.decision.ts > before.decision.ts + 10.0,
+        "the team waits for UAV 1"
+    );
+    assert!(
+        t_agreed - t_behind < 3.0,
+        "agreed {:.1} s after",
+        t_agreed - t_behind
+    );
+}

@@ -123,6 +123,8 @@ pub struct Sim {
     /// The autopilot links' loss (each frame, each way) and what it dropped.
     ap_loss: f64,
     ap_rng: Rng,
+    /// Autopilot links cut off entirely (every frame lost both ways), by vehicle.
+    ap_cut: Vec<bool>,
     pub ap_dropped: u64,
     /// When on, every team datagram sent is kept here: (time, from, to, bytes), as a
     /// listener on the network would capture them.
@@ -277,6 +279,7 @@ impl Sim {
             state_files: vec![String::new(); n],
             params_files: vec![String::new(); n],
             ap_loss: 0.0,
+            ap_cut: vec![false; made.len()],
             ap_rng: Rng(0x5DEE_CE66_D1CE_4E5B),
             ap_dropped: 0,
             tap: None,
@@ -292,8 +295,17 @@ impl Sim {
         self.ap_rng = Rng(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1);
     }
 
-    /// Whether the autopilot link loses this frame.
-    fn ap_lost(&mut self) -> bool {
+    /// Cuts vehicle `i`'s autopilot link off (`true`: every frame lost both ways) or puts it back.
+    pub fn cut_autopilot_link(&mut self, i: usize, cut: bool) {
+        self.ap_cut[i] = cut;
+    }
+
+    /// Whether vehicle `i`'s autopilot link loses this frame.
+    fn ap_lost(&mut self, i: usize) -> bool {
+        if self.ap_cut[i] {
+            self.ap_dropped += 1;
+            return true;
+        }
         if self.ap_loss > 0.0 && self.ap_rng.uniform() < self.ap_loss {
             self.ap_dropped += 1;
             return true;
@@ -519,11 +531,11 @@ impl Sim {
                             }) {
                                 self.seen[i].setpoints.push(self.t);
                             }
-                            if self.ap_lost() {
+                            if self.ap_lost(i) {
                                 continue;
                             }
                             let mut replies = self.route_to_vehicle(i, &f);
-                            replies.retain(|_| !self.ap_lost());
+                            replies.retain(|_| !self.ap_lost(i));
                             if !replies.is_empty() {
                                 let t = self.t;
                                 if let Some(n) = &mut self.nodes[i] {
@@ -653,7 +665,7 @@ impl Sim {
         for i in 0..self.vehicles.len() {
             self.vehicles[i].step();
             let mut msgs = self.vehicles[i].streams();
-            msgs.retain(|_| !self.ap_lost());
+            msgs.retain(|_| !self.ap_lost(i));
             let sysid = self.vehicles[i].sysid;
             self.track_truth(i);
             if let Some(n) = &mut self.nodes[i] {
@@ -706,7 +718,7 @@ impl Sim {
                         _ => None,
                     })
                     .collect();
-                replies.retain(|_| !self.ap_lost());
+                replies.retain(|_| !self.ap_lost(i));
                 if let Some(node) = &mut self.nodes[i] {
                     let mut fx = node.tick(t);
                     for r in replies {

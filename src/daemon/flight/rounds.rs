@@ -14,6 +14,14 @@ pub const MAX_REPORTED_THREATS: usize = 256;
 /// Without a fence area, a reported threat this far (m) beyond the target is ignored.
 pub const FAR_THREAT_M: f64 = 50_000.0;
 
+/// An aircraft further than this from where its plan has it (seconds of the plan's speed,
+/// along and across together) is off the plan: a re-plan starts from where it really is,
+/// not from where the plan would have it (after a long autopilot-link outage it flew its
+/// last course straight on, hundreds of metres from the plan, and a splice onto the plan
+/// put the new one's start there: it was at once 40 s "ahead" of it, and the team went
+/// through four more rounds before it flew a plan from where it was).
+pub const OFF_PLAN_S: f64 = 4.0;
+
 fn us(t: f64) -> u64 {
     (t * 1e6).round().max(0.0) as u64
 }
@@ -339,6 +347,20 @@ impl Flight {
                 );
                 self.publish_fixed(now, at, out);
                 return;
+            }
+        }
+        if let (Some(f), Some(sp)) = (self.pilot.flown(), self.pilot.last_setpoint()) {
+            let off = sp.along.hypot(sp.cross);
+            if !f.hold && off > OFF_PLAN_S * f.plan.speed {
+                let text = format!(
+                    "{off:.0} m off plan {} ({:.1} s {}, {:.0} m to the side): re-planning from where the aircraft is",
+                    f.id,
+                    (sp.along / f.plan.speed).abs(),
+                    if sp.along < 0.0 { "behind" } else { "ahead" },
+                    sp.cross.abs()
+                );
+                self.say(out, MavSeverity::MAV_SEVERITY_NOTICE, text);
+                self.hold_here(&tel.m);
             }
         }
         // Where the plan flown will have the aircraft: on a straight long enough for any entry

@@ -484,6 +484,67 @@ fn a_new_fence_circle_in_flight_starts_a_round_around_it() {
     assert_eq!(p.round, 2);
 }
 
+/// A round while the aircraft is far from its plan (it flew its last course on through an
+/// autopilot-link outage) plans from where the aircraft is, held straight ahead, and says so;
+/// a splice onto the plan would start the new plan hundreds of metres from the aircraft. On
+/// the plan, the same round splices as before.
+#[test]
+fn a_round_far_from_the_plan_plans_from_where_the_aircraft_is() {
+    for off_plan in [false, true] {
+        let mut f = flight(&[]);
+        ready(&mut f, T0, true);
+        let first_out = start(&mut f, 0.0);
+        settle(&mut f, 0.0, first_out);
+        let plan = f.pilot().latest().unwrap().plan.clone();
+        let t = plan.t0 + 30.0;
+        for k in 0..50 {
+            f.on_telemetry(0.0, along(&f, t - 5.0 + 0.1 * k as f64, 0.0));
+        }
+        let mut m = along(&f, t, 0.0);
+        if off_plan {
+            // 400 m to the right of the plan, on the same heading.
+            let side = V2::new(-m.m.vel.y, m.m.vel.x).normalize() * -400.0;
+            m.m.pos += side;
+        }
+        f.on_telemetry(0.0, m);
+        let mut s = (*stores()).clone();
+        let far = V2::new(-3000.0, -3000.0);
+        s.fence.push(item(
+            3,
+            MavCmd::MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION,
+            50.0,
+            far,
+            0.0,
+        ));
+        s.fence_id = 2;
+        f.on_in_sync(0.0, false);
+        f.on_stores(0.0, Arc::new(s));
+        let out = f.on_in_sync(0.0, true);
+        let said = texts(&out);
+        let j = jobs(&out).pop().expect("a round");
+        let from_here = said
+            .iter()
+            .any(|x| x.contains("m off plan 1") && x.contains("from where the aircraft is"));
+        assert_eq!(from_here, off_plan, "{said:?}");
+        let on_plan = planner::state_at(&plan, j.start.t).unwrap().pos;
+        let ahead = m.m.pos + m.m.vel * (j.start.t - m.m.t);
+        if off_plan {
+            assert!(f.pilot().latest().unwrap().hold, "held for the round");
+            assert!(
+                (j.start.pos - ahead).norm() < 1.0,
+                "{:?} vs {ahead:?}",
+                j.start.pos
+            );
+        } else {
+            assert!(
+                (j.start.pos - on_plan).norm() < 1.0,
+                "{:?} vs {on_plan:?}",
+                j.start.pos
+            );
+        }
+    }
+}
+
 /// Without fresh telemetry (the autopilot link down) a round keeps the plan and its time
 /// instead of planning from a stale state; telemetry back, rounds plan again.
 #[test]
