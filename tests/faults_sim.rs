@@ -380,3 +380,56 @@ fn a_long_outage_that_loses_the_time_makes_the_team_re_agree() {
         t_agreed - t_behind
     );
 }
+
+/// UAV 2's clock is 30 s slow when the team agrees (the time it booted with), so it would
+/// arrive 30 s after the others; 60 s into the flight GPS time corrects it (a jump of +30 s
+/// that holds). The daemon ignores the first reports at the new time (a forged or wrapped one
+/// looks the same), then takes the new time as the clock, says so, holds its course and the
+/// team re-agrees: all three arrive together by the true clock. No "missed" on the way.
+#[test]
+fn a_clock_jump_that_holds_is_taken_and_the_team_re_agrees() {
+    let (mut sim, sc) = paper_sim("simultaneous", Net::new(24, 0.0, 0.0, 0.01));
+    sim.set_vehicle_clock(1, -30.0);
+    sim.run_for(5.0);
+    start_and_agree(&mut sim, "start");
+    sim.run_for(60.0);
+    let before = same_agreement(&sim);
+    let cut = sim.t;
+    sim.set_vehicle_clock(1, 0.0);
+    let after_jump = |s: &Sim, what: &str| {
+        s.seen[1]
+            .texts
+            .iter()
+            .find(|(t, x)| *t > cut && x.contains(what))
+            .map(|(t, x)| (*t - cut, x.clone()))
+    };
+    assert!(
+        sim.run_until(10.0, |s| after_jump(s, "and held: taken as the clock now")
+            .is_some()),
+        "the jump not taken\n{}",
+        sim.texts()
+    );
+    let flown = fly_to_the_end(&mut sim, &sc, "after UAV 2's clock jumped +30 s");
+    let after = same_agreement(&sim);
+    let (t_first, first) = after_jump(&sim, "vehicle clock jumped by").expect("the jump said");
+    let (t_held, held) = after_jump(&sim, "and held").expect("held");
+    let (t_agreed, _) =
+        after_jump(&sim, &format!("team round {} agreed", after.round)).expect("re-agreed");
+    println!(
+        "UAV 2's clock +30 s: {first:?} at +{t_first:.1} s, {held:?} at +{t_held:.1} s, round {} -> {} \
+         agreed at +{t_agreed:.1} s; Ts moved {:+.2} s; arrivals {:?} s",
+        before.round,
+        after.round,
+        after.decision.ts - before.decision.ts,
+        flown.errors
+    );
+    assert!(first.contains("by +30."), "{first}");
+    assert!(after.round > before.round);
+    assert!(
+        !sim.seen
+            .iter()
+            .any(|s| s.texts.iter().any(|(_, x)| x.contains("missed"))),
+        "{}",
+        sim.texts()
+    );
+}

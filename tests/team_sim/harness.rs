@@ -493,6 +493,16 @@ impl Sim {
         self.vehicles[i] = vehicle(i, origin, start, wind, epoch);
     }
 
+    /// Vehicle `i`'s unix clock steps to `EPOCH_US + offset` (s) at boot: from now on it
+    /// is `offset` s from the true time (arrivals are judged on the vehicle's clock).
+    pub fn set_vehicle_clock(&mut self, i: usize, offset: f64) {
+        let epoch = (EPOCH_US as i64 + (offset * 1e6).round() as i64) as u64;
+        self.epochs[i] = epoch;
+        self.vehicles[i].set_epoch_us(epoch);
+        // The closest approach is bracketed on the new clock from here.
+        self.seen[i].prev = None;
+    }
+
     /// Every daemon signs its team frames with `key` (link id: its index) and refuses
     /// what is not signed with it. Call before the first step.
     pub fn sign_team(&mut self, key: [u8; 32]) {

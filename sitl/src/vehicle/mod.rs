@@ -301,6 +301,13 @@ impl Vehicle {
         };
     }
 
+    /// Sets the unix time at boot (us): the vehicle's clock steps to a new time from the next
+    /// SYSTEM_TIME on, as an autopilot's clock does when GPS time corrects the one it booted
+    /// with.
+    pub fn set_epoch_us(&mut self, epoch_us: u64) {
+        self.epoch_us = epoch_us;
+    }
+
     /// Handles a frame addressed to this autopilot (or broadcast).
     pub fn handle(&mut self, from: Peer, frame: &Frame, wall: f64) -> Out {
         self.handle_parsed(from, frame, frame.parse().ok().as_ref(), wall)
