@@ -294,9 +294,11 @@ fn a_team_link_flood_leaves_the_tracker_its_rate() {
 
 /// A stream of threat reports (unsigned team): 300 distinct small discs along the battle
 /// area's southern edge, "from UAV 2", 10 a second, at UAV 1 in flight. UAV 1 keeps at most
-/// `MAX_REPORTED_THREATS` of them, says it ignored the rest, and the team still arrives.
+/// `MAX_REPORTED_THREATS` of them, says it ignored the rest, re-agrees at most once every
+/// `THREAT_ROUND_GAP_S` (around all reported by then), and the team still arrives.
 #[test]
 fn a_stream_of_threat_reports_is_bounded_and_said() {
+    use cotiming::daemon::flight::THREAT_ROUND_GAP_S;
     use cotiming::daemon::flight::rounds::MAX_REPORTED_THREATS;
     let (mut sim, sc) = paper_sim("simultaneous", Net::new(44, 0.0, 0.0, 0.01));
     start_and_agree(&mut sim, "threat stream");
@@ -319,12 +321,22 @@ fn a_stream_of_threat_reports_is_bounded_and_said() {
     let said = texts_since(&sim, 0, t0, "kept from teammates");
     let rounds = same_agreement(&sim).round - a.round;
     println!(
-        "threat stream: 300 reports in {:.0} s; UAV 1 plans around {kept} keep-outs (33 its own), {rounds} rounds since; said {:?}",
+        "threat stream: 300 reports in {:.0} s; UAV 1 plans around {kept} keep-outs (33 its own), {rounds} rounds since; said {:?} and {:?}",
         sim.t - t0,
-        said.first()
+        said.first(),
+        texts_since(&sim, 0, t0, "after the last round for threats").first()
     );
     assert_eq!(kept, 33 + MAX_REPORTED_THREATS, "{}", sim.texts());
     assert!(!said.is_empty(), "{}", sim.texts());
+    // Ten reports a second, one round per THREAT_ROUND_GAP_S at most (256 before the gap),
+    // the waiting said.
+    let stream = sim.t - t0;
+    assert!(
+        (rounds as f64) <= stream / THREAT_ROUND_GAP_S + 2.0,
+        "{rounds} rounds in {stream:.0} s"
+    );
+    let waited = texts_since(&sim, 0, t0, "after the last round for threats");
+    assert!(!waited.is_empty(), "{}", sim.texts());
     let flown = fly_to_the_end(&mut sim, &sc, "after a threat stream");
     assert_eq!(flown.errors.len(), 3);
 }

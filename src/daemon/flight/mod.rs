@@ -45,6 +45,11 @@ pub const RETRY_S: f64 = 10.0;
 /// After planning failed with the plan flown entering a keep-out, try again this much later
 /// (vehicle s).
 pub const RETRY_FAST_S: f64 = 3.0;
+/// Teammates' threat reports start a round at most this often (vehicle s); reports in
+/// between wait for the next, which plans around them all. Without it a teammate gone wrong
+/// (or a forger, on an unsigned team link) reporting a threat every 100 ms kept the team
+/// re-agreeing ten times a second.
+pub const THREAT_ROUND_GAP_S: f64 = 5.0;
 /// Telemetry older than this (wall s) is stale: the UAV cannot plan from it (it keeps its plan
 /// and time in a round) nor join a mission.
 pub const TEL_STALE_S: f64 = 2.0;
@@ -182,6 +187,10 @@ pub struct Flight {
     last_ack_warning: f64,
     saw_guided: bool,
     retry_at: Option<f64>,
+    /// Rounds for teammates' threat reports: when the last began, and the one waiting for
+    /// [`THREAT_ROUND_GAP_S`] to pass (vehicle s).
+    threat_round_at: f64,
+    threat_round_due: Option<f64>,
     behind_since: Option<f64>,
     last_behind: f64,
     /// Wall seconds planning and agreeing took last (moving averages).
@@ -247,6 +256,8 @@ impl Flight {
             last_ack_warning: f64::NEG_INFINITY,
             saw_guided: false,
             retry_at: None,
+            threat_round_at: f64::NEG_INFINITY,
+            threat_round_due: None,
             behind_since: None,
             last_behind: f64::NEG_INFINITY,
             plan_wall: 0.01,

@@ -266,12 +266,45 @@ impl Flight {
             );
         }
         if added > 0 && self.rebuild_world(out) && self.in_mission() {
-            self.say(
-                out,
-                MavSeverity::MAV_SEVERITY_INFO,
-                format!("UAV {from} reports {added} pop-up threat(s): re-agreeing"),
-            );
-            self.new_round(now, out);
+            let due = self.threat_round_at + THREAT_ROUND_GAP_S;
+            // Without telemetry, or with a clock gone back, the gap cannot be measured.
+            let t = self.now_v().filter(|&t| t >= self.threat_round_at);
+            let Some(t) = t.filter(|&t| t < due) else {
+                self.say(
+                    out,
+                    MavSeverity::MAV_SEVERITY_INFO,
+                    format!("UAV {from} reports {added} pop-up threat(s): re-agreeing"),
+                );
+                self.new_round(now, out);
+                self.threat_round_at = self.now_v().unwrap_or(f64::NEG_INFINITY);
+                return;
+            };
+            if self.threat_round_due.is_none() {
+                self.threat_round_due = Some(due);
+                self.say(
+                    out,
+                    MavSeverity::MAV_SEVERITY_NOTICE,
+                    format!(
+                        "UAV {from} reports {added} pop-up threat(s) {:.1} s after the last round for threats: re-agreeing in {:.1} s, around all reported by then",
+                        t - self.threat_round_at,
+                        due - t
+                    ),
+                );
+            }
+        }
+    }
+
+    /// A round for threats reported since the last one, once [`THREAT_ROUND_GAP_S`] has passed.
+    pub(super) fn threat_round_if_due(&mut self, now: f64, t: f64, out: &mut Vec<Out>) {
+        if self
+            .threat_round_due
+            .is_some_and(|due| t >= due || t < self.threat_round_at)
+        {
+            self.threat_round_due = None;
+            if self.in_mission() {
+                self.new_round(now, out);
+                self.threat_round_at = t;
+            }
         }
     }
 
@@ -292,6 +325,8 @@ impl Flight {
     }
 
     pub(super) fn new_round(&mut self, now: f64, out: &mut Vec<Out>) {
+        // Any round plans in the world as it is now: threats waiting for theirs are in it.
+        self.threat_round_due = None;
         let mut ev = Vec::new();
         self.team.new_round(now, &mut ev);
         self.handle(now, ev, out);

@@ -118,6 +118,7 @@ impl Flight {
         }
         self.check_behind(now, &tel, &mut out);
         self.check_end(&tel, &mut out);
+        self.threat_round_if_due(now, tel.m.t, &mut out);
         if self.retry_at.is_some_and(|t| tel.m.t >= t) {
             self.retry_at = None;
             if self.in_mission() {
