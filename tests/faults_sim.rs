@@ -433,3 +433,33 @@ fn a_clock_jump_that_holds_is_taken_and_the_team_re_agrees() {
         sim.texts()
     );
 }
+
+/// The README's table of autopilot-link outages: UAV 1's link lost for 10, 20, 40 and 60 s
+/// at 30, 60 and 90 s into the flight; every case must still arrive on time (asserted), and
+/// the rounds it took are printed. Ignored: 12 flights, about 15 s
+/// (`cargo test --release --test faults_sim -- --ignored --nocapture outages`).
+#[test]
+#[ignore]
+fn outages_of_every_length_still_arrive_on_time() {
+    for secs in [10.0, 20.0, 40.0, 60.0] {
+        for at in [30.0, 60.0, 90.0] {
+            let (mut sim, sc) = paper_sim("simultaneous", Net::new(23, 0.0, 0.0, 0.01));
+            start_and_agree(&mut sim, "start");
+            sim.run_for(at);
+            let before = same_agreement(&sim);
+            sim.cut_autopilot_link(0, true);
+            sim.run_for(secs);
+            sim.cut_autopilot_link(0, false);
+            let label = format!("UAV 1 without its autopilot link for {secs} s, {at} s in");
+            let flown = fly_to_the_end(&mut sim, &sc, &label);
+            let after = same_agreement(&sim);
+            println!(
+                "outage {secs:.0} s at {at:.0} s: round {} -> {}, Ts {:+.2} s, worst arrival error {:.3} s",
+                before.round,
+                after.round,
+                after.decision.ts - before.decision.ts,
+                flown.errors.iter().fold(0.0f64, |m, e| m.max(e.abs()))
+            );
+        }
+    }
+}
