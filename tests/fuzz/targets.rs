@@ -129,16 +129,21 @@ peers = ["127.0.0.1:14602", "127.0.0.1:14603"]
 COOP_TEAM = 7.0
 "#;
 
+/// A fresh node per input, from a configuration parsed once per process: parsing the TOML
+/// took 43% of an autopilot_link run (and its coverage is `config_files`'s business).
 fn node() -> Node {
-    let cfg = match DaemonConfig::parse(
-        DAEMON,
-        "fuzz.toml",
-        Some(std::path::Path::new("/nonexistent")),
-    ) {
-        Ok(c) => c,
-        Err(e) => panic!("{e}"),
-    };
-    Node::new(&cfg, cfg.params, None)
+    static CFG: std::sync::OnceLock<DaemonConfig> = std::sync::OnceLock::new();
+    let cfg = CFG.get_or_init(|| {
+        match DaemonConfig::parse(
+            DAEMON,
+            "fuzz.toml",
+            Some(std::path::Path::new("/nonexistent")),
+        ) {
+            Ok(c) => c,
+            Err(e) => panic!("{e}"),
+        }
+    });
+    Node::new(cfg, cfg.params, None)
 }
 
 /// Plans what the node asks for (at most a few per input: planning is the slow part).
