@@ -9,6 +9,7 @@ import contextlib
 import json
 import math
 import os
+import re
 import sys
 import threading
 import time
@@ -512,6 +513,14 @@ class Link(unittest.TestCase):
                 while time.time() < deadline and ups() != (1, 1):
                     time.sleep(0.2)
                 self.assertEqual(ups(), (1, 1), d.output()[-2000:])
+                # A new boot under a mission in flight is a restart, said, and the mission
+                # re-planned from where the new vehicle is (the real binaries: the in-process
+                # case is tests/faults_sim.rs).
+                restarted = lambda: re.search(r"autopilot restarted \(boot time back from [\d.]+ s to [\d.]+ s\)", d.output())
+                while time.time() < deadline and not (restarted() and re.search(r"\n.*(re)?planned 2", d.output())):
+                    time.sleep(0.2)
+                self.assertTrue(restarted(), d.output()[-2000:])
+                self.assertRegex(d.output(), r"planned 2: arrive in", d.output()[-3000:])
         finally:
             d.stop()
         self.assertNotIn("panicked", d.output())

@@ -545,6 +545,43 @@ fn a_round_far_from_the_plan_plans_from_where_the_aircraft_is() {
     }
 }
 
+/// The autopilot link back after an outage with the vehicle's clock gone back (a restarted
+/// autopilot whose position reports are believed before its SYSTEM_TIME shows the restart):
+/// the report that resets the clock is fresh telemetry, so the round plans from it. It used
+/// to be taken as stale (the flag was only cleared by the next report), the round offered
+/// no function and the mission ended ("mission not started").
+#[test]
+fn a_clock_reset_after_an_outage_plans_from_the_fresh_report() {
+    let mut f = flight(&[]);
+    ready(&mut f, T0, true);
+    let first_out = start(&mut f, 0.0);
+    settle(&mut f, 0.0, first_out);
+    let plan = f.pilot().latest().unwrap().plan.clone();
+    for k in 0..50 {
+        f.on_telemetry(0.0, along(&f, plan.t0 + 0.1 * k as f64, 0.0));
+    }
+    // The link is lost: no report for longer than TEL_STALE_S (wall).
+    f.tick(TEL_STALE_S + 1.0);
+    let back = tel(plan.t0 - 20.0, V2::new(100.0, 100.0), 0.0, true);
+    let out = f.on_clock_reset(TEL_STALE_S + 1.5, back, -25.0);
+    let said = texts(&out);
+    assert!(
+        !said.iter().any(|x| x.contains("no fresh telemetry")),
+        "{said:?}"
+    );
+    let j = jobs(&out)
+        .pop()
+        .expect("a planning job from the fresh report");
+    assert!((j.start.pos - back.m.pos).norm() < 25.0 * (j.start.t - back.m.t) + 1.0);
+    let out = settle(&mut f, TEL_STALE_S + 1.5, vec![Out::Plan(Box::new(j))]);
+    let said = texts(&out);
+    assert!(
+        !said.iter().any(|x| x.contains("mission not started")),
+        "{said:?}"
+    );
+    assert!(f.in_mission());
+}
+
 /// Without fresh telemetry (the autopilot link down) a round keeps the plan and its time
 /// instead of planning from a stale state; telemetry back, rounds plan again.
 #[test]

@@ -14,8 +14,10 @@ impl Flight {
             MavSeverity::MAV_SEVERITY_WARNING,
             format!("vehicle clock jumped by {jump:+.1} s and held: taken as the clock now"),
         );
-        self.tel = Some(tel);
-        self.tel_wall = now;
+        // The clock's rate is measured afresh from here: across the step it would read as
+        // the step over the wall time between two reports.
+        self.clock.sample = None;
+        self.take_report(now, tel);
         if self.in_mission() && !matches!(self.mission, Mission::Active { arrived: true, .. }) {
             self.hold_here(&tel.m);
             self.new_round(now, &mut out);
@@ -31,9 +33,11 @@ impl Flight {
             self.in_mission() && !matches!(self.mission, Mission::Active { arrived: true, .. });
     }
 
-    /// A measurement: tracking, arrival, the clock rate, falling behind, retries.
-    pub fn on_telemetry(&mut self, now: f64, tel: Telemetry) -> Vec<Out> {
-        let mut out = Vec::new();
+    /// A position report as the vehicle's state now: fresh telemetry (a round plans from
+    /// it), the clock's rate, the team's clock. Both a report and a clock reset come here: a
+    /// reset handled as stale telemetry after an outage offered the round no function and
+    /// ended the mission.
+    fn take_report(&mut self, now: f64, tel: Telemetry) {
         let first = self.tel.is_none() || self.tel_stale;
         self.tel = Some(tel);
         self.tel_wall = now;
@@ -45,6 +49,12 @@ impl Flight {
         if first {
             self.update_ready();
         }
+    }
+
+    /// A measurement: tracking, arrival, the clock rate, falling behind, retries.
+    pub fn on_telemetry(&mut self, now: f64, tel: Telemetry) -> Vec<Out> {
+        let mut out = Vec::new();
+        self.take_report(now, tel);
         self.pilot.set_air(tel.eas_per_tas, tel.wind);
         if std::mem::take(&mut self.replan_on_fix) {
             self.hold_here(&tel.m);
