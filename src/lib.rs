@@ -22,5 +22,6 @@ pub mod oracle;
 pub mod plan;
 pub mod quadrature;
 pub mod scenario;
+pub mod signing;
 pub mod team;
 pub mod wpp;

@@ -12,9 +12,9 @@ mod missions;
 
 use std::net::SocketAddr;
 
-use cotiming::daemon::signing::{Key, Rejected, Signing};
 use cotiming::dialect::cotiming::*;
 use cotiming::mavframe;
+use cotiming::signing::{Key, Rejected, Signing};
 use cotiming::team::wire::{self, Circle};
 use cotiming::team::{ANSWER_BURST, ANSWERS_PER_S, Agreement};
 use harness::*;
@@ -130,7 +130,7 @@ fn a_signed_team_rejects_forged_and_replayed_frames_and_flies_on() {
         })
     );
     // Said to the ground station within the report period.
-    sim.run_for(cotiming::daemon::signing::REPORT_EVERY_S + 1.0);
+    sim.run_for(cotiming::signing::REPORT_EVERY_S + 1.0);
     let said = texts_since(&sim, 0, t_attack, "team link:");
     println!("UAV 1 said: {said:?}");
     assert!(

@@ -194,12 +194,15 @@ class Daemon:
         return False
 
 
-def connect(port, sysid=255, compid=190, wait=True, host="127.0.0.1"):
-    """A GCS-like pymavlink connection to a vehicle's endpoint, after its first heartbeat."""
+def connect(port, sysid=255, compid=190, wait=True, host="127.0.0.1", key=None, link_id=0):
+    """A GCS-like pymavlink connection to a vehicle's endpoint, after its first heartbeat.
+    With `key` (32 bytes) it signs every frame from the first, and takes only signed ones."""
     load_dialect()
     conn = mavutil.mavlink_connection(
         "udpout:%s:%d" % (host, port), source_system=sysid, source_component=compid, dialect="cotiming"
     )
+    if key is not None:
+        conn.setup_signing(key, sign_outgoing=True, allow_unsigned_callback=None, link_id=link_id)
     # A large receive buffer, so a test that falls behind a fast simulator for a moment (two
     # cores shared with the simulator and a daemon) catches up instead of losing telemetry.
     for opt in (33, socket.SO_RCVBUF):  # SO_RCVBUFFORCE (needs privilege), then the capped one

@@ -12,7 +12,8 @@ As a ground station would: take off (TAKEOFF mode, arm), GUIDED, start the daemo
 the mission and fence (so the daemon must notice them without ids), set COOP_* parameters on
 component 191 through ArduPlane's routing, and MISSION_START. Checked: the mission uploaded after
 the daemon started is flown; MISSION_START is answered; the arrival is within 1.0 s of the plan
-in calm air and in 6 m/s of wind; a fence circle uploaded mid-flight is planned around within
+in calm air and in 6 m/s of wind (that flight with MAVLink 2 signing on: the key set on ArduPlane by
+SETUP_SIGNING before arming, the daemon and the ground station signing with it); a fence circle uploaded mid-flight is planned around within
 3 s and never entered; a forged far-future GLOBAL_POSITION_INT from another socket changes
 nothing; the NAMED_VALUE_FLOAT status reaches the ground station through ArduPlane; at the
 arrival the aircraft goes to LOITER. The rates of telemetry and setpoints are printed.
@@ -41,6 +42,7 @@ mav = load_dialect()
 from pymavlink import mavutil  # noqa: E402
 
 SPEEDUP = 10
+KEY = bytes(range(0x40, 0x60))
 # ArduPlane's SITL home (CMAC, Canberra).
 HOME = (-35.363261, 149.165230, 584.0)
 R_EARTH = 6378137.0
@@ -147,11 +149,21 @@ class ArduPlane:
         self.gcs.mav.param_set_send(1, 1, name.encode(), value, mav.MAV_PARAM_TYPE_REAL32)
         return wait_for(self.gcs, "PARAM_VALUE", lambda m: m.param_id == name, timeout=5)
 
-    def take_off(self, tc):
-        """GPS time and EKF, TAKEOFF to 100 m, then GUIDED."""
+    def take_off(self, tc, key=None):
+        """GPS time and EKF, the signing key set if given (ArduPlane takes one only while
+        disarmed), TAKEOFF to 100 m, then GUIDED."""
         ok = wait_for(self.gcs, "SYSTEM_TIME", lambda m: m.time_unix_usec > 0, timeout=60)
         tc.assertIsNotNone(ok, "no GPS time from ArduPlane")
         wait_for(self.gcs, "STATUSTEXT", lambda m: "is using GPS" in m.text, timeout=30)
+        if key is not None:
+            stamp = int((time.time() - 1420070400) * 1e5)
+            self.gcs.mav.setup_signing_send(1, 1, key, stamp)
+            self.gcs.setup_signing(key, sign_outgoing=True, allow_unsigned_callback=None, link_id=0)
+            signed = self.gcs.mav.signing
+            deadline = time.time() + 10
+            while signed.goodsig_count < 10 and time.time() < deadline:
+                self.gcs.recv_match(blocking=True, timeout=0.2)
+            tc.assertGreaterEqual(signed.goodsig_count, 10, "ArduPlane does not sign after SETUP_SIGNING")
         if self.wind:
             for k, v in (("SIM_WIND_SPD", self.wind[0]), ("SIM_WIND_DIR", self.wind[1])):
                 tc.assertIsNotNone(self.set(k, v), k)
@@ -272,10 +284,20 @@ def tlog_rates(path, since_boot, until_boot):
                  "(build it from https://github.com/ArduPilot/ardupilot: "
                  "./waf configure --board sitl && ./waf plane)")
 class RealArduPlane(unittest.TestCase):
-    def fly(self, wind=None, popup=False, forge=False, threats=THREATS):
+    def fly(self, wind=None, popup=False, forge=False, threats=THREATS, sign=False):
+        """`sign`: ArduPlane's key set by SETUP_SIGNING before arming, the daemon with the same
+        `autopilot_signing_key` on SERIAL1 (which then takes only signed frames) and the ground
+        station signing on SERIAL0."""
         with ArduPlane(arduplane(), wind=wind) as ap:
-            ap.take_off(self)
-            cfg = ('[airframe]\nairspeed_min = 10.0\nairspeed_max = 30.0\nroll_limit_deg = 45.0\n')
+            key_path = None
+            if sign:
+                key_path = os.path.join(ap.dir, "ap.key")
+                with open(key_path, "w") as fh:
+                    fh.write(KEY.hex() + "\n")
+                os.chmod(key_path, 0o600)
+            ap.take_off(self, key=KEY if sign else None)
+            cfg = ('autopilot_signing_key = "%s"\n' % key_path if sign else "")
+            cfg += ('[airframe]\nairspeed_min = 10.0\nairspeed_max = 30.0\nroll_limit_deg = 45.0\n')
             params = {"COOP_V_MIN": 16.0, "COOP_V_MAX": 24.0, "COOP_TURN_RATE": 10.0, "COOP_KAPPA": 0.9}
 
             class Endpoint:  # what Daemon needs of a simulator: the autopilot's address
@@ -347,9 +369,17 @@ class RealArduPlane(unittest.TestCase):
                 dist, at = w.closest
                 err = at - w.named["CT_ARRIVE"]
                 pos_hz, cmd_hz = tlog_rates(os.path.join(d.workdir, "uav1.tlog"), start_boot, at)
-                print("ArduPlane%s: arrival %+.2f s from the plan, %.1f m from the target; telemetry %.1f Hz, "
+                print("ArduPlane%s%s: arrival %+.2f s from the plan, %.1f m from the target; telemetry %.1f Hz, "
                       "heading setpoints %.1f Hz (vehicle time); NAMED_VALUE_FLOAT seen %d"
-                      % (" in %g m/s wind" % wind[0] if wind else ", calm", err, dist, pos_hz, cmd_hz, w.named_count))
+                      % (" in %g m/s wind" % wind[0] if wind else ", calm", ", signed" if sign else "",
+                         err, dist, pos_hz, cmd_hz, w.named_count))
+                if sign:
+                    g = ap.gcs.mav.signing
+                    said = [x for x in d.output().splitlines() if "autopilot link:" in x and "rejected" in x]
+                    print("signed: the ground station took %d signed frames (%d bad, %d unsigned refused); "
+                          "the daemon said %s" % (g.goodsig_count, g.badsig_count, g.reject_count, said or "no rejections"))
+                    self.assertGreater(g.goodsig_count, 1000)
+                    self.assertEqual(g.reject_count, 0, "ArduPlane or the daemon sent unsigned frames")
                 sys.stdout.flush()
                 self.assertEqual(w.state(), mav.COOP_STATE_ARRIVED)
                 self.assertLess(dist, 30.0)
@@ -368,8 +398,8 @@ class RealArduPlane(unittest.TestCase):
     def test_calm_with_a_popup_threat_and_a_forged_frame(self):
         self.fly(popup=True, forge=True)
 
-    def test_six_metres_a_second_of_wind(self):
-        self.fly(wind=(6.0, 240.0))
+    def test_six_metres_a_second_of_wind_on_signed_links(self):
+        self.fly(wind=(6.0, 240.0), sign=True)
 
     def test_wind_and_a_u_turn_just_before_the_target(self):
         # One more threat on the direct way: the path goes round and comes back to the target

@@ -170,18 +170,19 @@ def cpu_seconds(pid):
 
 
 def fly_mission(testcase, speedup, extra=(), fence=FENCE, during=None, result=None, link=None, target_ne=TARGET_NE,
-                start_ms=lambda: START_MS):
+                start_ms=lambda: START_MS, daemon_config="", key=None):
     """Uploads, starts and follows the mission to its end; returns (flight, daemon output).
     `result` (a dict), if given, gets the daemon's CPU use in flight and its tlog path.
     `start_ms()` gives the simulated time (ms) from which MISSION_START may go; the
     flight's `start_ms` is when it went (the vehicle's time in the SYSTEM_TIME before it).
     `link(sitl)`, if given, opens the daemon's autopilot link: a context manager with the
-    daemon's `endpoint` (default: udpout straight to the SITL)."""
+    daemon's `endpoint` (default: udpout straight to the SITL). `daemon_config` is added to
+    the daemon's configuration; with `key` the ground station signs with it."""
     wall_per_sim = 1.0 / speedup
     with Sitl(speedup=str(speedup), extra=extra) as sitl, (link(sitl) if link else contextlib.nullcontext()) as bridge:
-        d = Daemon(sitl, params=PARAMS, autopilot=bridge.endpoint if bridge else None).start()
+        d = Daemon(sitl, params=PARAMS, autopilot=bridge.endpoint if bridge else None, extra_config=daemon_config).start()
         try:
-            gcs = connect(sitl.port(1))
+            gcs = connect(sitl.port(1), key=key)
             # The daemon is on the link once its heartbeat comes through the autopilot.
             heard = wait_for(gcs, "HEARTBEAT", lambda m: (m.get_srcSystem(), m.get_srcComponent()) == COMPANION, timeout=10)
             testcase.assertIsNotNone(heard, "the daemon's heartbeat through the autopilot:\n" + d.output())

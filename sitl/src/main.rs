@@ -70,6 +70,11 @@ struct Cli {
     /// on ArduPilot before a fix.
     #[arg(long, value_name = "SECONDS", default_value_t = 0.0)]
     gps_fix_after: f64,
+    /// MAVLink 2 signing key (a file of 64 hex digits, mode 600), as if set on every vehicle
+    /// before take-off: they sign what they send and take only frames signed with it (but
+    /// RADIO_STATUS), as ArduPilot does on its SERIAL1 and up.
+    #[arg(long, value_name = "FILE")]
+    signing_key: Option<PathBuf>,
     /// Log filter (error, warn, info, debug, trace, or tracing directives).
     #[arg(long, default_value = "info")]
     log: String,
@@ -156,6 +161,13 @@ fn main() -> ExitCode {
         Speedup::Factor(x) => x as f32,
         Speedup::Max => 0.0,
     };
+    let key = match &cli.signing_key {
+        Some(p) => match cotiming::signing::Key::load(p) {
+            Ok(k) => Some(k),
+            Err(e) => return fail(&e.to_string()),
+        },
+        None => None,
+    };
     let design = Design::default();
     let mut vehicles = Vec::with_capacity(config.vehicles.len());
     for (i, start) in config.vehicles.iter().enumerate() {
@@ -173,6 +185,7 @@ fn main() -> ExitCode {
             Ok(mut v) => {
                 v.missions.report_ids = !cli.no_opaque_ids;
                 v.gps_fix_after(cli.gps_fix_after);
+                v.set_signing_key(key.clone());
                 vehicles.push(v)
             }
             Err(e) => return fail(&format!("vehicle {}: {e}", i + 1)),

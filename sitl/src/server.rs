@@ -210,7 +210,7 @@ impl Server {
                 let sysid = self.vehicles[i].sysid;
                 let link = &mut self.links[i];
                 for m in msgs {
-                    let bytes = link.encode(sysid, &Reply::Msg(m));
+                    let bytes = self.vehicles[i].seal(link.encode(sysid, &Reply::Msg(m)));
                     link.send_all(&bytes, None);
                 }
             }
@@ -258,9 +258,14 @@ impl Server {
         let now = Instant::now();
         for f in mavframe::frames(datagram) {
             match f {
-                Ok(f) => {
+                // On a signed vehicle, a frame without a good signature is dropped before it
+                // is learned from or routed on, as ArduPilot drops it.
+                Ok(f) if self.vehicles[i].admit(&f) => {
                     self.links[i].learn(from, f.sysid, f.compid, now);
                     self.route(i, &f, from);
+                }
+                Ok(f) => {
+                    tracing::debug!(%from, msgid = f.msgid, "frame not signed with the key: dropped")
                 }
                 Err(e) => tracing::debug!(%from, error = %e, "bad frame"),
             }
@@ -311,7 +316,7 @@ impl Server {
     fn deliver(&mut self, i: usize, out: Out, asker: Option<SocketAddr>) {
         let sysid = self.vehicles[i].sysid;
         for (dest, reply) in out {
-            let bytes = self.links[i].encode(sysid, &reply);
+            let bytes = self.vehicles[i].seal(self.links[i].encode(sysid, &reply));
             match dest {
                 Dest::All => self.links[i].send_all(&bytes, None),
                 Dest::To(p) => {

@@ -16,6 +16,10 @@
 //! log_max_mb = 10.0                    # optional: the log file rotates past this size (0: never)
 //! rotate_keep = 4                      # optional: rotated copies kept of each (uav1.1.tlog, ...)
 //! geojson = "uav1.geojson"             # optional: the planned trajectory, rewritten per plan
+//! autopilot_signing_key = "ap.key"     # optional: MAVLink 2 signing of the autopilot link (the
+//!                                      # key set on the autopilot with SETUP_SIGNING); unsigned
+//!                                      # frames from it, or routed through it, are refused
+//! autopilot_signing_link_id = 0        # optional: this link's id in the signatures (0..=255)
 //! log_level = "info"                   # optional: tracing filter (RUST_LOG overrides)
 //! [team]                               # optional
 //! bind = "0.0.0.0:14600"               # the team link's own UDP socket
@@ -45,8 +49,8 @@ use serde::Deserialize;
 use crate::daemon::endpoint::Endpoint;
 use crate::daemon::params::CoopParams;
 use crate::daemon::rotation::Limit;
-use crate::daemon::signing::Key;
 use crate::geodesy::Geodetic;
+use crate::signing::Key;
 
 /// Default size limits (MB) of the tlog and the log file, and copies kept of each: at most
 /// 500 MB of tlog and 50 MB of log on the disk.
@@ -74,6 +78,8 @@ struct Raw {
     rotate_keep: Option<toml::Spanned<i64>>,
     geojson: Option<String>,
     log_level: Option<String>,
+    autopilot_signing_key: Option<toml::Spanned<String>>,
+    autopilot_signing_link_id: Option<toml::Spanned<i64>>,
     team: Option<RawTeam>,
     airframe: Option<toml::Spanned<RawAirframe>>,
     #[serde(default)]
@@ -110,11 +116,12 @@ pub struct Team {
     pub bind: SocketAddr,
     pub peers: Vec<SocketAddr>,
     /// MAVLink 2 signing of every team frame, both ways.
-    pub signing: Option<TeamSigning>,
+    pub signing: Option<LinkSigning>,
 }
 
+/// A link's MAVLink 2 signing: the key (read at start) and this end's link id.
 #[derive(Debug, Clone, PartialEq)]
-pub struct TeamSigning {
+pub struct LinkSigning {
     pub key: Key,
     pub link_id: u8,
 }
@@ -137,6 +144,8 @@ pub struct DaemonConfig {
     pub log_limit: Limit,
     pub geojson: Option<PathBuf>,
     pub log_level: String,
+    /// MAVLink 2 signing of every frame to and from the autopilot, when configured.
+    pub autopilot_signing: Option<LinkSigning>,
     pub team: Option<Team>,
     pub airframe: Airframe,
     /// COOP_* defaults: the built-in ones with the `[params]` table applied.
@@ -201,7 +210,7 @@ impl DaemonConfig {
                     .iter()
                     .map(|p| addr(p, "team peer"))
                     .collect::<Result<_, _>>()?,
-                signing: team_signing(t, file, &err)?,
+                signing: signing(&t.signing_key, &t.signing_link_id, "", file, &err)?,
             }),
         };
         let airframe = match &raw.airframe {
@@ -293,6 +302,13 @@ impl DaemonConfig {
             geojson: raw.geojson.as_deref().map(rel),
             log_level: raw.log_level.unwrap_or_else(|| "info".into()),
             state_dir: dir.clone(),
+            autopilot_signing: signing(
+                &raw.autopilot_signing_key,
+                &raw.autopilot_signing_link_id,
+                "autopilot_",
+                file,
+                &err,
+            )?,
             team,
             airframe,
             params,
@@ -300,23 +316,30 @@ impl DaemonConfig {
     }
 }
 
-/// The team link's signing: the key file read now, so that a missing, unreadable or
-/// malformed key stops the daemon at start (never a silent fall back to unsigned).
-fn team_signing(
-    t: &RawTeam,
+/// A link's signing (`[team] signing_key`, or `autopilot_signing_key` with `prefix`
+/// "autopilot_"): the key file read now, so that a missing, unreadable or malformed key stops
+/// the daemon at start (never a silent fall back to unsigned).
+fn signing(
+    key: &Option<toml::Spanned<String>>,
+    link_id: &Option<toml::Spanned<i64>>,
+    prefix: &str,
     file: &str,
     err: &dyn Fn(usize, String) -> ConfigError,
-) -> Result<Option<TeamSigning>, ConfigError> {
-    let link_id = match &t.signing_link_id {
+) -> Result<Option<LinkSigning>, ConfigError> {
+    let id = match link_id {
         None => 0,
-        Some(id) => u8::try_from(*id.get_ref())
-            .map_err(|_| err(id.span().start, "signing_link_id is 0..=255".into()))?,
+        Some(id) => u8::try_from(*id.get_ref()).map_err(|_| {
+            err(
+                id.span().start,
+                format!("{prefix}signing_link_id is 0..=255"),
+            )
+        })?,
     };
-    let Some(path) = &t.signing_key else {
-        if let Some(id) = &t.signing_link_id {
+    let Some(path) = key else {
+        if let Some(id) = link_id {
             return Err(err(
                 id.span().start,
-                "signing_link_id without a signing_key".into(),
+                format!("{prefix}signing_link_id without {prefix}signing_key"),
             ));
         }
         return Ok(None);
@@ -327,7 +350,7 @@ fn team_signing(
         _ => p,
     };
     let key = Key::load(&p).map_err(|e| err(path.span().start, e.to_string()))?;
-    Ok(Some(TeamSigning { key, link_id }))
+    Ok(Some(LinkSigning { key, link_id: id }))
 }
 
 #[cfg(test)]
@@ -447,7 +470,7 @@ COOP_V_MIN = 19.0
                 "signing_key = \"team.key\"\nsigning_link_id = 256\n",
                 "0..=255",
             ),
-            ("signing_link_id = 1\n", "without a signing_key"),
+            ("signing_link_id = 1\n", "without signing_key"),
         ] {
             let e = DaemonConfig::parse(&team(extra), cfg, None).unwrap_err();
             assert!(e.to_string().contains(says), "{e}");
@@ -460,6 +483,63 @@ COOP_V_MIN = 19.0
             !e.to_string().contains(&"0f".repeat(32)),
             "the key is never printed: {e}"
         );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn an_autopilot_signing_key_is_read_at_start_and_every_problem_stops_the_daemon() {
+        use std::os::unix::fs::PermissionsExt;
+        let dir = std::env::temp_dir().join(format!("cotiming-cfg-apkey-{}", std::process::id()));
+        let _ = std::fs::create_dir_all(&dir);
+        let cfg = dir.join("uav.toml");
+        let cfg = cfg.to_str().unwrap();
+        let with =
+            |extra: &str| GOOD.replacen("system_id = 1\n", &format!("system_id = 1\n{extra}"), 1);
+        let key = dir.join("ap.key");
+        std::fs::write(&key, format!("{}\n", "a5".repeat(32))).unwrap();
+        std::fs::set_permissions(&key, std::fs::Permissions::from_mode(0o400)).unwrap();
+        let c = DaemonConfig::parse(&with(""), cfg, None).unwrap();
+        assert_eq!(c.autopilot_signing, None, "unsigned unless a key is given");
+        let c = DaemonConfig::parse(
+            &with("autopilot_signing_key = \"ap.key\"\nautopilot_signing_link_id = 2\n"),
+            cfg,
+            None,
+        )
+        .unwrap();
+        let s = c.autopilot_signing.unwrap();
+        assert_eq!((s.key, s.link_id), (Key::from_bytes([0xa5; 32]), 2));
+        assert!(c.team.is_none(), "independent of the team link");
+        // (the lines added, what is said, the line pointed at)
+        for (extra, says, line) in [
+            (
+                "autopilot_signing_key = \"nope.key\"\n",
+                "cannot read the signing key",
+                3,
+            ),
+            (
+                "autopilot_signing_key = \"uav.toml\"\n",
+                "not 64 hex digits",
+                3,
+            ),
+            (
+                "autopilot_signing_key = \"ap.key\"\nautopilot_signing_link_id = -1\n",
+                "autopilot_signing_link_id is 0..=255",
+                4,
+            ),
+            (
+                "autopilot_signing_link_id = 1\n",
+                "without autopilot_signing_key",
+                3,
+            ),
+        ] {
+            if extra.contains("uav.toml") {
+                std::fs::write(cfg, "x").unwrap();
+                std::fs::set_permissions(cfg, std::fs::Permissions::from_mode(0o600)).unwrap();
+            }
+            let e = DaemonConfig::parse(&with(extra), cfg, None).unwrap_err();
+            assert!(e.to_string().contains(says), "{extra}: {e}");
+            assert_eq!(e.line, line, "points at the key: {e}");
+        }
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -27,7 +27,6 @@ pub mod resume;
 pub mod rotation;
 #[cfg(feature = "runtime")]
 mod shell;
-pub mod signing;
 pub mod streams;
 pub mod sync;
 pub mod telemetry;

@@ -20,13 +20,13 @@ use crate::daemon::params::CoopParams;
 use crate::daemon::planner::{Candidates, PlanError};
 use crate::daemon::repeats::Repeats;
 use crate::daemon::resume::Resume;
-use crate::daemon::signing::{Check, Signing};
 use crate::daemon::streams::Streams;
 use crate::daemon::sync::{Sync, SyncOut};
 use crate::daemon::telemetry::{ClockGuard, TelemetryState, Verdict};
 use crate::dialect::cotiming::*;
 use crate::geodesy::LocalFrame;
 use crate::mavframe::{self, Frame};
+use crate::signing::{Check, Signing};
 use crate::team::Dest;
 use crate::team::wire::bit;
 
@@ -55,6 +55,8 @@ pub enum Effect {
 pub const NOTICE_EVERY_S: f64 = 10.0;
 /// ...this many times after the first.
 pub const NOTICE_REPEATS: u32 = 3;
+/// Nothing taken from the autopilot this long after the start (or since last said): said.
+pub const SILENT_AUTOPILOT_S: f64 = 10.0;
 
 /// STATUSTEXT messages for `text`, split into 50-byte chunks (MAVLink 2 chunk ids when long).
 pub fn statustext(severity: MavSeverity, text: &str, id: u16) -> Vec<MavMessage> {
@@ -120,7 +122,16 @@ pub struct Node {
     has_geojson: bool,
     /// MAVLink 2 signing of the team link, when a key is configured.
     team_signing: Option<Signing>,
+    /// MAVLink 2 signing of the autopilot link, when a key is configured: every frame to the
+    /// autopilot signed, every frame from its link (its own, a ground station's it routes)
+    /// checked before anything else looks at it.
+    ap_signing: Option<Signing>,
     boot: BootWatch,
+    /// The autopilot link's endpoint, for what is said about it.
+    ap_endpoint: String,
+    /// Whether a frame of the autopilot's was ever taken, and when its silence was last said.
+    heard_autopilot: bool,
+    silence_said: f64,
 }
 
 impl Node {
@@ -172,17 +183,59 @@ impl Node {
                 .team
                 .as_ref()
                 .and_then(|t| t.signing.as_ref())
-                .map(|s| Signing::new(s.key.clone(), s.link_id, 0.0)),
+                .map(|s| Signing::new(s.key.clone(), s.link_id, 0.0).named("team link")),
+            ap_signing: cfg
+                .autopilot_signing
+                .as_ref()
+                .map(|s| Signing::new(s.key.clone(), s.link_id, 0.0).named("autopilot link")),
             boot: BootWatch::default(),
+            ap_endpoint: cfg.autopilot.to_string(),
+            heard_autopilot: false,
+            silence_said: 0.0,
         }
     }
 
-    /// The unix time (s) of `now == 0`, for the team link's signing timestamps (which must
-    /// be wall time for other implementations to take them).
+    /// A daemon that has never heard its autopilot says so every [`SILENT_AUTOPILOT_S`] (a
+    /// wrong address, an autopilot not running, or a signed autopilot dropping what this one
+    /// sends, which on UDP it then never answers), instead of waiting without a word. Frames
+    /// heard but refused for their signature are said by the signing's report instead.
+    fn say_silence(&mut self, now: f64, fx: &mut Vec<Effect>) {
+        let refused = self
+            .ap_signing
+            .as_ref()
+            .is_some_and(|s| s.rejected.total() > 0);
+        if self.heard_autopilot || refused || now - self.silence_said < SILENT_AUTOPILOT_S {
+            return;
+        }
+        self.silence_said = now;
+        let text = format!(
+            "nothing heard from the autopilot (system {}, component 1) at {} in {:.0} s: is it running, and is that its address?{}",
+            self.system_id,
+            self.ap_endpoint,
+            now,
+            if self.ap_signing.is_some() {
+                " With signing on, an autopilot without this key drops what this daemon sends, and may never answer"
+            } else {
+                ""
+            }
+        );
+        self.say(MavSeverity::MAV_SEVERITY_WARNING, &text, fx);
+    }
+
+    /// The unix time (s) of `now == 0`, for the signing timestamps (which must be wall time
+    /// for other implementations to take them).
     pub fn set_unix_epoch(&mut self, unix_s: f64) {
-        if let Some(s) = &mut self.team_signing {
+        for s in [&mut self.team_signing, &mut self.ap_signing]
+            .into_iter()
+            .flatten()
+        {
             s.set_epoch(unix_s);
         }
+    }
+
+    /// The autopilot link's signing, when on: its counts of accepted and rejected frames.
+    pub fn autopilot_signing(&self) -> Option<&Signing> {
+        self.ap_signing.as_ref()
     }
 
     /// The team link's signing, when on: its counts of accepted and rejected frames.
@@ -210,12 +263,17 @@ impl Node {
 
     fn send_autopilot(&mut self, m: &MavMessage, fx: &mut Vec<Effect>) {
         self.ap_seq = self.ap_seq.wrapping_add(1);
-        fx.push(Effect::Autopilot(mavframe::encode(
-            self.system_id,
-            COMPONENT,
-            self.ap_seq,
-            m,
-        )));
+        let bytes = mavframe::encode(self.system_id, COMPONENT, self.ap_seq, m);
+        self.push_autopilot(bytes, fx);
+    }
+
+    /// A frame for the autopilot, signed when the link is.
+    fn push_autopilot(&mut self, bytes: Vec<u8>, fx: &mut Vec<Effect>) {
+        let bytes = match &mut self.ap_signing {
+            Some(s) => s.sign(self.now, &bytes),
+            None => bytes,
+        };
+        fx.push(Effect::Autopilot(bytes));
     }
 
     fn say(&mut self, severity: MavSeverity, text: &str, fx: &mut Vec<Effect>) {
@@ -267,14 +325,15 @@ impl Node {
                 Out::Autopilot(m) => self.send_autopilot(&m, fx),
                 Out::UnknownCommandAck { command, to } => {
                     self.ap_seq = self.ap_seq.wrapping_add(1);
-                    fx.push(Effect::Autopilot(mavframe::encode_unknown_command_ack(
+                    let bytes = mavframe::encode_unknown_command_ack(
                         self.system_id,
                         COMPONENT,
                         self.ap_seq,
                         command,
                         MavResult::MAV_RESULT_UNSUPPORTED as u8,
                         to,
-                    )));
+                    );
+                    self.push_autopilot(bytes, fx);
                 }
                 Out::Team(dest, m) => {
                     if !self.team_link {
@@ -432,7 +491,9 @@ impl Node {
 
     /// A datagram (or, on a stream, a frame) from the autopilot link, sent from `from` (None
     /// on a stream). Only the autopilot's endpoint is listened to: a datagram from any other
-    /// address is counted and dropped, whatever it claims to be.
+    /// address is counted and dropped, whatever it claims to be. On a signed link a frame
+    /// without a good signature is dropped (and counted) first, so it cannot claim to be the
+    /// autopilot's heartbeat either.
     pub fn on_autopilot(
         &mut self,
         now: f64,
@@ -441,7 +502,14 @@ impl Node {
     ) -> Vec<Effect> {
         self.now = now;
         let mut fx = Vec::new();
-        let frames = mavframe::frames(datagram);
+        let mut frames = mavframe::frames(datagram);
+        if let Some(s) = &mut self.ap_signing {
+            // Counted, and reported by `tick`.
+            frames.retain(|f| match f {
+                Ok(f) => s.check(now, &f.bytes) == Check::Good,
+                Err(_) => true,
+            });
+        }
         let heartbeat = frames
             .iter()
             .flatten()
@@ -483,6 +551,7 @@ impl Node {
         let msg = frame.parse().ok();
         let from_autopilot = frame.sysid == self.system_id && frame.compid == 1;
         if from_autopilot {
+            self.heard_autopilot = true;
             if let Some(MavMessage::HEARTBEAT(_)) = &msg {
                 if let Some(e) = self.watch.heard(now) {
                     self.link_event(now, e, fx);
@@ -617,7 +686,18 @@ impl Node {
             self.say_now(severity, &text, &mut fx);
         }
         self.say_notices(now, false, &mut fx);
+        self.say_silence(now, &mut fx);
         if let Some(text) = self.team_signing.as_mut().and_then(|s| s.report(now)) {
+            self.say(MavSeverity::MAV_SEVERITY_WARNING, &text, &mut fx);
+        }
+        if let Some(s) = &mut self.ap_signing
+            && let Some(mut text) = s.report(now)
+        {
+            if s.accepted == 0 {
+                text.push_str(
+                    ": nothing from the autopilot is signed with this key (set it there with SETUP_SIGNING)",
+                );
+            }
             self.say(MavSeverity::MAV_SEVERITY_WARNING, &text, &mut fx);
         }
         let out = self.flight.tick(now);

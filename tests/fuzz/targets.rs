@@ -325,7 +325,7 @@ pub fn config_files(data: &[u8]) {
             let _ = cotiming::daemon::resume::Resume::parse(&text);
         }
         6 => {
-            let _ = cotiming::daemon::signing::Key::parse(rest);
+            let _ = cotiming::signing::Key::parse(rest);
         }
         _ => {
             #[cfg(feature = "figures")]

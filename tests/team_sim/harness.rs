@@ -133,6 +133,10 @@ pub struct Sim {
     made: Vec<(Start, Wind)>,
     /// Each vehicle's unix time at its boot (us).
     epochs: Vec<u64>,
+    /// The key of the signed autopilot links, when signed: the vehicles sign with it and so
+    /// does the ground station whose frames the autopilots route to their daemons.
+    ap_key: Option<[u8; 32]>,
+    gcs_signing: Option<cotiming::signing::Signing>,
 }
 
 /// Vehicle `i`'s MAVLink endpoint (0-based), as its daemon's `autopilot` names it.
@@ -285,6 +289,8 @@ impl Sim {
             tap: None,
             epochs: vec![EPOCH_US; made.len()],
             made,
+            ap_key: None,
+            gcs_signing: None,
         }
     }
 
@@ -421,7 +427,7 @@ impl Sim {
             target_component: 191,
             ..Default::default()
         });
-        let bytes = mavframe::encode(255, 190, 0, &m);
+        let bytes = self.gcs_frame(&m);
         self.deliver_to_node(i, &bytes);
     }
 
@@ -434,8 +440,51 @@ impl Sim {
             param_id: name.into(),
             param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
         });
-        let bytes = mavframe::encode(255, 190, 0, &m);
+        let bytes = self.gcs_frame(&m);
         self.deliver_to_node(i, &bytes);
+    }
+
+    /// A frame from the ground station (255, 190), signed when the autopilot links are.
+    fn gcs_frame(&mut self, m: &MavMessage) -> Vec<u8> {
+        let bytes = mavframe::encode(255, 190, 0, m);
+        match &mut self.gcs_signing {
+            Some(s) => s.sign(self.t, &bytes),
+            None => bytes,
+        }
+    }
+
+    /// Every autopilot link signed with `key`, as with the key set on each autopilot before
+    /// take-off and `autopilot_signing_key` in each daemon's configuration (link id: 1). Call
+    /// before the first step.
+    pub fn sign_autopilot_links(&mut self, key: [u8; 32]) {
+        self.ap_key = Some(key);
+        self.gcs_signing = Some(cotiming::signing::Signing::new(
+            cotiming::signing::Key::from_bytes(key),
+            9,
+            EPOCH_US as f64 * 1e-6,
+        ));
+        for i in 0..self.cfgs.len() {
+            self.cfgs[i].autopilot_signing = Some(cotiming::daemon::config::LinkSigning {
+                key: cotiming::signing::Key::from_bytes(key),
+                link_id: 1,
+            });
+            let cfg = &self.cfgs[i];
+            let mut node = Node::new(cfg, cfg.params, None);
+            node.set_unix_epoch(EPOCH_US as f64 * 1e-6);
+            self.nodes[i] = Some(node);
+            self.vehicles[i].set_signing_key(Some(cotiming::signing::Key::from_bytes(key)));
+        }
+    }
+
+    /// The daemons sign their autopilot links with `key`, but the autopilots have none (a
+    /// key set in one place only).
+    pub fn sign_daemons_only(&mut self, key: [u8; 32]) {
+        self.sign_autopilot_links(key);
+        self.ap_key = None;
+        self.gcs_signing = None;
+        for v in &mut self.vehicles {
+            v.set_signing_key(None);
+        }
     }
 
     fn deliver_to_node(&mut self, i: usize, bytes: &[u8]) {
@@ -491,6 +540,7 @@ impl Sim {
         let epoch = EPOCH_US + (self.t * 1e6).round() as u64;
         self.epochs[i] = epoch;
         self.vehicles[i] = vehicle(i, origin, start, wind, epoch);
+        self.vehicles[i].set_signing_key(self.ap_key.map(cotiming::signing::Key::from_bytes));
     }
 
     /// Vehicle `i`'s unix clock steps to `EPOCH_US + offset` (s) at boot: from now on it
@@ -508,8 +558,8 @@ impl Sim {
     pub fn sign_team(&mut self, key: [u8; 32]) {
         for i in 0..self.cfgs.len() {
             if let Some(t) = &mut self.cfgs[i].team {
-                t.signing = Some(cotiming::daemon::config::TeamSigning {
-                    key: cotiming::daemon::signing::Key::from_bytes(key),
+                t.signing = Some(cotiming::daemon::config::LinkSigning {
+                    key: cotiming::signing::Key::from_bytes(key),
                     link_id: i as u8,
                 });
             }
@@ -541,7 +591,7 @@ impl Sim {
                             }) {
                                 self.seen[i].setpoints.push(self.t);
                             }
-                            if self.ap_lost(i) {
+                            if self.ap_lost(i) || !self.vehicles[i].admit(&f) {
                                 continue;
                             }
                             let mut replies = self.route_to_vehicle(i, &f);
@@ -653,16 +703,18 @@ impl Sim {
         let sysid = v.sysid;
         out.into_iter()
             .filter(|(d, _)| matches!(d, Dest::All) || matches!(d, Dest::To(p) if *p == me))
-            .map(|(_, r)| match r {
-                Reply::Msg(m) => mavframe::encode(sysid, 1, 0, &m),
-                Reply::UnknownCommand { command, to } => mavframe::encode_unknown_command_ack(
-                    sysid,
-                    1,
-                    0,
-                    command,
-                    3,
-                    (to.sysid, to.compid),
-                ),
+            .map(|(_, r)| {
+                v.seal(match r {
+                    Reply::Msg(m) => mavframe::encode(sysid, 1, 0, &m),
+                    Reply::UnknownCommand { command, to } => mavframe::encode_unknown_command_ack(
+                        sysid,
+                        1,
+                        0,
+                        command,
+                        3,
+                        (to.sysid, to.compid),
+                    ),
+                })
             })
             .collect()
     }
@@ -677,15 +729,16 @@ impl Sim {
             let mut msgs = self.vehicles[i].streams();
             msgs.retain(|_| !self.ap_lost(i));
             let sysid = self.vehicles[i].sysid;
+            let v = &mut self.vehicles[i];
+            let sent: Vec<Vec<u8>> = msgs
+                .iter()
+                .map(|m| v.seal(mavframe::encode(sysid, 1, 0, m)))
+                .collect();
             self.track_truth(i);
             if let Some(n) = &mut self.nodes[i] {
                 let mut fx = Vec::new();
-                for m in msgs {
-                    fx.extend(n.on_autopilot(
-                        t,
-                        Some(ap_addr(i)),
-                        &mavframe::encode(sysid, 1, 0, &m),
-                    ));
+                for bytes in sent {
+                    fx.extend(n.on_autopilot(t, Some(ap_addr(i)), &bytes));
                 }
                 self.effects(i, fx);
             }
@@ -719,11 +772,12 @@ impl Sim {
             for i in 0..self.vehicles.len() {
                 let out = self.vehicles[i].tick(t);
                 let sysid = self.vehicles[i].sysid;
+                let v = &mut self.vehicles[i];
                 let mut replies: Vec<Vec<u8>> = out
                     .into_iter()
                     .filter_map(|(d, r)| match (d, r) {
                         (Dest::To(p), Reply::Msg(m)) if p.compid == 191 => {
-                            Some(mavframe::encode(sysid, 1, 0, &m))
+                            Some(v.seal(mavframe::encode(sysid, 1, 0, &m)))
                         }
                         _ => None,
                     })

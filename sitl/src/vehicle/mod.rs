@@ -22,6 +22,7 @@ use crate::wind::Wind;
 
 mod commands;
 mod params;
+mod signing;
 mod telemetry;
 
 use params::Params;
@@ -124,6 +125,8 @@ pub struct Vehicle {
     /// Messages a ground station asked for, sent after the COMMAND_ACK.
     pending: Vec<MavMessage>,
     status_id: u16,
+    /// MAVLink 2 signing, when the vehicle has a key (as ArduPilot with one in its storage).
+    signing: Option<cotiming::signing::Signing>,
 }
 
 fn e7(deg: f64) -> i32 {
@@ -193,6 +196,7 @@ impl Vehicle {
                 .collect(),
             pending: Vec::new(),
             status_id: 0,
+            signing: None,
         })
     }
 
@@ -391,6 +395,7 @@ impl Vehicle {
                     .unwrap_or_default()
             }
             MavMessage::PARAM_SET(p) => self.param_set(from, p),
+            MavMessage::SETUP_SIGNING(_) => self.setup_signing(from),
             MavMessage::FILE_TRANSFER_PROTOCOL(f) => self.ftp_nak(from, f),
             MavMessage::MISSION_COUNT(_)
             | MavMessage::MISSION_ITEM_INT(_)

@@ -804,3 +804,66 @@ fn ground_speed_request_is_a_minimum_ground_speed() {
         Some(MavResult::MAV_RESULT_FAILED)
     );
 }
+
+#[test]
+fn a_signed_vehicle_signs_everything_and_takes_only_signed_frames() {
+    use cotiming::signing::{Check, Key, Signing};
+    let key = Key::from_bytes([0x5a; 32]);
+    let epoch = 1_700_000_000.0;
+    let mut v = vehicle();
+    let ping = MavMessage::PARAM_REQUEST_READ(PARAM_REQUEST_READ_DATA {
+        param_index: 0,
+        target_system: 1,
+        target_component: 1,
+        param_id: "".into(),
+    });
+    let unsigned = frame(&ping);
+    assert!(v.admit(&unsigned), "no key: everything is taken");
+    let plain = encode(1, 1, 0, &ping);
+    assert_eq!(v.seal(plain.clone()), plain, "no key: nothing is signed");
+
+    v.set_signing_key(Some(key.clone()));
+    let mut gcs = Signing::new(key, 7, epoch);
+    let signed = |gcs: &mut Signing, m: &MavMessage| {
+        frames(&gcs.sign(0.0, &encode(GCS.sysid, GCS.compid, 0, m)))
+            .remove(0)
+            .unwrap()
+    };
+    assert!(!v.admit(&unsigned), "unsigned: dropped");
+    let mut other = Signing::new(Key::from_bytes([0x5b; 32]), 7, epoch);
+    assert!(!v.admit(&signed(&mut other, &ping)), "another key: dropped");
+    let good = signed(&mut gcs, &ping);
+    assert!(v.admit(&good));
+    assert!(!v.admit(&good), "the same frame again: a replay, dropped");
+    let radio = MavMessage::RADIO_STATUS(RADIO_STATUS_DATA::default());
+    assert!(
+        v.admit(&frame(&radio)),
+        "RADIO_STATUS unsigned, as ArduPilot"
+    );
+    let r = v.signing().unwrap().rejected;
+    assert_eq!((r.unsigned, r.bad_signature, r.replayed), (2, 1, 1));
+
+    // What it sends is signed with the key: the ground station's check takes it.
+    v.step();
+    let out = v.streams();
+    assert!(!out.is_empty());
+    for m in out {
+        let bytes = v.seal(encode(1, 1, 0, &m));
+        assert_eq!(gcs.check(0.0, &bytes), Check::Good, "{m:?}");
+    }
+
+    // The key cannot be changed in flight, as ArduPilot refuses SETUP_SIGNING when armed.
+    let setup = MavMessage::SETUP_SIGNING(SETUP_SIGNING_DATA {
+        initial_timestamp: 0,
+        target_system: 1,
+        target_component: 1,
+        secret_key: [0; 32],
+    });
+    let out = v.handle(GCS, &signed(&mut gcs, &setup), 0.0);
+    let said = out.iter().any(|(_, r)| {
+        matches!(r, Reply::Msg(MavMessage::STATUSTEXT(s))
+            if s.text.to_str().unwrap_or("").contains("Won't setup signing when armed"))
+    });
+    assert!(said, "{out:?}");
+    assert!(!v.admit(&unsigned), "still signed");
+}

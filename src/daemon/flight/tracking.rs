@@ -69,8 +69,8 @@ impl Flight {
                 &mut out,
                 MavSeverity::MAV_SEVERITY_WARNING,
                 format!(
-                    "mode changed to {:?} by someone else: mission paused",
-                    tel.mode
+                    "mode changed to {} by someone else: mission paused",
+                    tel.mode.map_or("?".into(), plane_mode)
                 ),
             );
             self.pilot.stop();
@@ -307,5 +307,31 @@ impl Flight {
             self.set_guided(&mut out);
         }
         out
+    }
+}
+
+/// ArduPlane's name of a custom mode, for what is said ("mode 9" for one not named here).
+fn plane_mode(mode: u32) -> String {
+    const NAMES: [&str; 16] = [
+        "MANUAL",
+        "CIRCLE",
+        "STABILIZE",
+        "TRAINING",
+        "ACRO",
+        "FBWA",
+        "FBWB",
+        "CRUISE",
+        "AUTOTUNE",
+        "",
+        "AUTO",
+        "RTL",
+        "LOITER",
+        "TAKEOFF",
+        "AVOID_ADSB",
+        "GUIDED",
+    ];
+    match NAMES.get(mode as usize) {
+        Some(n) if !n.is_empty() => (*n).to_string(),
+        _ => format!("mode {mode}"),
     }
 }

@@ -154,8 +154,10 @@ impl Rejected {
 pub const REPORT_EVERY_S: f64 = 10.0;
 
 /// One signed link: its key, its link id, its own timestamp and the streams heard on it.
-#[derive(Debug)]
+#[derive(Debug, Clone)]
 pub struct Signing {
+    /// What the reports call the link ("team link", "autopilot link").
+    name: &'static str,
     key: Key,
     link_id: u8,
     /// Unix time (s) of `now == 0`: the node's clock is seconds since start.
@@ -174,9 +176,10 @@ pub struct Signing {
 
 impl Signing {
     /// Signing with `key` as link `link_id`, the node's `now` being `epoch_unix + now` in
-    /// unix seconds.
+    /// unix seconds; reports call it "link" until [`Signing::named`].
     pub fn new(key: Key, link_id: u8, epoch_unix: f64) -> Signing {
         Signing {
+            name: "link",
             key,
             link_id,
             epoch_unix,
@@ -188,6 +191,17 @@ impl Signing {
             reported: Rejected::default(),
             reported_at: f64::NEG_INFINITY,
         }
+    }
+
+    /// The link's name in the reports.
+    pub fn named(mut self, name: &'static str) -> Signing {
+        self.name = name;
+        self
+    }
+
+    /// Timestamps from now on are above `ts` (SETUP_SIGNING's initial timestamp, a saved one).
+    pub fn raise_timestamp(&mut self, ts: u64) {
+        self.timestamp = self.timestamp.max(ts.min((1 << 48) - 1));
     }
 
     pub fn set_epoch(&mut self, epoch_unix: f64) {
@@ -304,7 +318,8 @@ impl Signing {
         .map(|(n, why)| format!("{n} {why}"))
         .collect();
         let text = format!(
-            "team link: {new} frame{} rejected ({}); {} rejected, {} accepted since start",
+            "{}: {new} frame{} rejected ({}); {} rejected, {} accepted since start",
+            self.name,
             if new == 1 { "" } else { "s" },
             parts.join(", "),
             r.total(),
