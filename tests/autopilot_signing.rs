@@ -50,15 +50,6 @@ fn forge_at_uav1(sim: &mut Sim) {
     }
 }
 
-fn said_since(sim: &Sim, i: usize, since: f64, has: &str) -> Vec<String> {
-    sim.seen[i]
-        .texts
-        .iter()
-        .filter(|(t, x)| *t >= since && x.contains(has))
-        .map(|(_, x)| x.clone())
-        .collect()
-}
-
 #[test]
 fn a_signed_autopilot_link_drops_forged_autopilot_frames_and_flies_on() {
     let (mut sim, sc) = paper_uploaded("simultaneous", Net::new(43, 0.0, 0.0, 0.01));
@@ -96,7 +87,7 @@ fn a_signed_autopilot_link_drops_forged_autopilot_frames_and_flies_on() {
         Some((2 * FORGED as u64, 2 * FORGED as u64))
     );
     sim.run_for(cotiming::signing::REPORT_EVERY_S + 1.0);
-    let said = said_since(&sim, 0, t_attack, "autopilot link:");
+    let said = sim.said_since(0, t_attack, "autopilot link:");
     println!("UAV 1 said: {said:?}");
     assert!(
         said.iter().any(|t| t.contains(&format!(
@@ -106,7 +97,7 @@ fn a_signed_autopilot_link_drops_forged_autopilot_frames_and_flies_on() {
         ))),
         "{said:?}"
     );
-    assert!(said_since(&sim, 0, t_attack, "someone else").is_empty());
+    assert!(sim.said_since(0, t_attack, "someone else").is_empty());
     let after = same_agreement(&sim);
     assert_eq!(
         (after.round, after.decision.ts.to_bits()),
@@ -127,7 +118,7 @@ fn on_an_unsigned_autopilot_link_a_forged_heartbeat_pauses_the_mission() {
     let t_attack = sim.t;
     forge_at_uav1(&mut sim);
     sim.run_for(1.0);
-    let said = said_since(&sim, 0, t_attack, "someone else");
+    let said = sim.said_since(0, t_attack, "someone else");
     println!("unsigned: UAV 1 said {said:?}");
     assert!(
         said.iter().any(|t| t.contains("mission paused")),
@@ -154,12 +145,7 @@ fn a_key_in_the_daemon_only_is_said_and_nothing_is_flown() {
             "UAV {}: {s:?}",
             i + 1
         );
-        let said = said_since(
-            &sim,
-            i,
-            0.0,
-            "nothing from the autopilot is signed with this key",
-        );
+        let said = sim.said_since(i, 0.0, "nothing from the autopilot is signed with this key");
         assert!(!said.is_empty(), "UAV {}: {}", i + 1, sim.texts());
         if i == 0 {
             println!("UAV 1 said: {said:?}");

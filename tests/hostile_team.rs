@@ -55,15 +55,6 @@ fn threat_at(sim: &Sim, a: &Agreement, p: (f64, f64)) -> MavMessage {
     MavMessage::COOP_THREAT(wire::threat_chunks(a.mission, 77, &[circle]).remove(0))
 }
 
-fn texts_since(sim: &Sim, i: usize, since: f64, has: &str) -> Vec<String> {
-    sim.seen[i]
-        .texts
-        .iter()
-        .filter(|(t, x)| *t >= since && x.contains(has))
-        .map(|(_, x)| x.clone())
-        .collect()
-}
-
 fn same_round(a: &Agreement, b: &Agreement) -> bool {
     (a.mission, a.round, a.digest, a.decision.ts.to_bits())
         == (b.mission, b.round, b.digest, b.decision.ts.to_bits())
@@ -131,7 +122,7 @@ fn a_signed_team_rejects_forged_and_replayed_frames_and_flies_on() {
     );
     // Said to the ground station within the report period.
     sim.run_for(cotiming::signing::REPORT_EVERY_S + 1.0);
-    let said = texts_since(&sim, 0, t_attack, "team link:");
+    let said = sim.said_since(0, t_attack, "team link:");
     println!("UAV 1 said: {said:?}");
     assert!(
         said.iter().any(|t| t.contains(&format!(
@@ -169,7 +160,7 @@ fn an_unsigned_team_survives_a_forged_round_and_ignores_a_far_threat() {
     let far = threat_at(&sim, &before, (200_000.0, 0.0));
     sim.deliver_team(0, attacker(), &mavframe::encode(2, 191, 0, &far));
     sim.run_for(2.0);
-    let said = texts_since(&sim, 0, t0, "outside the operating area");
+    let said = sim.said_since(0, t0, "outside the operating area");
     println!("far threat: UAV 1 said {said:?}");
     assert!(
         said.iter()
@@ -194,7 +185,7 @@ fn an_unsigned_team_survives_a_forged_round_and_ignores_a_far_threat() {
         sim.texts()
     );
     let after = same_agreement(&sim);
-    let noted = texts_since(&sim, 0, t1, "decided on other functions");
+    let noted = sim.said_since(0, t1, "decided on other functions");
     println!(
         "forged decision: round {} -> {} in {:.2} s, Ts moved {:+.3} s; UAV 1 said {noted:?}",
         before.round,
@@ -284,7 +275,7 @@ fn a_team_link_flood_leaves_the_tracker_its_rate() {
         (answered as f64) < budget + 200.0,
         "{answered} frames sent for {forged} (answer budget {budget:.0})"
     );
-    let withheld = texts_since(&sim, 0, t0, "that need an answer");
+    let withheld = sim.said_since(0, t0, "that need an answer");
     println!("flood: UAV 1 said {withheld:?}");
     assert!(!withheld.is_empty(), "{}", sim.texts());
     assert!(same_round(&a, &same_agreement(&sim)), "{}", sim.texts());
@@ -318,13 +309,14 @@ fn a_stream_of_threat_reports_is_bounded_and_said() {
         sim.run_for(0.1);
     }
     let kept = sim.node(0).flight().world().map_or(0, |w| w.keep_out.len());
-    let said = texts_since(&sim, 0, t0, "kept from teammates");
+    let said = sim.said_since(0, t0, "kept from teammates");
     let rounds = same_agreement(&sim).round - a.round;
     println!(
         "threat stream: 300 reports in {:.0} s; UAV 1 plans around {kept} keep-outs (33 its own), {rounds} rounds since; said {:?} and {:?}",
         sim.t - t0,
         said.first(),
-        texts_since(&sim, 0, t0, "after the last round for threats").first()
+        sim.said_since(0, t0, "after the last round for threats")
+            .first()
     );
     assert_eq!(kept, 33 + MAX_REPORTED_THREATS, "{}", sim.texts());
     assert!(!said.is_empty(), "{}", sim.texts());
@@ -335,7 +327,7 @@ fn a_stream_of_threat_reports_is_bounded_and_said() {
         (rounds as f64) <= stream / THREAT_ROUND_GAP_S + 2.0,
         "{rounds} rounds in {stream:.0} s"
     );
-    let waited = texts_since(&sim, 0, t0, "after the last round for threats");
+    let waited = sim.said_since(0, t0, "after the last round for threats");
     assert!(!waited.is_empty(), "{}", sim.texts());
     let flown = fly_to_the_end(&mut sim, &sc, "after a threat stream");
     assert_eq!(flown.errors.len(), 3);

@@ -854,6 +854,16 @@ impl Sim {
     }
 
     /// The daemons' texts, for failure messages.
+    /// What UAV `i` said (STATUSTEXT) since `since` that contains `has`.
+    pub fn said_since(&self, i: usize, since: f64, has: &str) -> Vec<String> {
+        self.seen[i]
+            .texts
+            .iter()
+            .filter(|(t, x)| *t >= since && x.contains(has))
+            .map(|(_, x)| x.clone())
+            .collect()
+    }
+
     pub fn texts(&self) -> String {
         self.seen
             .iter()
