@@ -337,6 +337,24 @@ fn write_seed_corpus() {
         )),
     ));
     put("team_link", "session", &session(&team));
+    // signed_links: each datagram after a byte saying how: 1 signed with the key to the
+    // autopilot link, 0x81 the same to the team link.
+    let signed = |how: u8, s: Vec<u8>| {
+        let mut out = Vec::new();
+        let mut i = 0;
+        while i + 3 <= s.len() {
+            let n = s[i + 2] as usize;
+            out.push(how);
+            out.extend_from_slice(&s[i..(i + 3 + n).min(s.len())]);
+            i += 3 + n;
+        }
+        out
+    };
+    put(
+        "signed_links",
+        "session",
+        &[signed(1, session(&ap)), signed(0x81, session(&team))].concat(),
+    );
     put(
         "coordination_function",
         "session",

@@ -20,9 +20,10 @@ use cotiming::mavframe;
 use mavlink_core::Message as _;
 
 /// The target names, as the fuzz crate's binaries and the corpus folders are named.
-pub const TARGETS: [&str; 5] = [
+pub const TARGETS: [&str; 6] = [
     "autopilot_link",
     "team_link",
+    "signed_links",
     "sitl_endpoint",
     "coordination_function",
     "config_files",
@@ -32,6 +33,7 @@ pub fn run(target: &str, data: &[u8]) {
     match target {
         "autopilot_link" => autopilot_link(data),
         "team_link" => team_link(data),
+        "signed_links" => signed_links(data),
         "sitl_endpoint" => sitl_endpoint(data),
         "coordination_function" => coordination_function(data),
         "config_files" => config_files(data),
@@ -197,6 +199,78 @@ pub fn team_link(data: &[u8]) {
         let fx = n.on_team(now, mate, &bytes);
         execute(&mut n, now, fx, &mut budget);
     }
+}
+
+/// Both links signed (one key, link ids 1 and 0): each datagram goes to the autopilot or the
+/// team link, unsigned, signed with the key, signed with another, signed and then changed, or
+/// the last signed one again (a replay), so the signature check and what lies behind it (a
+/// frame it takes) are both reached.
+pub fn signed_links(data: &[u8]) {
+    use cotiming::daemon::config::LinkSigning;
+    use cotiming::signing::{Key, Signing};
+    const EPOCH: f64 = 1.7e9;
+    static CFG: OnceLock<DaemonConfig> = OnceLock::new();
+    let key = Key::from_bytes([0x5a; 32]);
+    let cfg = CFG.get_or_init(|| {
+        let mut cfg = match DaemonConfig::parse(
+            DAEMON,
+            "fuzz.toml",
+            Some(std::path::Path::new("/nonexistent")),
+        ) {
+            Ok(c) => c,
+            Err(e) => panic!("{e}"),
+        };
+        let key = Key::from_bytes([0x5a; 32]);
+        cfg.autopilot_signing = Some(LinkSigning {
+            key: key.clone(),
+            link_id: 1,
+        });
+        if let Some(t) = &mut cfg.team {
+            t.signing = Some(LinkSigning { key, link_id: 0 });
+        }
+        cfg
+    });
+    let mut n = Node::new(cfg, cfg.params, None);
+    n.set_unix_epoch(EPOCH);
+    let mut ours = Signing::new(key, 2, EPOCH);
+    let mut theirs = Signing::new(Key::from_bytes([0xa5; 32]), 2, EPOCH);
+    let ap: SocketAddr = ([127, 0, 0, 1], 14_560).into();
+    let mate: SocketAddr = ([127, 0, 0, 1], 14_602).into();
+    let mut b = Bytes::new(data);
+    let mut now = 0.0;
+    let mut budget = 2;
+    let mut last = Vec::new();
+    while b.left() > 0 {
+        let how = b.u8();
+        let (dt, bytes) = datagram(&mut b, &[], &[1, 2, 255]);
+        now += dt;
+        let fx = n.tick(now);
+        execute(&mut n, now, fx, &mut budget);
+        let bytes = match how % 5 {
+            0 => bytes,
+            1 => ours.sign(now, &bytes),
+            2 => theirs.sign(now, &bytes),
+            3 => {
+                let mut s = ours.sign(now, &bytes);
+                let at = how as usize % s.len().max(1);
+                if let Some(x) = s.get_mut(at) {
+                    *x ^= 0x01;
+                }
+                s
+            }
+            _ => last.clone(),
+        };
+        if how % 5 == 1 {
+            last = bytes.clone();
+        }
+        let fx = if how & 0x80 != 0 {
+            n.on_team(now, mate, &bytes)
+        } else {
+            n.on_autopilot(now, Some(ap), &bytes)
+        };
+        execute(&mut n, now, fx, &mut budget);
+    }
+    let _ = n.shutdown();
 }
 
 /// The SITL's endpoint: every frame a client could send to vehicle 1, stepped in between.
