@@ -199,11 +199,6 @@ impl Signing {
         self
     }
 
-    /// Timestamps from now on are above `ts` (SETUP_SIGNING's initial timestamp, a saved one).
-    pub fn raise_timestamp(&mut self, ts: u64) {
-        self.timestamp = self.timestamp.max(ts.min((1 << 48) - 1));
-    }
-
     pub fn set_epoch(&mut self, epoch_unix: f64) {
         self.epoch_unix = epoch_unix;
     }
