@@ -61,6 +61,10 @@ class Bridge:
         self.bytes_to_daemon = 0
         self.bytes_from_daemon = 0
         self.refusing_until = 0.0
+        # A drop asked from another thread (the test's): done by the bridge's own thread, which
+        # may be in select() on the connection (closing it under select killed the bridge).
+        self.drop_asked = None
+        self.drop_lock = threading.Lock()
         if kind == "udpclient":
             self.down = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
             self.down.bind(("127.0.0.1", 0))
@@ -102,7 +106,12 @@ class Bridge:
         return False
 
     def drop(self, refuse_for=0.0):
-        """TCP: closes the daemon's connection and refuses new ones for `refuse_for` s."""
+        """TCP: closes the daemon's connection and refuses new ones for `refuse_for` s (done by
+        the bridge's thread within 50 ms)."""
+        with self.drop_lock:
+            self.drop_asked = refuse_for
+
+    def _drop_now(self, refuse_for=0.0):
         self.refusing_until = time.time() + refuse_for
         c, self.conn = self.conn, None
         if c is not None:
@@ -117,7 +126,7 @@ class Bridge:
                 try:
                     self.conn.sendall(data)
                 except OSError:
-                    self.drop()
+                    self._drop_now()
         else:
             try:
                 os.write(self.master, data)
@@ -135,6 +144,10 @@ class Bridge:
 
     def run(self):
         while not self.stop.is_set():
+            with self.drop_lock:
+                asked, self.drop_asked = self.drop_asked, None
+            if asked is not None:
+                self._drop_now(asked)
             rs = [self.up]
             if self.kind == "udpclient":
                 rs.append(self.down)
@@ -168,7 +181,7 @@ class Bridge:
                     if data:
                         self._from_daemon(data, stream=True)
                     else:
-                        self.drop()
+                        self._drop_now()
                 elif self.kind == "pty" and r == self.master:
                     try:
                         data = os.read(self.master, 65535)
