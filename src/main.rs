@@ -5,8 +5,8 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
-use cotiming::plan::{plan_team, to_json, to_text};
-use cotiming::scenario::Scenario;
+use cotiming::offline::plan::{plan_team, to_json, to_text};
+use cotiming::offline::scenario::Scenario;
 
 /// Cooperative timing for teams of fixed-wing UAVs (McLain & Beard 2005).
 #[derive(Parser)]
@@ -244,7 +244,7 @@ fn daemon(config: &std::path::Path, state_dir: Option<&std::path::Path>) -> Exit
 fn write_figures(
     dir: &std::path::Path,
     sc: &Scenario,
-    plan: &cotiming::plan::TeamPlan,
+    plan: &cotiming::offline::plan::TeamPlan,
     title: &str,
 ) -> Result<(), String> {
     let figures =

@@ -11,8 +11,8 @@ mod harness;
 #[path = "team_sim/missions.rs"]
 mod missions;
 
-use cotiming::dialect::cotiming::*;
-use cotiming::signing::Rejected;
+use cotiming_mav::dialect::cotiming::*;
+use cotiming_mav::signing::Rejected;
 use harness::*;
 use missions::*;
 
@@ -86,7 +86,7 @@ fn a_signed_autopilot_link_drops_forged_autopilot_frames_and_flies_on() {
         rejected.map(|r| (r.unsigned, r.total())),
         Some((2 * FORGED as u64, 2 * FORGED as u64))
     );
-    sim.run_for(cotiming::signing::REPORT_EVERY_S + 1.0);
+    sim.run_for(cotiming_mav::signing::REPORT_EVERY_S + 1.0);
     let said = sim.said_since(0, t_attack, "autopilot link:");
     println!("UAV 1 said: {said:?}");
     assert!(
@@ -133,7 +133,7 @@ fn on_an_unsigned_autopilot_link_a_forged_heartbeat_pauses_the_mission() {
 fn a_key_in_the_daemon_only_is_said_and_nothing_is_flown() {
     let (mut sim, _) = paper_uploaded("simultaneous", Net::new(43, 0.0, 0.0, 0.01));
     sim.sign_daemons_only(KEY);
-    sim.run_for(cotiming::signing::REPORT_EVERY_S + 2.0);
+    sim.run_for(cotiming_mav::signing::REPORT_EVERY_S + 2.0);
     for i in 0..3 {
         let n = sim.node(i);
         assert!(n.flight().world().is_none(), "UAV {} has a world", i + 1);

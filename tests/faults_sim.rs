@@ -7,7 +7,7 @@ mod harness;
 #[path = "team_sim/missions.rs"]
 mod missions;
 
-use cotiming::dialect::cotiming::{COOP_FUNCTION_DATA, MavCmd, MavResult};
+use cotiming_mav::dialect::cotiming::{COOP_FUNCTION_DATA, MavCmd, MavResult};
 use harness::*;
 use mavlink_core::MessageData as _;
 use missions::*;

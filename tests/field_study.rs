@@ -1,8 +1,8 @@
-//! Issue 10's targets on random fields (see `cotiming::wpp::study`): 33, 60 and 100 threats in
+//! Issue 10's targets on random fields (see `cotiming_core::testkit::study`): 33, 60 and 100 threats in
 //! 5 km x 5 km, random starts, headings and targets, turn-rate limits 8, 12 and 20 deg/s.
 //! Prints the README's table: `cargo test --release --test field_study -- --nocapture`.
 
-use cotiming::wpp::study;
+use cotiming_core::testkit::study;
 
 const MISSIONS: u64 = 40;
 const FIELDS: [usize; 3] = [33, 60, 100];
@@ -94,10 +94,10 @@ fn every_offered_piece_is_flown_as_offered() {
             for seed in 0..8 {
                 let (field, area, veh) = study::mission(m, rate, seed);
                 let mut p = study::planner(&field, area, &veh).unwrap();
-                let margin = cotiming::scenario::DEFAULT_MARGIN_M;
+                let margin = cotiming_core::wpp::DEFAULT_MARGIN_M;
                 let inner = area.grow(-margin * (1.0 - 1e-9));
-                let discs: Vec<(cotiming::geom::V2, f64)> = if seed % 2 == 1 {
-                    let far = |h: cotiming::geom::V2| {
+                let discs: Vec<(cotiming_core::geom::V2, f64)> = if seed % 2 == 1 {
+                    let far = |h: cotiming_core::geom::V2| {
                         (h - veh.start).norm() > 400.0 && (h - veh.target).norm() > 400.0
                     };
                     field
@@ -119,7 +119,7 @@ fn every_offered_piece_is_flown_as_offered() {
                         assert!((path.length() - c.length).abs() < 1e-9 * c.length, "{what}");
                         let first = path.prims()[0];
                         assert!((first.start - veh.start).norm() < 1e-9, "{what}");
-                        let dh = cotiming::geom::wrap_pi(first.heading - veh.heading);
+                        let dh = cotiming_mav::geodesy::wrap_pi(first.heading - veh.heading);
                         assert!(dh.abs() < 1e-9, "{what}: starts on {dh} off the heading");
                         let last = path.prims()[path.prims().len() - 1];
                         assert!((last.end() - veh.target).norm() < 1e-6, "{what}");
@@ -145,7 +145,7 @@ fn every_offered_piece_is_flown_as_offered() {
                                 "{what}: {b:?} leaves {area:?} less {margin} m"
                             );
                         }
-                        let (gap, kink) = cotiming::dts::continuity_error(&path);
+                        let (gap, kink) = cotiming_core::dts::continuity_error(&path);
                         assert!(
                             gap < 1e-6 && kink < 1e-9,
                             "{what}: gap {gap} m, kink {kink} rad"

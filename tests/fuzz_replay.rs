@@ -146,8 +146,8 @@ fn a_bounded_random_run_per_target() {
 #[test]
 #[ignore]
 fn write_seed_corpus() {
-    use cotiming::dialect::cotiming::*;
-    use cotiming::mavframe::encode;
+    use cotiming_mav::dialect::cotiming::*;
+    use cotiming_mav::frame::encode;
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
     let put = |target: &str, name: &str, data: &[u8]| {
         let d = dir("corpus", target);
@@ -291,7 +291,7 @@ fn write_seed_corpus() {
         ),
     ];
     put("autopilot_link", "session", &session(&ap));
-    let f = cotiming::team::wire::Function::new(
+    let f = cotiming_core::team::wire::Function::new(
         2,
         1,
         1,
@@ -301,7 +301,7 @@ fn write_seed_corpus() {
         0.0,
         0.0,
         0,
-        &[cotiming::cf::Piece {
+        &[cotiming_core::cf::Piece {
             theta_min: 200.0,
             theta_max: 300.0,
             a: 1.0,
@@ -328,12 +328,12 @@ fn write_seed_corpus() {
     }
     team.push((
         2,
-        MavMessage::COOP_DECISION(cotiming::team::wire::decision_message(
+        MavMessage::COOP_DECISION(cotiming_core::team::wire::decision_message(
             1,
             1,
             0b111,
             [1; 16],
-            &Err(cotiming::cm::CmError::Empty),
+            &Err(cotiming_core::cm::CmError::Empty),
         )),
     ));
     put("team_link", "session", &session(&team));

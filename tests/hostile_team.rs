@@ -12,11 +12,11 @@ mod missions;
 
 use std::net::SocketAddr;
 
-use cotiming::dialect::cotiming::*;
-use cotiming::mavframe;
-use cotiming::signing::{Key, Rejected, Signing};
-use cotiming::team::wire::{self, Circle};
-use cotiming::team::{ANSWER_BURST, ANSWERS_PER_S, Agreement};
+use cotiming_core::team::wire::{self, Circle};
+use cotiming_core::team::{ANSWER_BURST, ANSWERS_PER_S, Agreement};
+use cotiming_mav::dialect::cotiming::*;
+use cotiming_mav::frame;
+use cotiming_mav::signing::{Key, Rejected, Signing};
 use harness::*;
 use missions::*;
 
@@ -92,12 +92,12 @@ fn a_signed_team_rejects_forged_and_replayed_frames_and_flies_on() {
         threat_at(&sim, &before, (2500.0, 2500.0)),
     ];
     for m in &forged {
-        sim.deliver_team(0, attacker(), &mavframe::encode(2, 191, 0, m));
+        sim.deliver_team(0, attacker(), &frame::encode(2, 191, 0, m));
     }
     // 2. The same, signed with a key that is not the team's.
     let mut wrong = Signing::new(Key::from_bytes([0x33; 32]), 1, EPOCH_US as f64 * 1e-6);
     for m in &forged {
-        let bytes = wrong.sign(sim.t, &mavframe::encode(2, 191, 0, m));
+        let bytes = wrong.sign(sim.t, &frame::encode(2, 191, 0, m));
         sim.deliver_team(0, attacker(), &bytes);
     }
     // 3. Every captured frame of UAV 2's, replayed from UAV 2's own address.
@@ -121,7 +121,7 @@ fn a_signed_team_rejects_forged_and_replayed_frames_and_flies_on() {
         })
     );
     // Said to the ground station within the report period.
-    sim.run_for(cotiming::signing::REPORT_EVERY_S + 1.0);
+    sim.run_for(cotiming_mav::signing::REPORT_EVERY_S + 1.0);
     let said = sim.said_since(0, t_attack, "team link:");
     println!("UAV 1 said: {said:?}");
     assert!(
@@ -158,7 +158,7 @@ fn an_unsigned_team_survives_a_forged_round_and_ignores_a_far_threat() {
     let before = same_agreement(&sim);
     let t0 = sim.t;
     let far = threat_at(&sim, &before, (200_000.0, 0.0));
-    sim.deliver_team(0, attacker(), &mavframe::encode(2, 191, 0, &far));
+    sim.deliver_team(0, attacker(), &frame::encode(2, 191, 0, &far));
     sim.run_for(2.0);
     let said = sim.said_since(0, t0, "outside the operating area");
     println!("far threat: UAV 1 said {said:?}");
@@ -172,7 +172,7 @@ fn an_unsigned_team_survives_a_forged_round_and_ignores_a_far_threat() {
     // The forged round.
     let t1 = sim.t;
     let m = forged_decision(&before);
-    sim.deliver_team(0, attacker(), &mavframe::encode(2, 191, 0, &m));
+    sim.deliver_team(0, attacker(), &frame::encode(2, 191, 0, &m));
     let moved = sim.run_until(20.0, |s| {
         let a = agreements(s);
         a.len() == 3
@@ -251,7 +251,7 @@ fn a_team_link_flood_leaves_the_tracker_its_rate() {
         // 10 frames every 10 ms step.
         for j in 0..10 {
             let m = &msgs[(k * 10 + j) % 3];
-            sim.deliver_team(0, attacker(), &mavframe::encode(2, 191, j as u8, m));
+            sim.deliver_team(0, attacker(), &frame::encode(2, 191, j as u8, m));
             forged += 1;
         }
         sim.step();
@@ -305,7 +305,7 @@ fn a_stream_of_threat_reports_is_bounded_and_said() {
         };
         let m =
             MavMessage::COOP_THREAT(wire::threat_chunks(a.mission, 1000 + k, &[circle]).remove(0));
-        sim.deliver_team(0, attacker(), &mavframe::encode(2, 191, 0, &m));
+        sim.deliver_team(0, attacker(), &frame::encode(2, 191, 0, &m));
         sim.run_for(0.1);
     }
     let kept = sim.node(0).flight().world().map_or(0, |w| w.keep_out.len());

@@ -15,7 +15,7 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
-use cotiming::geom::V2;
+use cotiming_core::geom::V2;
 use harness::*;
 use missions::*;
 

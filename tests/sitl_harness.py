@@ -1,7 +1,7 @@
 """Shared helpers for the pymavlink scripted tests.
 
 They start the real binaries (built by `cargo build --release`), talk to them over real UDP
-with pymavlink, and use the project's own dialect, generated from src/dialect/cotiming.xml by
+with pymavlink, and use the project's own dialect, generated from src/mav/dialect/cotiming.xml by
 pymavlink's mavgen, so Rust and Python agree on every message.
 """
 
@@ -24,7 +24,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 BIN_DIR = os.environ.get("COTIMING_BIN_DIR", os.path.join(ROOT, "target", "release"))
 SITL = os.path.join(BIN_DIR, "cotiming-sitl")
 COTIMING = os.path.join(BIN_DIR, "cotiming")
-DIALECT_XML = os.path.join(ROOT, "src", "dialect", "cotiming.xml")
+DIALECT_XML = os.path.join(ROOT, "src", "mav", "dialect", "cotiming.xml")
 
 _dialect_dir = None
 

@@ -10,8 +10,8 @@ mod missions;
 
 use std::time::Instant;
 
-use cotiming::geom::V2;
-use cotiming::team::Agreement;
+use cotiming_core::geom::V2;
+use cotiming_core::team::Agreement;
 use harness::*;
 use missions::*;
 
@@ -25,7 +25,7 @@ fn the_paper_missions_fly_to_the_agreed_times() {
         let t_start = sim.t;
         sim.command(
             0,
-            cotiming::dialect::cotiming::MavCmd::MAV_CMD_MISSION_START,
+            cotiming_mav::dialect::cotiming::MavCmd::MAV_CMD_MISSION_START,
         );
         assert!(
             sim.run_until(30.0, |s| agreements(s).len() == 3),
@@ -36,8 +36,8 @@ fn the_paper_missions_fly_to_the_agreed_times() {
         let a = same_agreement(&sim);
         assert_eq!(a.members, 0b111);
         // The decision is the CM's on exactly the functions agreed on.
-        let fs: Vec<&cotiming::team::wire::Function> = a.functions.iter().collect();
-        assert_eq!(cotiming::team::wire::decide(&fs).unwrap(), a.decision);
+        let fs: Vec<&cotiming_core::team::wire::Function> = a.functions.iter().collect();
+        assert_eq!(cotiming_core::team::wire::decide(&fs).unwrap(), a.decision);
         let sent: Vec<String> = (0..3)
             .map(|i| {
                 format!(
@@ -90,11 +90,11 @@ fn avoidable_popup(sim: &Sim) -> V2 {
 }
 
 /// The paper's simultaneous mission, started and flown 40% of the way over `net`.
-fn simultaneous_at_40_percent(net: Net) -> (Sim, cotiming::scenario::Scenario) {
+fn simultaneous_at_40_percent(net: Net) -> (Sim, cotiming::offline::scenario::Scenario) {
     let (mut sim, sc) = paper_sim("simultaneous", net);
     sim.command(
         0,
-        cotiming::dialect::cotiming::MavCmd::MAV_CMD_MISSION_START,
+        cotiming_mav::dialect::cotiming::MavCmd::MAV_CMD_MISSION_START,
     );
     assert!(sim.run_until(30.0, |s| agreements(s).len() == 3));
     let dur = same_agreement(&sim).decision.ts - (EPOCH_US as f64 * 1e-6 + sim.t);
@@ -103,7 +103,7 @@ fn simultaneous_at_40_percent(net: Net) -> (Sim, cotiming::scenario::Scenario) {
 }
 
 /// UAV 2's fence gains a keep-out of `radius` at `popup` (the paper's sites stay).
-fn upload_popup(sim: &mut Sim, sc: &cotiming::scenario::Scenario, popup: V2, radius: f64) {
+fn upload_popup(sim: &mut Sim, sc: &cotiming::offline::scenario::Scenario, popup: V2, radius: f64) {
     let area = (V2::zeros(), V2::new(5000.0, 5000.0));
     let mut threats: Vec<(V2, f64)> = sc.threats.iter().map(|&h| (h, KEEP_OUT_M)).collect();
     threats.push((popup, radius));
@@ -182,7 +182,7 @@ fn a_lost_teammate_is_dropped_the_rest_re_agree_and_it_is_re_admitted() {
     let (mut sim, sc) = paper_sim("tight", Net::new(5, 0.0, 0.0, 0.01));
     sim.command(
         0,
-        cotiming::dialect::cotiming::MavCmd::MAV_CMD_MISSION_START,
+        cotiming_mav::dialect::cotiming::MavCmd::MAV_CMD_MISSION_START,
     );
     assert!(sim.run_until(30.0, |s| agreements(s).len() == 3));
     let first = same_agreement(&sim);
@@ -206,7 +206,7 @@ fn a_lost_teammate_is_dropped_the_rest_re_agree_and_it_is_re_admitted() {
         "UAV 3 killed: UAVs 1, 2 re-agreed (round {} -> {}) {took:.2} s after (silence {:.1} s); Ts moved {:+.2} s; team link {} (heartbeats of {took:.1} s included)",
         first.round,
         without.round,
-        cotiming::team::SILENCE_S,
+        cotiming_core::team::SILENCE_S,
         without.decision.ts - first.decision.ts,
         sent_since(&sim, &before)
     );
@@ -240,7 +240,7 @@ fn a_lost_teammate_is_dropped_the_rest_re_agree_and_it_is_re_admitted() {
 /// ACCEPTED), and a fence circle uploaded mid-flight is in the plans within 3 s.
 #[test]
 fn without_ids_new_missions_and_pop_up_threats_are_still_seen() {
-    use cotiming::dialect::cotiming::{MavCmd, MavResult};
+    use cotiming_mav::dialect::cotiming::{MavCmd, MavResult};
     let sc = scenario("simultaneous");
     let common = paper_common(&sc);
     let mut sim = Sim::new(
@@ -327,7 +327,7 @@ fn without_ids_new_missions_and_pop_up_threats_are_still_seen() {
 #[test]
 fn forged_position_reports_change_nothing() {
     use cotiming::daemon::pilot::Phase;
-    use cotiming::dialect::cotiming::{GLOBAL_POSITION_INT_DATA, MavCmd, MavMessage};
+    use cotiming_mav::dialect::cotiming::{GLOBAL_POSITION_INT_DATA, MavCmd, MavMessage};
     let (mut sim, sc) = paper_sim("simultaneous", Net::new(1, 0.0, 0.0, 0.01));
     sim.command(0, MavCmd::MAV_CMD_MISSION_START);
     assert!(sim.run_until(30.0, |s| agreements(s).len() == 3));
@@ -386,7 +386,7 @@ fn in_six_metres_a_second_of_wind_the_team_still_arrives_on_time() {
     }));
     sim.command(
         0,
-        cotiming::dialect::cotiming::MavCmd::MAV_CMD_MISSION_START,
+        cotiming_mav::dialect::cotiming::MavCmd::MAV_CMD_MISSION_START,
     );
     assert!(
         sim.run_until(30.0, |s| agreements(s).len() == 3),
@@ -419,7 +419,7 @@ fn a_pop_up_too_close_to_turn_away_from_is_crossed_at_its_edge_and_said() {
     // Where the re-plan will start (the round's lead ahead), then 230 m further on.
     let lead = cotiming::daemon::flight::REPLAN_LEAD_S;
     let from = f.plan.path.sample(now - f.plan.t0 + lead);
-    let popup = from.pos + cotiming::geom::unit(from.heading) * 230.0;
+    let popup = from.pos + cotiming_core::geom::unit(from.heading) * 230.0;
     let through = closest(&sim, 0, popup);
     let radius = 150.0;
     upload_popup(&mut sim, &sc, popup, radius);

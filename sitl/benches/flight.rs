@@ -6,8 +6,8 @@ use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 
-use cotiming::geodesy::Geodetic;
-use cotiming::mavframe;
+use cotiming_mav::frame;
+use cotiming_mav::geodesy::Geodetic;
 use cotiming_sitl::airframe::Airframe;
 use cotiming_sitl::autopilot::Design;
 use cotiming_sitl::model::{State, V3};
@@ -65,7 +65,7 @@ fn telemetry(c: &mut Criterion) {
                 v.step();
                 for m in v.streams() {
                     seq = seq.wrapping_add(1);
-                    bytes += mavframe::encode(1, 1, seq, &m).len();
+                    bytes += frame::encode(1, 1, seq, &m).len();
                 }
             }
             black_box(bytes)

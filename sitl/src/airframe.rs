@@ -4,7 +4,7 @@
 use serde::Deserialize;
 
 /// A problem in an airframe file, located.
-pub type AirframeError = cotiming::located::Located;
+pub type AirframeError = cotiming_mav::located::Located;
 
 #[allow(non_snake_case)]
 #[derive(Debug, Clone, Deserialize, PartialEq)]

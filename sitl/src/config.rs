@@ -23,7 +23,7 @@ use crate::vehicle::Start;
 use crate::wind::Dryden;
 
 /// A problem in the simulator's configuration, located.
-pub type ConfigError = cotiming::located::Located;
+pub type ConfigError = cotiming_mav::located::Located;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -139,7 +139,7 @@ impl Config {
         let origin = match &raw.origin {
             Some(o) => {
                 let [lat, lon, alt] = *o.get_ref();
-                if cotiming::geodesy::Geodetic::new(lat, lon, alt).is_err() {
+                if cotiming_mav::geodesy::Geodetic::new(lat, lon, alt).is_err() {
                     return Err(err(
                         o.span().start,
                         "origin is [latitude, longitude, altitude] in degrees and metres".into(),

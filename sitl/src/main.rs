@@ -7,7 +7,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, ValueEnum};
 
-use cotiming::geodesy::Geodetic;
+use cotiming_mav::geodesy::Geodetic;
 use cotiming_sitl::airframe::Airframe;
 use cotiming_sitl::autopilot::Design;
 use cotiming_sitl::config::{Config, Turbulence};
@@ -162,7 +162,7 @@ fn main() -> ExitCode {
         Speedup::Max => 0.0,
     };
     let key = match &cli.signing_key {
-        Some(p) => match cotiming::signing::Key::load(p) {
+        Some(p) => match cotiming_mav::signing::Key::load(p) {
             Ok(k) => Some(k),
             Err(e) => return fail(&e.to_string()),
         },

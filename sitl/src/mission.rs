@@ -19,11 +19,11 @@
 // marks deprecated (pymavlink's waypoint loader produces MISSION_ITEM): they must be accepted.
 #![allow(deprecated)]
 
-use cotiming::daemon::world::{MAX_INCLUSION_RADIUS_M, MAX_KEEP_OUT_RADIUS_M};
-use cotiming::dialect::cotiming::{
+use cotiming_mav::dialect::cotiming::{
     MISSION_ACK_DATA, MISSION_COUNT_DATA, MISSION_ITEM_DATA, MISSION_ITEM_INT_DATA,
     MISSION_REQUEST_INT_DATA, MavCmd, MavFrame, MavMessage, MavMissionResult, MavMissionType,
 };
+use cotiming_mav::fence::{MAX_INCLUSION_RADIUS_M, MAX_KEEP_OUT_RADIUS_M};
 
 /// Item timeout and retries (the MAVLink mission protocol's defaults).
 pub const ITEM_TIMEOUT: f64 = 0.25;
@@ -664,7 +664,7 @@ fn check_polygons(items: &[Item]) -> Result<(), MavMissionResult> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use cotiming::dialect::cotiming::*;
+    use cotiming_mav::dialect::cotiming::*;
 
     const MISSION: MavMissionType = MavMissionType::MAV_MISSION_TYPE_MISSION;
     const GCS: Peer = Peer {

@@ -16,8 +16,8 @@ use std::io::ErrorKind;
 use std::net::{IpAddr, SocketAddr, UdpSocket};
 use std::time::{Duration, Instant};
 
-use cotiming::dialect::cotiming::MavMessage;
-use cotiming::mavframe::{self, Frame};
+use cotiming_mav::dialect::cotiming::MavMessage;
+use cotiming_mav::frame::{self, Frame};
 use mavlink_core::Message;
 
 use crate::mission::Peer;
@@ -115,8 +115,8 @@ impl Link {
     fn encode(&mut self, sysid: u8, reply: &Reply) -> Vec<u8> {
         self.seq = self.seq.wrapping_add(1);
         match reply {
-            Reply::Msg(m) => mavframe::encode(sysid, COMPID, self.seq, m),
-            Reply::UnknownCommand { command, to } => mavframe::encode_unknown_command_ack(
+            Reply::Msg(m) => frame::encode(sysid, COMPID, self.seq, m),
+            Reply::UnknownCommand { command, to } => frame::encode_unknown_command_ack(
                 sysid,
                 COMPID,
                 self.seq,
@@ -256,7 +256,7 @@ impl Server {
 
     fn datagram(&mut self, i: usize, datagram: &[u8], from: SocketAddr) {
         let now = Instant::now();
-        for f in mavframe::frames(datagram) {
+        for f in frame::frames(datagram) {
             match f {
                 // On a signed vehicle, a frame without a good signature is dropped before it
                 // is learned from or routed on, as ArduPilot drops it.
@@ -358,7 +358,7 @@ pub fn bench(vehicles: &mut [Vehicle], seconds: f64) -> f64 {
             v.step();
             for m in v.streams() {
                 seq = seq.wrapping_add(1);
-                bytes += mavframe::encode(v.sysid, COMPID, seq, &m).len();
+                bytes += frame::encode(v.sysid, COMPID, seq, &m).len();
             }
         }
     }

@@ -11,7 +11,7 @@ use tokio::net::{TcpStream, UdpSocket};
 use tokio::time::Instant;
 
 use crate::daemon::endpoint::Endpoint;
-use crate::mavframe::Reassembler;
+use cotiming_mav::frame::Reassembler;
 
 /// A closed or failed stream is tried again this often.
 const RECONNECT: Duration = Duration::from_secs(1);

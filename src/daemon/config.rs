@@ -49,8 +49,8 @@ use serde::Deserialize;
 use crate::daemon::endpoint::Endpoint;
 use crate::daemon::params::CoopParams;
 use crate::daemon::rotation::Limit;
-use crate::geodesy::Geodetic;
-use crate::signing::Key;
+use cotiming_mav::geodesy::Geodetic;
+use cotiming_mav::signing::Key;
 
 /// Default size limits (MB) of the tlog and the log file, and copies kept of each: at most
 /// 500 MB of tlog and 50 MB of log on the disk.
@@ -59,7 +59,7 @@ pub const LOG_MAX_MB: f64 = 10.0;
 pub const ROTATE_KEEP: u32 = 4;
 
 /// A problem in the daemon's configuration, located.
-pub type ConfigError = crate::located::Located;
+pub type ConfigError = cotiming_mav::located::Located;
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -7,8 +7,8 @@ use serde_json::{Value, json};
 
 use crate::daemon::planner::Plan;
 use crate::daemon::world::World;
-use crate::geodesy::LocalFrame;
-use crate::geom::V2;
+use cotiming_core::geom::V2;
+use cotiming_mav::geodesy::LocalFrame;
 
 fn lonlat(frame: &LocalFrame, p: V2) -> Value {
     let g = frame.to_geodetic([p.x, p.y, 0.0]);

@@ -6,7 +6,7 @@
 //!
 //! Pure: wall time is an argument.
 
-use crate::dialect::cotiming::{
+use cotiming_mav::dialect::cotiming::{
     HEARTBEAT_DATA, MavAutopilot, MavMessage, MavModeFlag, MavState, MavType,
 };
 

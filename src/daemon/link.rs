@@ -179,11 +179,11 @@ mod tests {
             keep: 3,
         };
         let (tx, thread) = tlog(p.clone(), limit, 10_000);
-        let hb = crate::mavframe::encode(
+        let hb = cotiming_mav::frame::encode(
             1,
             191,
             0,
-            &crate::dialect::cotiming::MavMessage::HEARTBEAT(Default::default()),
+            &cotiming_mav::dialect::cotiming::MavMessage::HEARTBEAT(Default::default()),
         );
         assert_eq!(hb.len(), 21);
         let tx = Some(tx);

@@ -19,7 +19,7 @@
 //!
 //! Pure: wall time is an argument and messages go out as return values.
 
-use crate::dialect::cotiming::{
+use cotiming_mav::dialect::cotiming::{
     MISSION_ACK_DATA, MISSION_ITEM_INT_DATA, MISSION_REQUEST_INT_DATA, MISSION_REQUEST_LIST_DATA,
     MavMessage, MavMissionResult, MavMissionType,
 };
@@ -348,7 +348,7 @@ impl Downloader {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::dialect::cotiming::{MISSION_COUNT_DATA, MavCmd};
+    use cotiming_mav::dialect::cotiming::{MISSION_COUNT_DATA, MavCmd};
 
     const FENCE: MavMissionType = MavMissionType::MAV_MISSION_TYPE_FENCE;
 

@@ -23,12 +23,12 @@ use crate::daemon::resume::Resume;
 use crate::daemon::streams::Streams;
 use crate::daemon::sync::{Sync, SyncOut};
 use crate::daemon::telemetry::{ClockGuard, TelemetryState, Verdict};
-use crate::dialect::cotiming::*;
-use crate::geodesy::LocalFrame;
-use crate::mavframe::{self, Frame};
-use crate::signing::{Check, Signing};
-use crate::team::Dest;
-use crate::team::wire::bit;
+use cotiming_core::team::Dest;
+use cotiming_core::team::wire::bit;
+use cotiming_mav::dialect::cotiming::*;
+use cotiming_mav::frame::{self, Frame};
+use cotiming_mav::geodesy::LocalFrame;
+use cotiming_mav::signing::{Check, Signing};
 
 /// Which of the daemon's files.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -246,7 +246,7 @@ impl Node {
     /// One message for the team link: framed, and signed when the link is.
     fn team_frame(&mut self, m: &MavMessage) -> Vec<u8> {
         self.team_seq = self.team_seq.wrapping_add(1);
-        let bytes = mavframe::encode(self.system_id, COMPONENT, self.team_seq, m);
+        let bytes = frame::encode(self.system_id, COMPONENT, self.team_seq, m);
         match &mut self.team_signing {
             Some(s) => s.sign(self.now, &bytes),
             None => bytes,
@@ -263,7 +263,7 @@ impl Node {
 
     fn send_autopilot(&mut self, m: &MavMessage, fx: &mut Vec<Effect>) {
         self.ap_seq = self.ap_seq.wrapping_add(1);
-        let bytes = mavframe::encode(self.system_id, COMPONENT, self.ap_seq, m);
+        let bytes = frame::encode(self.system_id, COMPONENT, self.ap_seq, m);
         self.push_autopilot(bytes, fx);
     }
 
@@ -325,7 +325,7 @@ impl Node {
                 Out::Autopilot(m) => self.send_autopilot(&m, fx),
                 Out::UnknownCommandAck { command, to } => {
                     self.ap_seq = self.ap_seq.wrapping_add(1);
-                    let bytes = mavframe::encode_unknown_command_ack(
+                    let bytes = frame::encode_unknown_command_ack(
                         self.system_id,
                         COMPONENT,
                         self.ap_seq,
@@ -502,7 +502,7 @@ impl Node {
     ) -> Vec<Effect> {
         self.now = now;
         let mut fx = Vec::new();
-        let mut frames = mavframe::frames(datagram);
+        let mut frames = frame::frames(datagram);
         if let Some(s) = &mut self.ap_signing {
             // Counted, and reported by `tick`.
             frames.retain(|f| match f {
@@ -540,7 +540,7 @@ impl Node {
         fx
     }
 
-    fn bad_frame(&mut self, e: &mavframe::FrameError) {
+    fn bad_frame(&mut self, e: &frame::FrameError) {
         self.bad_frames += 1;
         if self.bad_frames.is_power_of_two() {
             tracing::warn!("dropped a bad frame ({e}); {} so far", self.bad_frames);
@@ -628,7 +628,7 @@ impl Node {
     pub fn on_team(&mut self, now: f64, from: SocketAddr, datagram: &[u8]) -> Vec<Effect> {
         self.now = now;
         let mut fx = Vec::new();
-        for f in mavframe::frames(datagram) {
+        for f in frame::frames(datagram) {
             match f {
                 Ok(frame) => {
                     if let Some(s) = &mut self.team_signing

@@ -13,8 +13,8 @@
 //! over the rest of the flight. Progress is measured from the nearest point of the path, so a
 //! turn cut short is distance really saved. Pure and exact on the primitives (lines and arcs).
 
-use crate::dts::{Path, Prim};
-use crate::geom::{V2, cross, unit, wrap_pi};
+use cotiming_core::dts::{Path, Prim};
+use cotiming_core::geom::{V2, cross, unit, wrap_pi};
 
 /// Arcs are cut into pieces of at most this turn for the time-to-go integral (rad): the
 /// midpoint rule then errs by under 1e-4 of the time.
@@ -232,7 +232,7 @@ impl Pacing {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::dts::Route;
+    use cotiming_core::dts::Route;
     use proptest::prelude::*;
 
     fn path() -> Path {

@@ -12,7 +12,7 @@
 
 use crate::daemon::COMPONENT;
 use crate::daemon::params::{self, CoopParams};
-use crate::dialect::cotiming::{MavMessage, MavParamType, MavSeverity, PARAM_VALUE_DATA};
+use cotiming_mav::dialect::cotiming::{MavMessage, MavParamType, MavSeverity, PARAM_VALUE_DATA};
 
 // Outputs live for an instant between handling and sending; boxing the message would only
 // add an allocation per message.
@@ -171,7 +171,7 @@ impl ParamServer {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::dialect::cotiming::{
+    use cotiming_mav::dialect::cotiming::{
         PARAM_REQUEST_LIST_DATA, PARAM_REQUEST_READ_DATA, PARAM_SET_DATA,
     };
 

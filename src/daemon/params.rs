@@ -155,7 +155,7 @@ pub const SPECS: [Spec; 15] = [
     ),
     spec(
         "COOP_MARGIN",
-        crate::scenario::DEFAULT_MARGIN_M as f32,
+        cotiming_core::wpp::DEFAULT_MARGIN_M as f32,
         0.0,
         1000.0,
         false,

@@ -7,7 +7,7 @@
 use crate::daemon::pacing::Pacing;
 use crate::daemon::planner::Plan;
 use crate::daemon::tracker::{Measured, Setpoint, Tracker, TrackerConfig};
-use crate::geom::{V2, wrap_pi};
+use cotiming_core::geom::{V2, wrap_pi};
 
 /// Setpoints go out at least this often (vehicle time, s): a little more than 5 Hz, so that
 /// 5 Hz holds over any window, its ends included...
@@ -247,7 +247,7 @@ impl Pilot {
         // still pulled through the target.
         let mut r = f.plan.path.sample(tau.clamp(0.0, end));
         if tau > end {
-            r.pos += crate::geom::unit(r.heading) * r.speed * (tau - end);
+            r.pos += cotiming_core::geom::unit(r.heading) * r.speed * (tau - end);
             r.turn_rate = 0.0;
         }
         let sp = self.tracker.setpoint(&r, m);
@@ -294,7 +294,7 @@ mod tests {
     use super::*;
     use crate::daemon::planner;
     use crate::daemon::tracker::Measured;
-    use crate::geom::unit;
+    use cotiming_core::geom::unit;
 
     /// The aircraft exactly on `f`'s path at vehicle time `t`, at the plan's speed.
     fn on_plan(f: &Flown, t: f64) -> Measured {

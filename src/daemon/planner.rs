@@ -3,23 +3,23 @@
 //!
 //! 1. [`candidates`]: the WPP against the fence's threats and keep-outs from the state the
 //!    plan starts in, giving the candidate paths whose pieces are the coordination function;
-//! 2. the timing decision: the team's agreement ([`crate::team`]) on the published functions;
+//! 2. the timing decision: the team's agreement ([`cotiming_core::team`]) on the published functions;
 //! 3. [`smooth`]: the assigned path smoothed (DTS) for the assigned arrival, checked against
 //!    the keep-outs.
 //!
-//! The offline `cotiming plan` runs the same steps ([`crate::plan`]). Pure: the vehicle's
+//! The offline `cotiming plan` runs the same steps ([`crate::offline::plan`]). Pure: the vehicle's
 //! state and time are arguments.
 
-use crate::cf::{CostWeights, Piece};
-use crate::cm::CmError;
 use crate::daemon::params::{self, CoopParams};
 use crate::daemon::tracker::Measured;
 use crate::daemon::world::World;
-use crate::dts::{DtsError, Path};
-use crate::geom::{Rect, V2};
-use crate::plan::area_around;
-use crate::team::{self, Offer};
-use crate::wpp::{Candidate, Planner, SearchParams, Vehicle, WppError};
+use crate::offline::plan::area_around;
+use cotiming_core::cf::{CostWeights, Piece};
+use cotiming_core::cm::CmError;
+use cotiming_core::dts::{DtsError, Path};
+use cotiming_core::geom::{Rect, V2};
+use cotiming_core::team::{self, Offer};
+use cotiming_core::wpp::{Candidate, Planner, SearchParams, Vehicle, WppError};
 
 /// Step 1's result: the candidate paths from one start state.
 #[derive(Debug, Clone)]
@@ -100,7 +100,7 @@ pub fn airspeeds_needed(path: &Path, wind: V2, eas_per_tas: f64) -> (f64, f64) {
     let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
     for k in 0..=n {
         let r = path.sample(d * k as f64 / n as f64);
-        let eas = (crate::geom::unit(r.heading) * r.speed - wind).norm() * eas_per_tas;
+        let eas = (cotiming_core::geom::unit(r.heading) * r.speed - wind).norm() * eas_per_tas;
         lo = lo.min(eas);
         hi = hi.max(eas);
     }
@@ -161,7 +161,7 @@ pub fn candidates(world: &World, p: &CoopParams, at: &Measured) -> Result<Candid
     let area = world
         .area
         .unwrap_or_else(|| area_around(pts, veh.entry_radius()));
-    let room = crate::wpp::EDGE_ROOM * veh.entry_radius();
+    let room = cotiming_core::wpp::EDGE_ROOM * veh.entry_radius();
     // One planner for every try: its graph and exact edge exposures do not depend on the
     // keep-outs.
     let mut planner = Planner::with_margin(&world.threats, area, p.get(params::MARGIN), room)?;
@@ -209,7 +209,7 @@ pub fn candidates(world: &World, p: &CoopParams, at: &Measured) -> Result<Candid
 /// aircraft (m, may be negative), less 2% so that a path can also reach its next waypoint.
 fn turn_clearance(veh: &Vehicle, centre: V2) -> f64 {
     let r = veh.entry_radius();
-    let left = crate::geom::unit(veh.heading - std::f64::consts::FRAC_PI_2);
+    let left = cotiming_core::geom::unit(veh.heading - std::f64::consts::FRAC_PI_2);
     [1.0, -1.0]
         .into_iter()
         .map(|side| ((veh.start - left * (side * r)) - centre).norm() - r)
@@ -259,7 +259,7 @@ fn kept(keep_out: &[(V2, f64)], waived: &[Waived]) -> Vec<(V2, f64)> {
 /// What this member publishes for a round from its candidates: `t0_us` is the start state's
 /// time rounded to the wire's microseconds.
 pub fn offer(c: &Candidates, p: &CoopParams, ts_min: Option<f64>) -> Offer {
-    crate::plan::offer(
+    crate::offline::plan::offer(
         &c.pieces(),
         c.start.t,
         ts_min,
@@ -285,7 +285,7 @@ pub fn smooth(
         .candidates
         .get(piece)
         .ok_or(PlanError::NoSuchPiece(piece))?;
-    let (speed, path) = crate::plan::smooth_assignment(cand, theta, c.turn_rate)?;
+    let (speed, path) = crate::offline::plan::smooth_assignment(cand, theta, c.turn_rate)?;
     if let Some(i) = first_entered(&path, &kept(keep_out, &c.waived)) {
         return Err(PlanError::EntersKeepOut(i));
     }
@@ -343,7 +343,7 @@ pub fn plan_alone(
 pub fn hold(at: &Measured, seconds: f64, turn_rate: f64) -> Result<Plan, DtsError> {
     let speed = at.vel.norm().max(1.0);
     let heading = at.course();
-    let prim = crate::dts::Prim {
+    let prim = cotiming_core::dts::Prim {
         start: at.pos,
         heading,
         length: speed * seconds,
@@ -402,7 +402,7 @@ pub fn splice(
             }
         }
         let r = plan.path.sample(s / v);
-        let dir = crate::geom::unit(r.heading);
+        let dir = cotiming_core::geom::unit(r.heading);
         return Some(Measured {
             t: plan.t0 + s / v,
             pos: r.pos,
@@ -425,7 +425,7 @@ pub fn state_at(plan: &Plan, t: f64) -> Option<Measured> {
     Some(Measured {
         t,
         pos: r.pos,
-        vel: crate::geom::unit(r.heading) * plan.speed,
+        vel: cotiming_core::geom::unit(r.heading) * plan.speed,
         yaw: r.heading,
         airspeed: plan.speed,
     })
@@ -476,7 +476,7 @@ pub fn first_outside(path: &Path, area: &Rect) -> Option<usize> {
 mod tests {
     use super::*;
     use crate::daemon::world::Target;
-    use crate::dialect::cotiming::MavFrame;
+    use cotiming_mav::dialect::cotiming::MavFrame;
 
     /// The field of the scripted tests: ten threats with 80 m keep-outs between a start at the
     /// origin flying north and a target 2.1 km north and east.
@@ -506,7 +506,7 @@ mod tests {
                 .iter()
                 .map(|&(n, e)| (V2::new(n, e), 80.0))
                 .collect(),
-            area: Some(crate::geom::Rect {
+            area: Some(cotiming_core::geom::Rect {
                 min: V2::new(-400.0, -400.0),
                 max: V2::new(2900.0, 2800.0),
             }),
@@ -518,7 +518,7 @@ mod tests {
         Measured {
             t,
             pos,
-            vel: crate::geom::unit(heading) * 25.0,
+            vel: cotiming_core::geom::unit(heading) * 25.0,
             yaw: heading,
             airspeed: 25.0,
         }
@@ -622,7 +622,7 @@ mod tests {
     /// swing past north first).
     #[test]
     fn the_airspeeds_a_path_needs_in_wind() {
-        let route = crate::dts::Route::new(&[
+        let route = cotiming_core::dts::Route::new(&[
             V2::new(0.0, 0.0),
             V2::new(3000.0, 0.0),
             V2::new(3000.0, 3000.0),

@@ -8,7 +8,7 @@
 
 use std::collections::BTreeMap;
 
-use crate::dialect::cotiming::MavSeverity;
+use cotiming_mav::dialect::cotiming::MavSeverity;
 
 /// The same text is said at most once in this long (wall s).
 pub const REPEAT_WINDOW_S: f64 = 5.0;

@@ -4,7 +4,7 @@
 
 use crate::daemon::planner::Plan;
 use crate::daemon::sync::Stores;
-use crate::geom::V2;
+use cotiming_core::geom::V2;
 
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Resume {
@@ -61,18 +61,18 @@ impl Resume {
     }
 
     /// The plan again, checked (a damaged file gives an error, not a wild path).
-    pub fn plan(&self) -> Result<Plan, crate::dts::DtsError> {
+    pub fn plan(&self) -> Result<Plan, cotiming_core::dts::DtsError> {
         let prims = self
             .prims
             .iter()
-            .map(|q| crate::dts::Prim {
+            .map(|q| cotiming_core::dts::Prim {
                 start: V2::new(q[0], q[1]),
                 heading: q[2],
                 length: q[3],
                 curvature: q[4],
             })
             .collect();
-        let path = crate::dts::Path::from_prims(prims, self.speed, self.turn_rate)?;
+        let path = cotiming_core::dts::Path::from_prims(prims, self.speed, self.turn_rate)?;
         Ok(Plan {
             t0: self.t0,
             arrival: self.t0 + path.duration(),

@@ -105,7 +105,10 @@ pub async fn run(cfg: DaemonConfig) -> Result<(), DaemonError> {
     };
     let mut node = Node::new(&cfg, params, resume);
     for n in notices {
-        node.notice(crate::dialect::cotiming::MavSeverity::MAV_SEVERITY_ERROR, n);
+        node.notice(
+            cotiming_mav::dialect::cotiming::MavSeverity::MAV_SEVERITY_ERROR,
+            n,
+        );
     }
     tracing::info!(
         system_id = cfg.system_id,

@@ -7,7 +7,7 @@
 //!
 //! Pure: times are arguments, commands come out.
 
-use crate::dialect::cotiming::{
+use cotiming_mav::dialect::cotiming::{
     COMMAND_ACK_DATA, COMMAND_LONG_DATA, MavCmd, MavMessage, MavResult,
 };
 

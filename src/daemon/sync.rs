@@ -18,8 +18,10 @@
 use std::sync::Arc;
 
 use crate::daemon::mission_client::{Downloader, Event, Partial, Rtt};
-use crate::dialect::cotiming::{MISSION_ITEM_INT_DATA, MavAutopilot, MavMessage, MavMissionType};
-use crate::mavframe::Frame;
+use cotiming_mav::dialect::cotiming::{
+    MISSION_ITEM_INT_DATA, MavAutopilot, MavMessage, MavMissionType,
+};
+use cotiming_mav::frame::Frame;
 use mavlink_core::Message as _;
 
 use MavMissionType::{MAV_MISSION_TYPE_FENCE as FENCE, MAV_MISSION_TYPE_MISSION as MISSION};
@@ -383,8 +385,8 @@ impl Sync {
 #[cfg(test)]
 pub(super) mod tests {
     use super::*;
-    use crate::dialect::cotiming::*;
-    use crate::mavframe::{encode, frames};
+    use cotiming_mav::dialect::cotiming::*;
+    use cotiming_mav::frame::{encode, frames};
 
     pub fn frame(m: &MavMessage) -> Frame {
         frames(&encode(1, 1, 0, m)).remove(0).unwrap()

@@ -15,9 +15,9 @@
 //! Pure: messages in, the latest state out.
 
 use crate::daemon::tracker::Measured;
-use crate::dialect::cotiming::MavMessage;
-use crate::geodesy::{Geodetic, LocalFrame};
-use crate::geom::V2;
+use cotiming_core::geom::V2;
+use cotiming_mav::dialect::cotiming::MavMessage;
+use cotiming_mav::geodesy::{Geodetic, LocalFrame};
 
 /// Telemetry of the vehicle at one GLOBAL_POSITION_INT.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -95,7 +95,7 @@ impl TelemetryState {
                 )
                 .ok()?;
                 let [n, e, _] = self.frame.to_ned(&geo);
-                let eas_per_tas = crate::atmosphere::eas_per_tas(geo.alt_m);
+                let eas_per_tas = cotiming_mav::atmosphere::eas_per_tas(geo.alt_m);
                 self.since_wind = self.since_wind.saturating_add(1);
                 return Some(Telemetry {
                     m: Measured {
@@ -122,7 +122,7 @@ impl TelemetryState {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::dialect::cotiming::{GLOBAL_POSITION_INT_DATA, SYSTEM_TIME_DATA};
+    use cotiming_mav::dialect::cotiming::{GLOBAL_POSITION_INT_DATA, SYSTEM_TIME_DATA};
 
     #[test]
     fn the_clock_is_the_vehicles_unix_time_or_says_it_is_not() {

@@ -13,8 +13,8 @@
 //! Pure: time comes with the measurement.
 
 use crate::daemon::pacing::{Pacing, ground_speed};
-use crate::dts::Reference;
-use crate::geom::{V2, unit, wrap_pi};
+use cotiming_core::dts::Reference;
+use cotiming_core::geom::{V2, unit, wrap_pi};
 
 /// The nearest point is looked for this far behind the last one (m)...
 const PROGRESS_BACK_M: f64 = 150.0;
@@ -338,7 +338,7 @@ impl Tracker {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::dts::Route;
+    use cotiming_core::dts::Route;
 
     /// The closed loop on an ideal vehicle whose autopilot holds the commanded course over
     /// ground (crabbing into the wind, as the SITL's course loop does) at the commanded
@@ -364,7 +364,7 @@ mod tests {
             while t < path.duration() {
                 // Ground speed along the course for this airspeed in this wind.
                 let u = unit(course);
-                let side = crate::geom::cross(u, wind);
+                let side = cotiming_core::geom::cross(u, wind);
                 let gs = u.dot(&wind) + (airspeed * airspeed - side * side).sqrt();
                 let vel = u * gs;
                 let air = vel - wind;

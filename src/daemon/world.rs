@@ -4,9 +4,10 @@
 //!
 //! Pure: items in, a world or a clear error out.
 
-use crate::dialect::cotiming::{MISSION_ITEM_INT_DATA, MavCmd, MavFrame};
-use crate::geodesy::{Geodetic, LocalFrame};
-use crate::geom::V2;
+use cotiming_core::geom::V2;
+use cotiming_mav::dialect::cotiming::{MISSION_ITEM_INT_DATA, MavCmd, MavFrame};
+use cotiming_mav::fence::{MAX_INCLUSION_RADIUS_M, MAX_KEEP_OUT_RADIUS_M};
+use cotiming_mav::geodesy::{Geodetic, LocalFrame};
 
 /// The mission's target.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -31,7 +32,7 @@ pub struct World {
     pub keep_out: Vec<(V2, f64)>,
     /// The operating area: the bounding box of the fence's inclusion zones (polygon vertices
     /// and circles), if it has any; paths never leave it.
-    pub area: Option<crate::geom::Rect>,
+    pub area: Option<cotiming_core::geom::Rect>,
     /// Items read but not used (other fence kinds, ...), to say so once.
     pub ignored: Vec<String>,
 }
@@ -77,12 +78,6 @@ pub fn local(frame: &LocalFrame, lat_e7: i32, lon_e7: i32) -> Result<V2, String>
     }
     Ok(V2::new(n, e))
 }
-
-/// Largest fence circles taken (m): a threat's keep-out disc and an inclusion circle. Beyond
-/// them a radius is a mistake (1e30 from a bad upload), not a threat. The SITL refuses the same
-/// circles at upload, so that what it stores the daemon can plan with.
-pub const MAX_KEEP_OUT_RADIUS_M: f64 = 1e5;
-pub const MAX_INCLUSION_RADIUS_M: f64 = 1e6;
 
 /// The world from the downloaded mission and fence. `skip_home`: seq 0 of the mission is the
 /// home position (ArduPilot), not a waypoint.
@@ -170,7 +165,7 @@ pub fn build(
         threats.push(c);
         keep_out.push((c, r));
     }
-    let area = crate::geom::Rect::bounding(inclusion.iter().copied());
+    let area = cotiming_core::geom::Rect::bounding(inclusion.iter().copied());
     if let Some(a) = area {
         if !a.contains(pos) {
             return Err(WorldError::TargetOutsideArea);

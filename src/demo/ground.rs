@@ -9,13 +9,13 @@
 //! and what happened out. The shell (`demo::shell`) owns the sockets and the clock.
 
 use crate::daemon::world;
-use crate::dialect::cotiming::{
+use cotiming_core::geom::V2;
+use cotiming_mav::dialect::cotiming::{
     COMMAND_LONG_DATA, COOP_STATUS_DATA, CoopState, HEARTBEAT_DATA, MISSION_ITEM_INT_DATA,
     MavAutopilot, MavCmd, MavMessage, MavMissionType, MavModeFlag, MavParamType, MavResult,
     MavState, MavType, PARAM_SET_DATA,
 };
-use crate::geodesy::LocalFrame;
-use crate::geom::V2;
+use cotiming_mav::geodesy::LocalFrame;
 
 use super::upload::{self, Uploader};
 

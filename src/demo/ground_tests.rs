@@ -1,11 +1,11 @@
 //! Tests of the ground station against a scripted team.
 
 use super::*;
-use crate::dialect::cotiming::{
+use cotiming_mav::dialect::cotiming::{
     COMMAND_ACK_DATA, GLOBAL_POSITION_INT_DATA, MISSION_ACK_DATA, MISSION_REQUEST_INT_DATA,
     MavMissionResult, PARAM_VALUE_DATA, STATUSTEXT_DATA,
 };
-use crate::geodesy::Geodetic;
+use cotiming_mav::geodesy::Geodetic;
 
 fn frame() -> LocalFrame {
     LocalFrame::new(Geodetic::new(40.0, -111.0, 1000.0).unwrap())

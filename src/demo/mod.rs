@@ -13,16 +13,15 @@
 
 pub mod ground;
 pub mod report;
-#[cfg(feature = "runtime")]
 pub mod shell;
 pub mod teamlink;
 pub mod upload;
 pub mod wpl;
 
 use crate::daemon::world::{self, World};
-use crate::dialect::cotiming::MavMissionType;
-use crate::geodesy::{Geodetic, LocalFrame};
-use crate::scenario::Scenario;
+use crate::offline::scenario::Scenario;
+use cotiming_mav::dialect::cotiming::MavMissionType;
+use cotiming_mav::geodesy::{Geodetic, LocalFrame};
 
 use ground::Setup;
 
@@ -91,7 +90,7 @@ pub enum SetupError {
     #[error(transparent)]
     Wpl(#[from] wpl::WplError),
     #[error(transparent)]
-    Scenario(#[from] crate::scenario::ScenarioError),
+    Scenario(#[from] crate::offline::scenario::ScenarioError),
     #[error("UAV {0}: {1}")]
     World(u8, world::WorldError),
     #[error("{0}")]

@@ -13,8 +13,8 @@ use super::ground::{Vehicle, closest_approach};
 use super::teamlink::TeamLink;
 use crate::daemon::world::World;
 use crate::figures::{self, CfPanel, FigureError, MapUav, RangeSeries};
-use crate::geodesy::{Geodetic, LocalFrame};
-use crate::geom::V2;
+use cotiming_core::geom::V2;
+use cotiming_mav::geodesy::{Geodetic, LocalFrame};
 
 /// How far an achieved arrival may be from the agreed one (s): the README's claim, which the
 /// end-to-end test holds the report to.
@@ -150,8 +150,9 @@ pub fn build(f: &Flown) -> Result<Built, FigureError> {
             .zip(ts)
             .map(|(((_, t), o), ts)| t + o - ts);
         let error_s = achieved_s.zip(agreed_s).map(|(a, b)| a - b);
-        let arrived =
-            s.is_some_and(|s| s.state == crate::dialect::cotiming::CoopState::COOP_STATE_ARRIVED);
+        let arrived = s.is_some_and(|s| {
+            s.state == cotiming_mav::dialect::cotiming::CoopState::COOP_STATE_ARRIVED
+        });
         let agreed_in_window =
             agreed_s.is_some_and(|a| a >= delta - 1e-3 && a <= delta + tau + 1e-3);
         let closest_m = closest.map(|c| c.0);
@@ -225,7 +226,7 @@ fn draw(
     f: &Flown,
     ts: Option<f64>,
     round: Option<(u32, u32)>,
-    decision: Option<&crate::dialect::cotiming::COOP_DECISION_DATA>,
+    decision: Option<&cotiming_mav::dialect::cotiming::COOP_DECISION_DATA>,
 ) -> Result<Vec<(&'static str, String)>, FigureError> {
     let offsets: Vec<Option<f64>> = f.vehicles.iter().map(unix_minus_boot).collect();
     // Time zero of the figures (unix s): the earliest plan start of the flown round.
@@ -308,7 +309,7 @@ fn draw(
         .worlds
         .first()
         .and_then(|w| w.area)
-        .unwrap_or_else(|| crate::geom::Rect {
+        .unwrap_or_else(|| cotiming_core::geom::Rect {
             min: V2::new(0.0, 0.0),
             max: V2::new(5000.0, 5000.0),
         });
@@ -496,8 +497,8 @@ pub fn html(reports: &[(MissionReport, Vec<(&'static str, String)>)], header: &s
 mod tests {
     use super::*;
     use crate::demo::ground::{Fix, Ground};
-    use crate::dialect::cotiming::{COOP_STATUS_DATA, CoopState};
     use crate::figures::xml_elements;
+    use cotiming_mav::dialect::cotiming::{COOP_STATUS_DATA, CoopState};
 
     /// Two UAVs of the bundled tight mission made up by hand: UAV 1 passes its target at the
     /// agreed time, UAV 2 two seconds late. The report says exactly that, in the JSON data, the

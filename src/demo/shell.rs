@@ -20,7 +20,7 @@ use super::teamlink::TeamLink;
 use super::{Prepared, Wind};
 use crate::daemon::link::{self, TlogThread, TlogTx};
 use crate::daemon::rotation::Limit;
-use crate::mavframe;
+use cotiming_mav::frame;
 
 /// The ground station's MAVLink identity (a GCS: system 255, MAV_COMP_ID_MISSIONPLANNER).
 const GCS: (u8, u8) = (255, 190);
@@ -405,7 +405,7 @@ async fn fly(
                 Some((k, bytes)) => {
                     link::record(&tlogs[k], &bytes);
                     let mut out = Vec::new();
-                    for f in mavframe::frames(&bytes).into_iter().flatten() {
+                    for f in frame::frames(&bytes).into_iter().flatten() {
                         if let Ok(m) = f.parse() {
                             out.extend(ground.on_message(now, k, f.sysid, f.compid, &m));
                         }
@@ -430,7 +430,7 @@ async fn fly(
         for e in effects {
             match e {
                 Effect::Send(k, m) => {
-                    let bytes = mavframe::encode(GCS.0, GCS.1, seq[k], &m);
+                    let bytes = frame::encode(GCS.0, GCS.1, seq[k], &m);
                     seq[k] = seq[k].wrapping_add(1);
                     link::record(&tlogs[k], &bytes);
                     // A lost datagram is the protocol's to repeat; nothing to do here.
@@ -511,13 +511,13 @@ async fn fly(
 struct Bars {
     multi: MultiProgress,
     bars: Vec<ProgressBar>,
-    targets: Vec<crate::geom::V2>,
+    targets: Vec<cotiming_core::geom::V2>,
     tty: bool,
     last_line: std::cell::Cell<f64>,
 }
 
 impl Bars {
-    fn new(targets: Vec<crate::geom::V2>) -> Bars {
+    fn new(targets: Vec<cotiming_core::geom::V2>) -> Bars {
         let n = targets.len();
         let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
         let multi = MultiProgress::with_draw_target(if tty {

@@ -7,9 +7,9 @@
 
 use std::collections::BTreeMap;
 
-use crate::cf::Piece;
-use crate::dialect::cotiming::{COOP_DECISION_DATA, COOP_FUNCTION_DATA, MavMessage};
-use crate::mavframe::frames;
+use cotiming_core::cf::Piece;
+use cotiming_mav::dialect::cotiming::{COOP_DECISION_DATA, COOP_FUNCTION_DATA, MavMessage};
+use cotiming_mav::frame::frames;
 
 /// Pieces per COOP_FUNCTION chunk (the message's arrays).
 const CHUNK: usize = 12;
@@ -100,8 +100,8 @@ impl TeamLink {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::dialect::cotiming::CoopFunctionFlags;
-    use crate::mavframe::encode;
+    use cotiming_mav::dialect::cotiming::CoopFunctionFlags;
+    use cotiming_mav::frame::encode;
 
     /// A 14-piece function in two chunks, sent out of order with a decision and a broken
     /// frame: reassembled whole, traffic counted by sender, the broken frame only counted.

@@ -9,7 +9,7 @@
 //! `daemon::mission_client`, the download side).
 
 use crate::daemon::mission_client::{RETRIES, SPEC_TIMEOUT_S};
-use crate::dialect::cotiming::{
+use cotiming_mav::dialect::cotiming::{
     MISSION_COUNT_DATA, MISSION_ITEM_INT_DATA, MavMessage, MavMissionResult, MavMissionType,
 };
 
@@ -143,7 +143,7 @@ impl Uploader {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::dialect::cotiming::{MISSION_ACK_DATA, MISSION_REQUEST_INT_DATA};
+    use cotiming_mav::dialect::cotiming::{MISSION_ACK_DATA, MISSION_REQUEST_INT_DATA};
 
     const FENCE: MavMissionType = MavMissionType::MAV_MISSION_TYPE_FENCE;
 

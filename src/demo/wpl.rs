@@ -8,7 +8,7 @@
 
 use num_traits::FromPrimitive;
 
-use crate::dialect::cotiming::{MISSION_ITEM_INT_DATA, MavCmd, MavFrame, MavMissionType};
+use cotiming_mav::dialect::cotiming::{MISSION_ITEM_INT_DATA, MavCmd, MavFrame, MavMissionType};
 
 /// A line of a waypoint file that cannot be read.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

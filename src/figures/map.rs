@@ -4,9 +4,9 @@
 use plotters::prelude::*;
 
 use super::{FigureError, err, legend, uav_colour};
-use crate::geom::{Rect, V2};
-use crate::plan::TeamPlan;
-use crate::wpp::Planner;
+use crate::offline::plan::TeamPlan;
+use cotiming_core::geom::{Rect, V2};
+use cotiming_core::wpp::Planner;
 
 /// Seconds between the points drawn along a smoothed path (its arcs are sampled exactly).
 const PATH_STEP_S: f64 = 1.0;
@@ -198,8 +198,8 @@ fn map_size(area: Rect) -> (u32, u32) {
 mod tests {
     use super::*;
     use crate::figures::xml_elements;
-    use crate::plan::plan_team;
-    use crate::scenario::Scenario;
+    use crate::offline::plan::plan_team;
+    use crate::offline::scenario::Scenario;
 
     /// The bundled simultaneous mission drawn: well-formed SVG whose root is `svg`, with a
     /// polyline for every graph edge, candidate and chosen path, a circle for every threat and

@@ -23,8 +23,8 @@ pub use timing::{CfPanel, RangeSeries, cf_svg, range_svg};
 /// arcs), and the coordination functions with the team's decision (`cf.svg`). Times are from the
 /// plan's start (`t0 = 0`); `title` heads each.
 pub fn plan_figures(
-    threats: &[crate::geom::V2],
-    plan: &crate::plan::TeamPlan,
+    threats: &[cotiming_core::geom::V2],
+    plan: &crate::offline::plan::TeamPlan,
     title: &str,
 ) -> Result<Vec<(&'static str, String)>, FigureError> {
     let ts = plan.decision.ts;

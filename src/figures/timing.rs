@@ -6,7 +6,7 @@ use plotters::element::DashedPathElement;
 use plotters::prelude::*;
 
 use super::{FigureError, err, legend, uav_colour};
-use crate::cf::Piece;
+use cotiming_core::cf::Piece;
 
 /// One UAV's range to its target over time.
 #[derive(Debug, Clone, PartialEq)]

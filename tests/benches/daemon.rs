@@ -16,17 +16,17 @@ use std::time::Duration;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 
-use cotiming::cf::Piece;
 use cotiming::daemon::params::CoopParams;
 use cotiming::daemon::pilot::{Action, Flown, Pilot};
 use cotiming::daemon::planner;
 use cotiming::daemon::tracker::{Measured, TrackerConfig};
 use cotiming::daemon::world::{Target, World};
-use cotiming::dialect::cotiming::{COMMAND_INT_DATA, MavCmd, MavMessage};
-use cotiming::geom::{V2, unit};
-use cotiming::scenario::Scenario;
-use cotiming::team::wire::{Assembly, Function};
-use cotiming::team::{Offer, agree_offline};
+use cotiming::offline::scenario::Scenario;
+use cotiming_core::cf::Piece;
+use cotiming_core::geom::{V2, unit};
+use cotiming_core::team::wire::{Assembly, Function};
+use cotiming_core::team::{Offer, agree_offline};
+use cotiming_mav::dialect::cotiming::{COMMAND_INT_DATA, MavCmd, MavMessage};
 
 /// UAV 1 of the paper's simultaneous mission, its 33 threats with 50 m keep-outs.
 fn paper() -> (World, Measured, CoopParams) {
@@ -41,7 +41,7 @@ fn paper() -> (World, Measured, CoopParams) {
             seq: 1,
             pos: u.target,
             alt: 100.0,
-            alt_frame: cotiming::dialect::cotiming::MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT,
+            alt_frame: cotiming_mav::dialect::cotiming::MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT,
             radius: 30.0,
         },
         threats: sc.threats.clone(),
@@ -122,7 +122,7 @@ fn daemon(c: &mut Criterion) {
                         command(sp.course.to_degrees() as f32),
                         command(sp.airspeed as f32),
                     ] {
-                        bytes += cotiming::mavframe::encode(1, 191, 0, &msg).len();
+                        bytes += cotiming_mav::frame::encode(1, 191, 0, &msg).len();
                     }
                 }
             }
@@ -146,7 +146,7 @@ fn offers() -> Vec<(u8, Offer)> {
                     }
                 })
                 .collect();
-            let offer = cotiming::plan::offer(&pieces, 1.8e9, None, 0.0, 0.0);
+            let offer = cotiming::offline::plan::offer(&pieces, 1.8e9, None, 0.0, 0.0);
             (id, offer)
         })
         .collect()
@@ -165,8 +165,8 @@ fn team(c: &mut Criterion) {
             let mut asm: Option<Assembly> = None;
             for chunk in black_box(&f).chunks() {
                 let bytes =
-                    cotiming::mavframe::encode(1, 191, 0, &MavMessage::COOP_FUNCTION(chunk));
-                if let Some(Ok(frame)) = cotiming::mavframe::frames(&bytes).into_iter().next() {
+                    cotiming_mav::frame::encode(1, 191, 0, &MavMessage::COOP_FUNCTION(chunk));
+                if let Some(Ok(frame)) = cotiming_mav::frame::frames(&bytes).into_iter().next() {
                     if let Ok(MavMessage::COOP_FUNCTION(back)) = frame.parse() {
                         match &mut asm {
                             None => asm = Assembly::new(&back).ok(),

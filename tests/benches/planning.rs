@@ -9,13 +9,13 @@ use std::time::Duration;
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 
-use cotiming::cf::{CoordinationFunction, CostWeights, Piece};
-use cotiming::cm::{self, Member};
-use cotiming::dts::Route;
-use cotiming::exposure::segment_exposure;
-use cotiming::geom::{Rect, V2};
-use cotiming::oracle::random_points;
-use cotiming::wpp::{Planner, SearchParams, Vehicle};
+use cotiming_core::cf::{CoordinationFunction, CostWeights, Piece};
+use cotiming_core::cm::{self, Member};
+use cotiming_core::dts::Route;
+use cotiming_core::exposure::segment_exposure;
+use cotiming_core::geom::{Rect, V2};
+use cotiming_core::testkit::oracle::random_points;
+use cotiming_core::wpp::{Planner, SearchParams, Vehicle};
 
 /// A small deterministic generator (SplitMix64) so every run benchmarks the same inputs.
 struct Rng(u64);
@@ -80,7 +80,7 @@ fn wpp(c: &mut Criterion) {
 /// missions per iteration, and one UAV crossing a 1,000-threat field at the paper's density (as
 /// `wpp/1000`, which ranks walks only).
 fn wpp_flyable(c: &mut Criterion) {
-    use cotiming::wpp::study;
+    use cotiming_core::testkit::study;
     let mut g = c.benchmark_group("wpp_flyable");
     g.sample_size(10).measurement_time(Duration::from_secs(4));
     for (m, rate) in [(33usize, 20.0), (100, 8.0)] {

@@ -15,8 +15,8 @@ use std::sync::OnceLock;
 
 use cotiming::daemon::config::DaemonConfig;
 use cotiming::daemon::node::{Effect, Node};
-use cotiming::dialect::cotiming::MavMessage;
-use cotiming::mavframe;
+use cotiming_mav::dialect::cotiming::MavMessage;
+use cotiming_mav::frame;
 use mavlink_core::Message as _;
 
 /// The target names, as the fuzz crate's binaries and the corpus folders are named.
@@ -110,7 +110,7 @@ fn datagram(b: &mut Bytes, favoured: &[u32], sysids: &[u8]) -> (f64, Vec<u8>) {
     let compid = if control & 0x04 != 0 { b.u8() } else { 1 };
     let seq = b.u8();
     let payload = b.take(len);
-    let mut frame = mavframe::encode_raw(sysid, compid, seq, msgid, payload);
+    let mut frame = frame::encode_raw(sysid, compid, seq, msgid, payload);
     if control & 0x08 != 0 && frame.len() > 1 {
         // Two frames in one datagram, the second cut short.
         let cut = frame.len() / 2;
@@ -207,7 +207,7 @@ pub fn team_link(data: &[u8]) {
 /// frame it takes) are both reached.
 pub fn signed_links(data: &[u8]) {
     use cotiming::daemon::config::LinkSigning;
-    use cotiming::signing::{Key, Signing};
+    use cotiming_mav::signing::{Key, Signing};
     const EPOCH: f64 = 1.7e9;
     static CFG: OnceLock<DaemonConfig> = OnceLock::new();
     let key = Key::from_bytes([0x5a; 32]);
@@ -295,7 +295,7 @@ pub fn sitl_endpoint(data: &[u8]) {
         }
         t += dt;
         let _ = v.tick(t);
-        for f in mavframe::frames(&bytes).into_iter().flatten() {
+        for f in frame::frames(&bytes).into_iter().flatten() {
             let _ = v.handle(
                 Peer {
                     sysid: f.sysid,
@@ -310,7 +310,7 @@ pub fn sitl_endpoint(data: &[u8]) {
 
 /// The fuzzed SITL vehicle: an Aerosonde trimmed at 25 m/s, 100 m up, over the paper's origin.
 fn sitl_vehicle() -> Option<cotiming_sitl::vehicle::Vehicle> {
-    use cotiming::geodesy::Geodetic;
+    use cotiming_mav::geodesy::Geodetic;
     use cotiming_sitl::airframe::Airframe;
     use cotiming_sitl::autopilot::Design;
     use cotiming_sitl::vehicle::{Start, Vehicle};
@@ -339,7 +339,7 @@ fn sitl_vehicle() -> Option<cotiming_sitl::vehicle::Vehicle> {
 /// The coordination-function decoder and the agreement machine: COOP_* messages from
 /// teammates 2 and 3 at member 1 (chunks, decisions, threats, peers), in any order.
 pub fn coordination_function(data: &[u8]) {
-    use cotiming::team::{Event, Team};
+    use cotiming_core::team::{Event, Team};
     let mut team = Team::new(1, 0b111);
     team.set_ready(true);
     team.set_clock(1.8e9, 0.0, 1.0);
@@ -354,7 +354,7 @@ pub fn coordination_function(data: &[u8]) {
         let (dt, bytes) = datagram(&mut b, &coop, &[2, 3, 2]);
         now += dt;
         team.tick(now, &mut out);
-        for f in mavframe::frames(&bytes).into_iter().flatten() {
+        for f in frame::frames(&bytes).into_iter().flatten() {
             if let Ok(m) = f.parse() {
                 team.receive(now, f.sysid, &m, &mut out);
             }
@@ -362,7 +362,7 @@ pub fn coordination_function(data: &[u8]) {
         for e in out.drain(..) {
             if let Event::Agreed(a) = e {
                 // What the flight reads of an agreement must be there for every member.
-                for id in cotiming::team::wire::ids(a.members) {
+                for id in cotiming_core::team::wire::ids(a.members) {
                     assert!(a.assignment(id).is_some(), "member {id} unassigned");
                 }
             }
@@ -383,7 +383,7 @@ pub fn config_files(data: &[u8]) {
             let _ = DaemonConfig::parse(&text, "fuzz.toml", None);
         }
         1 => {
-            let _ = cotiming::scenario::Scenario::parse(&text, "fuzz.toml");
+            let _ = cotiming::offline::scenario::Scenario::parse(&text, "fuzz.toml");
         }
         2 => {
             let _ = cotiming_sitl::config::Config::parse(&text, "fuzz.toml");
@@ -399,13 +399,12 @@ pub fn config_files(data: &[u8]) {
             let _ = cotiming::daemon::resume::Resume::parse(&text);
         }
         6 => {
-            let _ = cotiming::signing::Key::parse(rest);
+            let _ = cotiming_mav::signing::Key::parse(rest);
         }
         _ => {
-            #[cfg(feature = "figures")]
             for kind in [
-                cotiming::dialect::cotiming::MavMissionType::MAV_MISSION_TYPE_MISSION,
-                cotiming::dialect::cotiming::MavMissionType::MAV_MISSION_TYPE_FENCE,
+                cotiming_mav::dialect::cotiming::MavMissionType::MAV_MISSION_TYPE_MISSION,
+                cotiming_mav::dialect::cotiming::MavMissionType::MAV_MISSION_TYPE_FENCE,
             ] {
                 let _ = cotiming::demo::wpl::parse(&text, "fuzz.txt", kind);
             }

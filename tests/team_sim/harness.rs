@@ -15,11 +15,11 @@ use cotiming::daemon::config::DaemonConfig;
 use cotiming::daemon::node::{Effect, Node};
 use cotiming::daemon::pilot::Phase;
 use cotiming::daemon::planner::{Candidates, PlanError};
-use cotiming::dialect::cotiming::*;
-use cotiming::geodesy::{Geodetic, LocalFrame};
-use cotiming::geom::V2;
-use cotiming::mavframe::{self, Frame};
-use cotiming::scenario::Scenario;
+use cotiming::offline::scenario::Scenario;
+use cotiming_core::geom::V2;
+use cotiming_mav::dialect::cotiming::*;
+use cotiming_mav::frame::{self, Frame};
+use cotiming_mav::geodesy::{Geodetic, LocalFrame};
 use cotiming_sitl::airframe::Airframe;
 use cotiming_sitl::autopilot::Design;
 use cotiming_sitl::mission::Peer;
@@ -136,7 +136,7 @@ pub struct Sim {
     /// The key of the signed autopilot links, when signed: the vehicles sign with it and so
     /// does the ground station whose frames the autopilots route to their daemons.
     ap_key: Option<[u8; 32]>,
-    gcs_signing: Option<cotiming::signing::Signing>,
+    gcs_signing: Option<cotiming_mav::signing::Signing>,
 }
 
 /// Vehicle `i`'s MAVLink endpoint (0-based), as its daemon's `autopilot` names it.
@@ -446,7 +446,7 @@ impl Sim {
 
     /// A frame from the ground station (255, 190), signed when the autopilot links are.
     fn gcs_frame(&mut self, m: &MavMessage) -> Vec<u8> {
-        let bytes = mavframe::encode(255, 190, 0, m);
+        let bytes = frame::encode(255, 190, 0, m);
         match &mut self.gcs_signing {
             Some(s) => s.sign(self.t, &bytes),
             None => bytes,
@@ -458,21 +458,21 @@ impl Sim {
     /// before the first step.
     pub fn sign_autopilot_links(&mut self, key: [u8; 32]) {
         self.ap_key = Some(key);
-        self.gcs_signing = Some(cotiming::signing::Signing::new(
-            cotiming::signing::Key::from_bytes(key),
+        self.gcs_signing = Some(cotiming_mav::signing::Signing::new(
+            cotiming_mav::signing::Key::from_bytes(key),
             9,
             EPOCH_US as f64 * 1e-6,
         ));
         for i in 0..self.cfgs.len() {
             self.cfgs[i].autopilot_signing = Some(cotiming::daemon::config::LinkSigning {
-                key: cotiming::signing::Key::from_bytes(key),
+                key: cotiming_mav::signing::Key::from_bytes(key),
                 link_id: 1,
             });
             let cfg = &self.cfgs[i];
             let mut node = Node::new(cfg, cfg.params, None);
             node.set_unix_epoch(EPOCH_US as f64 * 1e-6);
             self.nodes[i] = Some(node);
-            self.vehicles[i].set_signing_key(Some(cotiming::signing::Key::from_bytes(key)));
+            self.vehicles[i].set_signing_key(Some(cotiming_mav::signing::Key::from_bytes(key)));
         }
     }
 
@@ -505,7 +505,7 @@ impl Sim {
     /// A frame that claims to be from UAV `i`'s autopilot, sent to its daemon from `from`
     /// (another socket, or the autopilot's own address as a router would forward it).
     pub fn inject(&mut self, i: usize, from: Option<SocketAddr>, m: &MavMessage) {
-        let bytes = mavframe::encode(i as u8 + 1, 1, 0, m);
+        let bytes = frame::encode(i as u8 + 1, 1, 0, m);
         let t = self.t;
         let from = from.or(Some(ap_addr(i)));
         if let Some(n) = &mut self.nodes[i] {
@@ -540,7 +540,7 @@ impl Sim {
         let epoch = EPOCH_US + (self.t * 1e6).round() as u64;
         self.epochs[i] = epoch;
         self.vehicles[i] = vehicle(i, origin, start, wind, epoch);
-        self.vehicles[i].set_signing_key(self.ap_key.map(cotiming::signing::Key::from_bytes));
+        self.vehicles[i].set_signing_key(self.ap_key.map(cotiming_mav::signing::Key::from_bytes));
     }
 
     /// Vehicle `i`'s unix clock steps to `EPOCH_US + offset` (s) at boot: from now on it
@@ -559,7 +559,7 @@ impl Sim {
         for i in 0..self.cfgs.len() {
             if let Some(t) = &mut self.cfgs[i].team {
                 t.signing = Some(cotiming::daemon::config::LinkSigning {
-                    key: cotiming::signing::Key::from_bytes(key),
+                    key: cotiming_mav::signing::Key::from_bytes(key),
                     link_id: i as u8,
                 });
             }
@@ -585,7 +585,7 @@ impl Sim {
             for e in fx {
                 match e {
                     Effect::Autopilot(bytes) => {
-                        for f in mavframe::frames(&bytes).into_iter().flatten() {
+                        for f in frame::frames(&bytes).into_iter().flatten() {
                             if f.raw_command().is_some_and(|c| {
                                 f.msgid == 75 && c.0 == MavCmd::MAV_CMD_GUIDED_CHANGE_HEADING as u16
                             }) {
@@ -609,7 +609,7 @@ impl Sim {
                         }
                     }
                     Effect::Team(addrs, bytes) => {
-                        if let Some(Ok(f)) = mavframe::frames(&bytes).into_iter().next() {
+                        if let Some(Ok(f)) = frame::frames(&bytes).into_iter().next() {
                             self.seen[i].team_sent.push((self.t, f.msgid, addrs.len()));
                         }
                         self.seen[i].team_frames += addrs.len() as u64;
@@ -705,8 +705,8 @@ impl Sim {
             .filter(|(d, _)| matches!(d, Dest::All) || matches!(d, Dest::To(p) if *p == me))
             .map(|(_, r)| {
                 v.seal(match r {
-                    Reply::Msg(m) => mavframe::encode(sysid, 1, 0, &m),
-                    Reply::UnknownCommand { command, to } => mavframe::encode_unknown_command_ack(
+                    Reply::Msg(m) => frame::encode(sysid, 1, 0, &m),
+                    Reply::UnknownCommand { command, to } => frame::encode_unknown_command_ack(
                         sysid,
                         1,
                         0,
@@ -732,7 +732,7 @@ impl Sim {
             let v = &mut self.vehicles[i];
             let sent: Vec<Vec<u8>> = msgs
                 .iter()
-                .map(|m| v.seal(mavframe::encode(sysid, 1, 0, m)))
+                .map(|m| v.seal(frame::encode(sysid, 1, 0, m)))
                 .collect();
             self.track_truth(i);
             if let Some(n) = &mut self.nodes[i] {
@@ -777,7 +777,7 @@ impl Sim {
                     .into_iter()
                     .filter_map(|(d, r)| match (d, r) {
                         (Dest::To(p), Reply::Msg(m)) if p.compid == 191 => {
-                            Some(v.seal(mavframe::encode(sysid, 1, 0, &m)))
+                            Some(v.seal(frame::encode(sysid, 1, 0, &m)))
                         }
                         _ => None,
                     })
@@ -885,7 +885,7 @@ impl Sim {
 }
 
 fn frame_of(sysid: u8, compid: u8, m: &MavMessage) -> Frame {
-    match mavframe::frames(&mavframe::encode(sysid, compid, 0, m))
+    match frame::frames(&frame::encode(sysid, compid, 0, m))
         .into_iter()
         .next()
     {

@@ -3,10 +3,10 @@
 
 #![allow(dead_code)]
 
-use cotiming::dialect::cotiming::MavCmd;
-use cotiming::geom::V2;
-use cotiming::team::Agreement;
-use cotiming::team::wire::ids;
+use cotiming_core::geom::V2;
+use cotiming_core::team::Agreement;
+use cotiming_core::team::wire::ids;
+use cotiming_mav::dialect::cotiming::MavCmd;
 
 use crate::harness::*;
 
@@ -15,7 +15,7 @@ pub const KEEP_OUT_M: f64 = 100.0;
 
 /// The paper mission `name` set up, mission and fence uploaded to every vehicle, before any
 /// step: nothing downloaded yet.
-pub fn paper_uploaded(name: &str, net: Net) -> (Sim, cotiming::scenario::Scenario) {
+pub fn paper_uploaded(name: &str, net: Net) -> (Sim, cotiming::offline::scenario::Scenario) {
     let sc = scenario(name);
     let common = paper_common(&sc);
     let mut sim = Sim::new(&sc, &common, &timing_params(&sc), net);
@@ -25,7 +25,7 @@ pub fn paper_uploaded(name: &str, net: Net) -> (Sim, cotiming::scenario::Scenari
 
 /// The COOP_* values every UAV of a paper mission shares: the scenario's, and as configs/team
 /// 10 deg/s, which the Aerosonde's 30 degree bank holds at 28 m/s.
-pub fn paper_common(sc: &cotiming::scenario::Scenario) -> Vec<(&'static str, f64)> {
+pub fn paper_common(sc: &cotiming::offline::scenario::Scenario) -> Vec<(&'static str, f64)> {
     let mut common = common_params(sc);
     common.push(("COOP_TURN_RATE", 10.0));
     common
@@ -35,7 +35,7 @@ pub fn paper_common(sc: &cotiming::scenario::Scenario) -> Vec<(&'static str, f64
 /// battle area and each radar site a [`KEEP_OUT_M`] keep-out.
 pub fn upload_lists(
     sim: &mut Sim,
-    sc: &cotiming::scenario::Scenario,
+    sc: &cotiming::offline::scenario::Scenario,
     vehicles: impl IntoIterator<Item = usize>,
 ) {
     sim.upload_mission(sc.uavs[0].vehicle.target);
@@ -50,7 +50,7 @@ pub fn upload_lists(
 }
 
 /// [`paper_uploaded`], then run until every daemon has its world and sees the whole team.
-pub fn paper_sim(name: &str, net: Net) -> (Sim, cotiming::scenario::Scenario) {
+pub fn paper_sim(name: &str, net: Net) -> (Sim, cotiming::offline::scenario::Scenario) {
     let (mut sim, sc) = paper_uploaded(name, net);
     wait_ready(&mut sim);
     (sim, sc)
@@ -139,7 +139,11 @@ pub fn sent_since(sim: &Sim, since: &[(u64, u64)]) -> String {
 
 /// Flies to the end and checks every UAV against the agreement it flew: inside its window,
 /// through the target within its radius, within 1.0 s of its assigned arrival.
-pub fn fly_to_the_end(sim: &mut Sim, sc: &cotiming::scenario::Scenario, label: &str) -> Flown {
+pub fn fly_to_the_end(
+    sim: &mut Sim,
+    sc: &cotiming::offline::scenario::Scenario,
+    label: &str,
+) -> Flown {
     assert!(
         sim.run_until(900.0, |s| s.all_arrived()),
         "{label}: no arrival\n{}",

@@ -90,7 +90,7 @@ impl Vehicle {
                             let g = self.aircraft.airframe.mass.gravity;
                             self.aircraft.autopilot.set_roll_limit((accel / g).atan());
                             self.aircraft.commands.course =
-                                cotiming::geom::wrap_pi(p[1].to_radians());
+                                cotiming_mav::geodesy::wrap_pi(p[1].to_radians());
                             self.aircraft.commands.course_rate = 0.0;
                             self.loiter = None;
                             MAV_RESULT_ACCEPTED

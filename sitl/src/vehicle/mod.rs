@@ -8,9 +8,9 @@
 // The legacy messages and *_INT frames marked deprecated are still what ground stations send.
 #![allow(deprecated)]
 
-use cotiming::dialect::cotiming::*;
-use cotiming::geodesy::{Geodetic, LocalFrame};
-use cotiming::mavframe::Frame;
+use cotiming_mav::dialect::cotiming::*;
+use cotiming_mav::frame::Frame;
+use cotiming_mav::geodesy::{Geodetic, LocalFrame};
 
 use crate::airframe::Airframe;
 use crate::autopilot::Design;
@@ -78,7 +78,7 @@ pub enum Dest {
 type Msgs = Vec<(Dest, MavMessage)>;
 
 /// What the autopilot sends: a message, or the COMMAND_ACK for a command id the dialect has no
-/// name for (which the typed message cannot carry; `mavframe::encode_unknown_command_ack`).
+/// name for (which the typed message cannot carry; `frame::encode_unknown_command_ack`).
 // Replies live for an instant between handling and sending; boxing the message would only add
 // an allocation per message.
 #[allow(clippy::large_enum_variant)]
@@ -126,7 +126,7 @@ pub struct Vehicle {
     pending: Vec<MavMessage>,
     status_id: u16,
     /// MAVLink 2 signing, when the vehicle has a key (as ArduPilot with one in its storage).
-    signing: Option<cotiming::signing::Signing>,
+    signing: Option<cotiming_mav::signing::Signing>,
 }
 
 fn e7(deg: f64) -> i32 {
@@ -183,7 +183,7 @@ impl Vehicle {
             min_groundspeed: 0.0,
             current: 0,
             eas_cmd: start.airspeed
-                * cotiming::atmosphere::eas_per_tas(origin.alt_m + start.altitude),
+                * cotiming_mav::atmosphere::eas_per_tas(origin.alt_m + start.altitude),
             steps: 0,
             streams: DEFAULT_STREAMS
                 .iter()
@@ -229,7 +229,7 @@ impl Vehicle {
 
     /// EAS per unit of TAS at the aircraft's altitude.
     fn eas_per_tas(&self) -> f64 {
-        cotiming::atmosphere::eas_per_tas(self.frame.origin().alt_m - self.aircraft.state.pos.z)
+        cotiming_mav::atmosphere::eas_per_tas(self.frame.origin().alt_m - self.aircraft.state.pos.z)
     }
 
     /// One physics step.
@@ -277,7 +277,7 @@ impl Vehicle {
         let phi = de.atan2(dn);
         let k = 2.0;
         let course = phi + std::f64::consts::FRAC_PI_2 + (k * (d - rho) / rho).atan();
-        self.aircraft.commands.course = cotiming::geom::wrap_pi(course);
+        self.aircraft.commands.course = cotiming_mav::geodesy::wrap_pi(course);
         self.aircraft.commands.course_rate = if (d - rho).abs() < 0.5 * rho {
             vg / rho
         } else {

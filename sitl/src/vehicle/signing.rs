@@ -9,9 +9,9 @@
 //! frames (ArduPilot trusts its first serial port, USB): every peer of the vehicle's endpoint
 //! is as one on ArduPilot's SERIAL1 and up. The signing clock is the vehicle's unix time.
 
-use cotiming::dialect::cotiming::*;
-use cotiming::mavframe::Frame;
-use cotiming::signing::{Check, Key, Signing};
+use cotiming_mav::dialect::cotiming::*;
+use cotiming_mav::frame::Frame;
+use cotiming_mav::signing::{Check, Key, Signing};
 
 use super::{Dest, Msgs, Vehicle};
 use crate::mission::Peer;
@@ -45,7 +45,7 @@ impl Vehicle {
         }
     }
 
-    /// A frame the vehicle sends (`mavframe::encode`d), signed when it has a key.
+    /// A frame the vehicle sends (`frame::encode`d), signed when it has a key.
     pub fn seal(&mut self, bytes: Vec<u8>) -> Vec<u8> {
         let now = self.unix_s();
         match &mut self.signing {

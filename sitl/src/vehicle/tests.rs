@@ -1,6 +1,6 @@
 use super::params::PARAMS;
 use super::*;
-use cotiming::mavframe::{encode, frames};
+use cotiming_mav::frame::{encode, frames};
 
 const GCS: Peer = Peer {
     sysid: 255,
@@ -266,7 +266,7 @@ fn arduplane_accept_and_deny_rules() {
     // 22 m/s EAS, flown as true airspeed at the vehicle's 1,500 m.
     assert_eq!(v.eas_cmd, 22.0);
     v.step();
-    let tas = 22.0 / cotiming::atmosphere::eas_per_tas(1500.0);
+    let tas = 22.0 / cotiming_mav::atmosphere::eas_per_tas(1500.0);
     assert!((v.aircraft.commands.airspeed - tas).abs() < 1e-6);
     // Relative altitude 150 m above home (at the origin's height): 150 m above the origin.
     assert!((v.aircraft.commands.altitude - 150.0).abs() < 1e-6);
@@ -738,7 +738,7 @@ fn reposition_flies_to_the_point_and_circles_it() {
     v.run(60.0);
     let course = v.aircraft.measurement().course;
     assert!(
-        cotiming::geom::wrap_pi(course).abs() < 0.1,
+        cotiming_mav::geodesy::wrap_pi(course).abs() < 0.1,
         "course {course}"
     );
 }
@@ -807,7 +807,7 @@ fn ground_speed_request_is_a_minimum_ground_speed() {
 
 #[test]
 fn a_signed_vehicle_signs_everything_and_takes_only_signed_frames() {
-    use cotiming::signing::{Check, Key, Signing};
+    use cotiming_mav::signing::{Check, Key, Signing};
     let key = Key::from_bytes([0x5a; 32]);
     let epoch = 1_700_000_000.0;
     let mut v = vehicle();

@@ -26,11 +26,11 @@ use crate::daemon::sync::Stores;
 use crate::daemon::telemetry::Telemetry;
 use crate::daemon::tracker::{Measured, TrackerConfig};
 use crate::daemon::world::{self, World};
-use crate::dialect::cotiming::*;
-use crate::geodesy::LocalFrame;
-use crate::geom::V2;
-use crate::mavframe::Frame;
-use crate::team::{Dest, Team, wire::Circle};
+use cotiming_core::geom::V2;
+use cotiming_core::team::{Dest, Team, wire::Circle};
+use cotiming_mav::dialect::cotiming::*;
+use cotiming_mav::frame::Frame;
+use cotiming_mav::geodesy::LocalFrame;
 
 /// ArduPlane's GUIDED custom mode.
 pub const GUIDED: u32 = 15;

@@ -3,8 +3,8 @@
 //! publishing it, and flying what the team agrees.
 
 use super::*;
-use crate::cf::Piece;
-use crate::team::{Agreement, Event, Offer, list};
+use cotiming_core::cf::Piece;
+use cotiming_core::team::{Agreement, Event, Offer, list};
 
 /// Teammates' pop-up threats kept (for as long as the daemon runs): each is planned around,
 /// so without a bound a teammate gone wrong (or a forger on an unsigned team) could grow the
@@ -199,7 +199,7 @@ impl Flight {
                 Event::Lost(id) => {
                     let text = format!(
                         "team: UAV {id} lost (silent {:.1} s, or not ready)",
-                        crate::team::SILENCE_S
+                        cotiming_core::team::SILENCE_S
                     );
                     self.say(out, MavSeverity::MAV_SEVERITY_WARNING, text);
                 }
@@ -223,7 +223,7 @@ impl Flight {
                 continue;
             };
             let r = c.radius as f64;
-            if !(r.is_finite() && (0.0..world::MAX_KEEP_OUT_RADIUS_M).contains(&r)) {
+            if !(r.is_finite() && (0.0..cotiming_mav::fence::MAX_KEEP_OUT_RADIUS_M).contains(&r)) {
                 self.say(
                     out,
                     MavSeverity::MAV_SEVERITY_WARNING,
@@ -687,7 +687,7 @@ impl Flight {
         &mut self,
         round: u32,
         members: u32,
-        error: &crate::cm::CmError,
+        error: &cotiming_core::cm::CmError,
         out: &mut Vec<Out>,
     ) {
         let who = if self.team.solo() {

@@ -3,9 +3,9 @@
 
 use super::*;
 use crate::daemon::config::Airframe;
-use crate::geodesy::Geodetic;
-use crate::geom::unit;
-use crate::mavframe::{encode, frames};
+use cotiming_core::geom::unit;
+use cotiming_mav::frame::{encode, frames};
+use cotiming_mav::geodesy::Geodetic;
 
 const T0: f64 = 1_800_000_000.0;
 
@@ -350,7 +350,7 @@ fn a_failed_re_agreement_goes_back_to_the_last_good_plan() {
     }
     let j = job.expect("re-agreed");
     assert!(f.pilot().latest().unwrap().hold, "held for the round");
-    let why = crate::wpp::WppError::BadParams("no walk can be flown (a test)");
+    let why = cotiming_core::wpp::WppError::BadParams("no walk can be flown (a test)");
     let out = f.on_planned(0.0, j.id, Err(PlanError::Wpp(why)));
     let said = texts(&out);
     assert!(

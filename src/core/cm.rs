@@ -675,7 +675,7 @@ pub fn decision_order(a: &Decision, b: &Decision) -> Ordering {
 mod tests {
     use super::*;
     use crate::cf::Piece;
-    use crate::oracle::cm_brute_force;
+    use crate::testkit::oracle::cm_brute_force;
     use proptest::prelude::*;
 
     fn cf(pieces: &[(f64, f64, f64, f64)]) -> CoordinationFunction {

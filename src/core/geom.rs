@@ -27,15 +27,8 @@ pub fn unit(heading: f64) -> V2 {
     V2::new(c, s)
 }
 
-/// Wraps an angle to (-pi, pi].
-pub fn wrap_pi(a: f64) -> f64 {
-    use std::f64::consts::{PI, TAU};
-    let mut r = a.rem_euclid(TAU);
-    if r > PI {
-        r -= TAU;
-    }
-    r
-}
+/// Wraps an angle to (-pi, pi] (the MAVLink edge's, where headings come and go in degrees).
+pub use cotiming_mav::geodesy::wrap_pi;
 
 /// Signed turn angle from direction `a` to direction `b`, in (-pi, pi]; positive is a right turn.
 #[inline]

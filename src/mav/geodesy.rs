@@ -13,6 +13,17 @@ pub const F: f64 = 1.0 / 298.257_223_563;
 
 const E2: f64 = F * (2.0 - F);
 
+/// Wraps an angle to (-pi, pi]: headings and courses as the local frame uses them, whatever a
+/// MAVLink message or a sum of turns gave.
+pub fn wrap_pi(a: f64) -> f64 {
+    use std::f64::consts::{PI, TAU};
+    let mut r = a.rem_euclid(TAU);
+    if r > PI {
+        r -= TAU;
+    }
+    r
+}
+
 /// A geodetic position: latitude and longitude in degrees, height above the ellipsoid in m.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Geodetic {

@@ -1,20 +1,20 @@
 //! Offline team planning: a scenario to each UAV's candidate paths, coordination function,
 //! the team decision, and the smoothed trajectory each UAV would fly, in the same three steps
 //! the daemons take in flight: candidates (WPP) and their coordination function, the team's
-//! agreement on the functions as they would travel on the wire ([`crate::team`]), and the
+//! agreement on the functions as they would travel on the wire ([`cotiming_core::team`]), and the
 //! assigned path smoothed (DTS) for its arrival.
 //!
 //! Times are seconds from the scenario start: every UAV plans at `t0 = 0`.
 
 use serde::Serialize;
 
-use crate::cf::Piece;
-use crate::cm::{Assignment, CmError, Decision};
-use crate::dts::{DtsError, Path};
-use crate::geom::{Rect, V2};
-use crate::scenario::{Scenario, Timing, UavSpec};
-use crate::team::{self, Offer};
-use crate::wpp::{Candidate, Planner, SearchParams, SearchStats, WppError};
+use crate::offline::scenario::{Scenario, Timing, UavSpec};
+use cotiming_core::cf::Piece;
+use cotiming_core::cm::{Assignment, CmError, Decision};
+use cotiming_core::dts::{DtsError, Path};
+use cotiming_core::geom::{Rect, V2};
+use cotiming_core::team::{self, Offer};
+use cotiming_core::wpp::{Candidate, Planner, SearchParams, SearchStats, WppError};
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum PlanError {
@@ -180,7 +180,7 @@ pub type Found = (Vec<Candidate>, SearchStats);
 pub fn plan_candidates(sc: &Scenario) -> Result<(Rect, Vec<Found>), PlanError> {
     let area = operating_area(sc);
     // Room at the graph's edge for the widest corner of the team.
-    let room = crate::wpp::EDGE_ROOM
+    let room = cotiming_core::wpp::EDGE_ROOM
         * sc.uavs
             .iter()
             .map(|u| u.vehicle.entry_radius())
@@ -218,7 +218,8 @@ pub fn plan_candidates(sc: &Scenario) -> Result<(Rect, Vec<Found>), PlanError> {
 pub fn trajectory(path: &Path, hz: f64) -> Vec<[f64; 6]> {
     let end = path.duration();
     let mut rows = Vec::with_capacity((end * hz) as usize + 2);
-    let row = |r: crate::dts::Reference| [r.t, r.pos.x, r.pos.y, r.heading, r.speed, r.turn_rate];
+    let row =
+        |r: cotiming_core::dts::Reference| [r.t, r.pos.x, r.pos.y, r.heading, r.speed, r.turn_rate];
     // Sample times are k / hz exactly (no drift from summing a step), then the arrival.
     let mut k = 0u64;
     loop {
@@ -284,7 +285,7 @@ struct JsonTurn {
 
 /// The waypoints of a route as the JSON gives them: the start first, then (after the entry
 /// turn, if any) the waypoints of its legs.
-fn json_waypoints(r: &crate::dts::Route) -> Vec<[f64; 2]> {
+fn json_waypoints(r: &cotiming_core::dts::Route) -> Vec<[f64; 2]> {
     let mut w = Vec::with_capacity(r.waypoints().len() + 1);
     if r.entry_arc().is_some() {
         w.push(r.start());
@@ -447,7 +448,8 @@ mod tests {
                 // As the README states: the chosen path over the whole speed range, every
                 // candidate over at least half of it (all are over the whole today).
                 let v = &u.spec.vehicle;
-                let share = |c: &crate::wpp::Candidate| (c.v_hi - c.v_lo) / (v.v_max - v.v_min);
+                let share =
+                    |c: &cotiming_core::wpp::Candidate| (c.v_hi - c.v_lo) / (v.v_max - v.v_min);
                 let chosen = &u.candidates[u.assignment.piece];
                 assert!(share(chosen) > 1.0 - 1e-9, "{name} UAV {}", u.spec.id);
                 assert!(
@@ -506,7 +508,7 @@ mod tests {
     }
 
     fn random_scenario() -> impl proptest::strategy::Strategy<Value = Scenario> {
-        use crate::scenario::{Locations, PlannerConfig, TimingKind};
+        use crate::offline::scenario::{Locations, PlannerConfig, TimingKind};
         use proptest::prelude::*;
         let point = || (0.0..5000.0f64, 0.0..5000.0f64).prop_map(|(n, e)| V2::new(n, e));
         let uav = (
@@ -548,7 +550,7 @@ mod tests {
                         }
                         UavSpec {
                             id: i as u8 + 1,
-                            vehicle: crate::wpp::Vehicle {
+                            vehicle: cotiming_core::wpp::Vehicle {
                                 start,
                                 heading,
                                 target,

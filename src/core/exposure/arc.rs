@@ -72,7 +72,7 @@ mod tests {
     use crate::dts::EntryArc;
     use crate::exposure::{ThreatField, segment_exposure};
     use crate::geom::V2;
-    use crate::oracle::integrate_adaptive;
+    use crate::testkit::oracle::integrate_adaptive;
 
     fn arc(angle: f64, side: f64) -> EntryArc {
         EntryArc {

@@ -10,29 +10,17 @@ use std::ops::Range;
 use serde::Deserialize;
 use toml::Spanned;
 
-use crate::cf::CostWeights;
-use crate::geom::{Rect, V2};
-use crate::wpp::Vehicle;
-
-/// Default candidate paths per UAV.
-pub const DEFAULT_K_PATHS: usize = 10;
-/// Default weight of fuel against threat.
-pub const DEFAULT_KAPPA: f64 = 0.5;
-/// Default threat cost constant (`J_threat = c_threat * I / v`). With the fuel constant below,
-/// on the chosen paths of the bundled paper missions the threat term is 0.5 to 1 times the
-/// fuel term (a test keeps it within 10x either way), so neither dominates.
-pub const DEFAULT_C_THREAT: f64 = 3.0e9;
-/// Default fuel cost constant (`J_fuel = c_fuel * v * L`).
-pub const DEFAULT_C_FUEL: f64 = 1.0e-4;
-/// Clearance the smoothed paths keep from the area's edges and the keep-outs, for tracking
-/// error (m): the daemon's COOP_MARGIN default, and `[planner] margin_m`.
-pub const DEFAULT_MARGIN_M: f64 = 10.0;
+use cotiming_core::cf::CostWeights;
+use cotiming_core::geom::{Rect, V2};
+use cotiming_core::wpp::{
+    DEFAULT_C_FUEL, DEFAULT_C_THREAT, DEFAULT_K_PATHS, DEFAULT_KAPPA, DEFAULT_MARGIN_M, Vehicle,
+};
 
 /// Largest coordinate accepted (m): 10,000 km from the origin.
 const MAX_COORD: f64 = 1.0e7;
 
 /// A problem in a scenario file, located.
-pub type ScenarioError = crate::located::Located;
+pub type ScenarioError = cotiming_mav::located::Located;
 
 /// The timing constraint's name (documentation; `delta_s` and `tau_s` decide).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -195,7 +183,7 @@ struct RawUav {
     turn_rate_max_deg_s: SNum,
 }
 
-use crate::located::line_col;
+use cotiming_mav::located::line_col;
 
 struct Ctx<'a> {
     file: &'a str,

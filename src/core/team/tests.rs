@@ -5,7 +5,7 @@
 
 use super::wire::{Function, bit};
 use super::*;
-use crate::mavframe::{encode, frames};
+use cotiming_mav::frame::{encode, frames};
 use proptest::prelude::*;
 
 /// A seeded network: each datagram is dropped, delayed and duplicated at random, so order is
@@ -297,7 +297,7 @@ fn check_optimal(a: &Agreement) -> Result<(), TestCaseError> {
     for m in &mut members {
         m.t0 -= t_ref;
     }
-    let (_, best) = crate::oracle::cm_brute_force(&members).expect("a feasible set");
+    let (_, best) = crate::testkit::oracle::cm_brute_force(&members).expect("a feasible set");
     let got = a.decision.cost;
     prop_assert!(
         (got - best).abs() <= 1e-9 * best.abs().max(1.0),
@@ -333,7 +333,7 @@ proptest! {
             let members: Vec<crate::cm::Member> = sim.published.values()
                 .filter(|f| f.round == sim.failed[0][0].0)
                 .map(|f| f.member().unwrap()).collect();
-            prop_assert!(crate::oracle::cm_brute_force(&members).is_none());
+            prop_assert!(crate::testkit::oracle::cm_brute_force(&members).is_none());
         }
     }
 

@@ -13,7 +13,7 @@ use sha2::{Digest as _, Sha256};
 
 use crate::cf::{CoordinationFunction, Piece};
 use crate::cm::{self, CmError, Decision, Member};
-use crate::dialect::cotiming::{
+use cotiming_mav::dialect::cotiming::{
     COOP_DECISION_DATA, COOP_FUNCTION_DATA, COOP_THREAT_DATA, CoopDecisionStatus, CoopFunctionFlags,
 };
 
@@ -479,8 +479,8 @@ pub fn threat_circles(m: &COOP_THREAT_DATA) -> Vec<Circle> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::dialect::cotiming::MavMessage;
-    use crate::mavframe::{encode, frames};
+    use cotiming_mav::dialect::cotiming::MavMessage;
+    use cotiming_mav::frame::{encode, frames};
     use proptest::prelude::*;
 
     fn piece(lo: f64, hi: f64, a: f64, b: f64) -> Piece {

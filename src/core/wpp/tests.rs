@@ -33,7 +33,7 @@ fn planner(threats: &[V2]) -> Planner {
 }
 
 fn lattice(n: usize, seed: u64) -> Vec<V2> {
-    crate::oracle::random_points(n, 5000.0, seed)
+    crate::testkit::oracle::random_points(n, 5000.0, seed)
 }
 
 #[test]

@@ -33,7 +33,7 @@ use std::collections::{BTreeMap, BTreeSet};
 
 use crate::cf::Piece;
 use crate::cm::{Assignment, CmError, Decision};
-use crate::dialect::cotiming::{
+use cotiming_mav::dialect::cotiming::{
     COOP_ACK_DATA, COOP_DECISION_DATA, COOP_FUNCTION_DATA, COOP_PEER_DATA, COOP_THREAT_DATA,
     CoopAckKind, CoopPeerState, MavMessage,
 };

@@ -1,7 +1,7 @@
 //! Waypoint Path Planner: Voronoi graph of the threats, edge costs, k best walks, and the
 //! flyable speed range of each walk.
 //!
-//! Edge cost (DESIGN.md section 2), at the search speed `v_s` (by default the middle of the
+//! Edge cost ([design](crate::design), section 2), at the search speed `v_s` (by default the middle of the
 //! UAV's speed range; configurable):
 //!
 //! ```text
@@ -15,9 +15,8 @@
 //! cost found is below the next walk's lower bound, no walk not yet seen can be better: the
 //! answer is exactly the one an all-exact search would give.
 
-mod flyable;
+pub(crate) mod flyable;
 pub mod merge;
-pub mod study;
 pub mod voronoi;
 pub mod walks;
 
@@ -31,6 +30,20 @@ pub use flyable::APPROACH_S;
 use flyable::{Entry, Flyable, Limits, entry_options, flyable_route};
 use voronoi::{VoronoiError, VoronoiGraph};
 use walks::{Cost, KWalks, WalkGraph};
+
+/// Default candidate paths per UAV (`COOP_K`, a scenario's `k_paths`).
+pub const DEFAULT_K_PATHS: usize = 10;
+/// Default weight of fuel against threat (`COOP_KAPPA`).
+pub const DEFAULT_KAPPA: f64 = 0.5;
+/// Default threat cost constant (`J_threat = c_threat * I / v`, `COOP_C_THREAT`). With the fuel
+/// constant below, on the chosen paths of the bundled paper missions the threat term is 0.5 to
+/// 1 times the fuel term (a test keeps it within 10x either way), so neither dominates.
+pub const DEFAULT_C_THREAT: f64 = 3.0e9;
+/// Default fuel cost constant (`J_fuel = c_fuel * v * L`, `COOP_C_FUEL`).
+pub const DEFAULT_C_FUEL: f64 = 1.0e-4;
+/// Clearance the smoothed paths keep from the area's edges and the keep-outs, for tracking
+/// error (m): the daemon's `COOP_MARGIN` default, and a scenario's `[planner] margin_m`.
+pub const DEFAULT_MARGIN_M: f64 = 10.0;
 
 /// One UAV as the planner sees it.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -451,7 +451,7 @@ pub fn k_shortest_walks(g: &WalkGraph, s: u32, t: u32, k: usize) -> Vec<Walk> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::oracle::walks_up_to;
+    use crate::testkit::oracle::walks_up_to;
     use proptest::prelude::*;
 
     fn c(x: f64) -> Cost {

@@ -213,7 +213,7 @@ impl Signing {
         }
     }
 
-    /// `frame` (one unsigned MAVLink 2 frame, as `mavframe::encode` makes it) signed at `now`.
+    /// `frame` (one unsigned MAVLink 2 frame, as `frame::encode` makes it) signed at `now`.
     /// Anything else comes back unchanged: the receiver will reject it, and say so.
     pub fn sign(&mut self, now: f64, frame: &[u8]) -> Vec<u8> {
         let len = frame.get(1).map_or(0, |&n| n as usize);

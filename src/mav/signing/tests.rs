@@ -1,6 +1,6 @@
 use super::*;
 use crate::dialect::cotiming::{HEARTBEAT_DATA, MavMessage};
-use crate::mavframe;
+use crate::frame;
 
 const EPOCH: f64 = 1_800_000_000.0;
 
@@ -9,7 +9,7 @@ fn key(b: u8) -> Key {
 }
 
 fn beat(sysid: u8, seq: u8) -> Vec<u8> {
-    mavframe::encode(
+    frame::encode(
         sysid,
         191,
         seq,
@@ -22,7 +22,7 @@ fn a_signed_frame_is_still_a_frame_and_passes_the_check_once() {
     let mut tx = Signing::new(key(7), 3, EPOCH);
     let mut rx = Signing::new(key(7), 0, EPOCH);
     let signed = tx.sign(1.0, &beat(2, 0));
-    let frames = mavframe::frames(&signed);
+    let frames = frame::frames(&signed);
     assert!(matches!(frames.as_slice(), [Ok(f)] if f.sysid == 2 && f.msgid == 0));
     assert_eq!(signed.len(), beat(2, 0).len() + 13);
     assert_eq!(rx.check(1.0, &signed), Check::Good);

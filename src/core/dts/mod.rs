@@ -3,7 +3,7 @@
 //! arrival time the Coordination Manager chose still holds.
 //!
 //! A fillet inside a corner is shorter than the corner; the length-matching manoeuvre swings
-//! out instead (DESIGN.md section 2): a reverse arc of angle `beta`, the main arc
+//! out instead ([design](crate::design), section 2): a reverse arc of angle `beta`, the main arc
 //! `alpha + 2 beta`, a reverse arc `beta`, all of radius `R`. It starts `l = R (alpha + 4 beta) / 2`
 //! before the waypoint and ends `l` after it, and its length is exactly `2 l`. `beta` is the
 //! single root of the scale-free

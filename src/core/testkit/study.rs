@@ -10,9 +10,9 @@
 
 use crate::cf::CostWeights;
 use crate::geom::{Rect, V2};
-use crate::oracle::random_points;
+use crate::testkit::oracle::random_points;
 
-use super::{Planner, SearchParams, Vehicle, WppError};
+use crate::wpp::{Planner, SearchParams, Vehicle, WppError};
 
 /// Side of the square field (m).
 pub const SIDE: f64 = 5000.0;
@@ -46,7 +46,7 @@ pub fn mission(threats: usize, turn_rate_deg: f64, seed: u64) -> (Vec<V2>, Rect,
         min: V2::new(0.0, 0.0),
         max: V2::new(SIDE, SIDE),
     };
-    let inner = area.grow(-crate::scenario::DEFAULT_MARGIN_M);
+    let inner = area.grow(-crate::wpp::DEFAULT_MARGIN_M);
     for attempt in 0u64.. {
         let s = seed ^ (attempt << 48);
         // Endpoints from their own stream: draw pairs until they are far enough apart.
@@ -132,7 +132,7 @@ fn reference(
             .cost((b - a).norm(), field.exposure(a, b), vs)
     };
     let entry = |next: V2| {
-        super::flyable::entry_options(planner, veh, next, vs, params.weights)
+        crate::wpp::flyable::entry_options(planner, veh, next, vs, params.weights)
             .first()
             .map(|e| e.cost())
     };
@@ -172,7 +172,7 @@ fn reference(
     for &v in g.cell(g.cell_of(veh.target)) {
         edges.push(([t, v], cost(veh.target, verts[v as usize])));
     }
-    crate::oracle::dijkstra(verts.len() + 2, &edges, s, t)
+    crate::testkit::oracle::dijkstra(verts.len() + 2, &edges, s, t)
 }
 
 /// What one mission gave.
@@ -209,8 +209,8 @@ pub fn planner(field: &[V2], area: Rect, veh: &Vehicle) -> Result<Planner, WppEr
     Planner::with_margin(
         field,
         area,
-        crate::scenario::DEFAULT_MARGIN_M,
-        super::EDGE_ROOM * veh.entry_radius(),
+        crate::wpp::DEFAULT_MARGIN_M,
+        crate::wpp::EDGE_ROOM * veh.entry_radius(),
     )
 }
 

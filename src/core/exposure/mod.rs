@@ -2,7 +2,7 @@
 //!
 //! The signal a radar at `h` receives back falls off as `1/d^4`, and the time spent at each
 //! point is proportional to arc length, so the exposure of an edge is the arc-length integral
-//! (DESIGN.md section 2; the paper prints a normalised parameter but means this).
+//! ([design](crate::design), section 2; the paper prints a normalised parameter but means this).
 //!
 //! With the edge on the x axis, the threat's foot at the origin and perpendicular distance `d`,
 //! the integral is `J(x1, x2) = integral from x1 to x2 of dx / (x^2 + d^2)^2`. Its textbook
@@ -480,7 +480,7 @@ fn build(threats: &[V2], order: &mut [u32], nodes: &mut Vec<Node>, at: usize, de
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::oracle::integrate_adaptive;
+    use crate::testkit::oracle::integrate_adaptive;
     use proptest::prelude::*;
 
     /// Adaptive quadrature of the definition, split at the foot of the perpendicular.
@@ -627,7 +627,7 @@ mod tests {
     }
 
     fn random_field(n: usize, seed: u64) -> Vec<V2> {
-        crate::oracle::random_points(n, 3000.0, seed)
+        crate::testkit::oracle::random_points(n, 3000.0, seed)
     }
 
     proptest! {

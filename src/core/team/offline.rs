@@ -39,8 +39,9 @@ pub fn agree_offline(offers: &[(u8, Offer)]) -> Result<Agreement, CmError> {
             match e {
                 Event::Send(dest, msg) => {
                     let from = teams[i].me;
-                    let bytes = crate::mavframe::encode(from, 191, 0, &msg);
-                    let Some(Ok(frame)) = crate::mavframe::frames(&bytes).into_iter().next() else {
+                    let bytes = cotiming_mav::frame::encode(from, 191, 0, &msg);
+                    let Some(Ok(frame)) = cotiming_mav::frame::frames(&bytes).into_iter().next()
+                    else {
                         continue;
                     };
                     let Ok(back) = frame.parse() else { continue };

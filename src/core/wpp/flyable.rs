@@ -12,7 +12,7 @@ use super::{Augmented, Planner, Vehicle, merge};
 /// One way of leaving the start for a given first waypoint, with what its own part (the turn
 /// and the straight to that waypoint) costs at the search speed.
 #[derive(Debug, Clone, Copy)]
-pub(super) enum Entry {
+pub(crate) enum Entry {
     /// Turn at once (either side) onto the line to the first waypoint; the cost, and the
     /// turn's own exposure (kept for the candidate, so it is summed once).
     Arc(crate::dts::EntryArc, f64, f64),
@@ -22,7 +22,7 @@ pub(super) enum Entry {
 
 /// The entries to try for the first waypoint `next`, cheapest first: the entry turns to the
 /// right and to the left that exist, and the entry point along the heading.
-pub(super) fn entry_options(
+pub(crate) fn entry_options(
     me: &Planner,
     veh: &Vehicle,
     next: V2,
@@ -58,7 +58,7 @@ pub(super) fn entry_options(
 
 impl Entry {
     /// What the entry's own part costs at the search speed.
-    pub(super) fn cost(&self) -> f64 {
+    pub(crate) fn cost(&self) -> f64 {
         match *self {
             Entry::Arc(_, c, _) | Entry::Point(_, c) => c,
         }
