@@ -7,19 +7,18 @@
 //! 3. [`smooth`]: the assigned path smoothed (DTS) for the assigned arrival, checked against
 //!    the keep-outs.
 //!
-//! The offline `cotiming plan` runs the same steps ([`crate::offline::plan`]). Pure: the vehicle's
+//! The offline `cotiming plan` runs the same steps (`cotiming::offline::plan`). Pure: the vehicle's
 //! state and time are arguments.
 
 use crate::daemon::params::{self, CoopParams};
 use crate::daemon::tracker::Measured;
 use crate::daemon::world::World;
-use crate::offline::plan::area_around;
 use cotiming_core::cf::{CostWeights, Piece};
 use cotiming_core::cm::CmError;
 use cotiming_core::dts::{DtsError, Path};
 use cotiming_core::geom::{Rect, V2};
 use cotiming_core::team::{self, Offer};
-use cotiming_core::wpp::{Candidate, Planner, SearchParams, Vehicle, WppError};
+use cotiming_core::wpp::{self, Candidate, Planner, SearchParams, Vehicle, WppError};
 
 /// Step 1's result: the candidate paths from one start state.
 #[derive(Debug, Clone)]
@@ -160,8 +159,8 @@ pub fn candidates(world: &World, p: &CoopParams, at: &Measured) -> Result<Candid
     let pts = world.threats.iter().copied().chain([veh.start, veh.target]);
     let area = world
         .area
-        .unwrap_or_else(|| area_around(pts, veh.entry_radius()));
-    let room = cotiming_core::wpp::EDGE_ROOM * veh.entry_radius();
+        .unwrap_or_else(|| wpp::area_around(pts, veh.entry_radius()));
+    let room = wpp::EDGE_ROOM * veh.entry_radius();
     // One planner for every try: its graph and exact edge exposures do not depend on the
     // keep-outs.
     let mut planner = Planner::with_margin(&world.threats, area, p.get(params::MARGIN), room)?;
@@ -259,7 +258,7 @@ fn kept(keep_out: &[(V2, f64)], waived: &[Waived]) -> Vec<(V2, f64)> {
 /// What this member publishes for a round from its candidates: `t0_us` is the start state's
 /// time rounded to the wire's microseconds.
 pub fn offer(c: &Candidates, p: &CoopParams, ts_min: Option<f64>) -> Offer {
-    crate::offline::plan::offer(
+    Offer::new(
         &c.pieces(),
         c.start.t,
         ts_min,
@@ -285,7 +284,7 @@ pub fn smooth(
         .candidates
         .get(piece)
         .ok_or(PlanError::NoSuchPiece(piece))?;
-    let (speed, path) = crate::offline::plan::smooth_assignment(cand, theta, c.turn_rate)?;
+    let (speed, path) = cand.smooth_for(theta, c.turn_rate)?;
     if let Some(i) = first_entered(&path, &kept(keep_out, &c.waived)) {
         return Err(PlanError::EntersKeepOut(i));
     }

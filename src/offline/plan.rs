@@ -12,9 +12,9 @@ use crate::offline::scenario::{Scenario, Timing, UavSpec};
 use cotiming_core::cf::Piece;
 use cotiming_core::cm::{Assignment, CmError, Decision};
 use cotiming_core::dts::{DtsError, Path};
-use cotiming_core::geom::{Rect, V2};
+use cotiming_core::geom::Rect;
 use cotiming_core::team::{self, Offer};
-use cotiming_core::wpp::{Candidate, Planner, SearchParams, SearchStats, WppError};
+use cotiming_core::wpp::{self, Candidate, Planner, SearchParams, SearchStats, WppError};
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum PlanError {
@@ -76,44 +76,7 @@ pub fn operating_area(sc: &Scenario) -> Rect {
         .iter()
         .map(|u| u.vehicle.entry_radius())
         .fold(0.0, f64::max);
-    area_around(pts, radius)
-}
-
-/// The bounding box of `points` grown by a tenth of its size, at least four turn radii
-/// `radius` and 100 m.
-pub fn area_around(points: impl IntoIterator<Item = V2>, radius: f64) -> Rect {
-    let bb = Rect::bounding(points).unwrap_or(Rect {
-        min: V2::zeros(),
-        max: V2::zeros(),
-    });
-    let extent = bb.size().x.max(bb.size().y);
-    bb.grow((0.1 * extent).max(4.0 * radius).max(100.0))
-}
-
-/// A member's contribution to a round (step 1's output as published): its pieces with their
-/// time zero `t0` (absolute s; microseconds on the wire), its window and the earliest Ts it
-/// accepts.
-pub fn offer(pieces: &[Piece], t0: f64, ts_min: Option<f64>, delta: f32, tau: f32) -> Offer {
-    let us = |t: f64| (t * 1e6).round().max(0.0) as u64;
-    Offer {
-        t0_us: us(t0),
-        ts_min_us: ts_min.map_or(0, |t| us(t).max(1)),
-        delta,
-        tau,
-        flags: 0,
-        pieces: pieces.to_vec(),
-    }
-}
-
-/// Step 3: candidate `c` smoothed for arrival `theta` after its start, at the speed that takes
-/// exactly that long (within the speeds the smoother can fly it at).
-pub fn smooth_assignment(
-    c: &Candidate,
-    theta: f64,
-    turn_rate: f64,
-) -> Result<(f64, Path), DtsError> {
-    let speed = (c.length / theta).clamp(c.v_lo, c.v_hi);
-    Ok((speed, c.route.smooth(speed, turn_rate)?))
+    wpp::area_around(pts, radius)
 }
 
 /// Plans the whole team.
@@ -128,7 +91,7 @@ pub fn plan_team(sc: &Scenario) -> Result<TeamPlan, PlanError> {
             let pieces: Vec<Piece> = cands.iter().map(|c| c.piece).collect();
             let delta = sc.timing.delta[i] as f32;
             let tau = sc.timing.tau[i] as f32;
-            (u.id, offer(&pieces, 0.0, None, delta, tau))
+            (u.id, Offer::new(&pieces, 0.0, None, delta, tau))
         })
         .collect();
     let agreement = team::agree_offline(&offers).map_err(|source| PlanError::Timing {
@@ -147,13 +110,12 @@ pub fn plan_team(sc: &Scenario) -> Result<TeamPlan, PlanError> {
             continue;
         };
         let c = &cands[a.piece];
-        let (speed, path) =
-            smooth_assignment(c, a.theta, u.vehicle.turn_rate).map_err(|source| {
-                PlanError::Smooth {
-                    location: sc.uav_location(i),
-                    id: u.id,
-                    source,
-                }
+        let (speed, path) = c
+            .smooth_for(a.theta, u.vehicle.turn_rate)
+            .map_err(|source| PlanError::Smooth {
+                location: sc.uav_location(i),
+                id: u.id,
+                source,
             })?;
         uavs.push(UavPlan {
             spec: *u,
@@ -419,6 +381,7 @@ pub fn to_text(sc: &Scenario, plan: &TeamPlan) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use cotiming_core::geom::V2;
 
     fn load(name: &str) -> Scenario {
         let path = format!(

@@ -146,7 +146,7 @@ fn offers() -> Vec<(u8, Offer)> {
                     }
                 })
                 .collect();
-            let offer = cotiming::offline::plan::offer(&pieces, 1.8e9, None, 0.0, 0.0);
+            let offer = cotiming_core::team::Offer::new(&pieces, 1.8e9, None, 0.0, 0.0);
             (id, offer)
         })
         .collect()

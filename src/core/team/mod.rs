@@ -82,6 +82,23 @@ pub struct Offer {
     pub pieces: Vec<Piece>,
 }
 
+impl Offer {
+    /// A member's contribution to a round (step 1's output as published): its pieces with
+    /// their time zero `t0` (absolute s; microseconds on the wire), its window and the earliest
+    /// Ts it accepts.
+    pub fn new(pieces: &[Piece], t0: f64, ts_min: Option<f64>, delta: f32, tau: f32) -> Offer {
+        let us = |t: f64| (t * 1e6).round().max(0.0) as u64;
+        Offer {
+            t0_us: us(t0),
+            ts_min_us: ts_min.map_or(0, |t| us(t).max(1)),
+            delta,
+            tau,
+            flags: 0,
+            pieces: pieces.to_vec(),
+        }
+    }
+}
+
 /// A committed round: the decision every member of it computed from the same functions.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Agreement {

@@ -23,7 +23,7 @@ pub mod walks;
 use std::cmp::Ordering;
 
 use crate::cf::{CostWeights, Piece};
-use crate::dts::Route;
+use crate::dts::{DtsError, Path, Route};
 use crate::exposure::ThreatField;
 use crate::geom::{Rect, V2};
 pub use flyable::APPROACH_S;
@@ -90,6 +90,28 @@ pub struct Candidate {
     pub v_lo: f64,
     pub v_hi: f64,
     pub piece: Piece,
+}
+
+impl Candidate {
+    /// Step 3: this candidate smoothed for arrival `theta` after its start, at the speed that
+    /// takes exactly that long (within the speeds the smoother can fly it at): that speed and
+    /// the path.
+    pub fn smooth_for(&self, theta: f64, turn_rate: f64) -> Result<(f64, Path), DtsError> {
+        let speed = (self.length / theta).clamp(self.v_lo, self.v_hi);
+        Ok((speed, self.route.smooth(speed, turn_rate)?))
+    }
+}
+
+/// The operating area around `points` when none is given: their bounding box grown by a
+/// tenth of its size, at least four turn radii `radius` and 100 m, so that corner manoeuvres
+/// near the border stay in it.
+pub fn area_around(points: impl IntoIterator<Item = V2>, radius: f64) -> Rect {
+    let bb = Rect::bounding(points).unwrap_or(Rect {
+        min: V2::zeros(),
+        max: V2::zeros(),
+    });
+    let extent = bb.size().x.max(bb.size().y);
+    bb.grow((0.1 * extent).max(4.0 * radius).max(100.0))
 }
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
