@@ -206,7 +206,7 @@ fn daemon(config: &std::path::Path, state_dir: Option<&std::path::Path>) -> Exit
             .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
             .init(),
         Some(path) => {
-            use cotiming::daemon::rotation::{LogFile, RotatingFile};
+            use cotiming::daemon::shell::rotation::{LogFile, RotatingFile};
             let file = match RotatingFile::open(path, cfg.log_limit) {
                 Ok(f) => f,
                 Err(e) => {

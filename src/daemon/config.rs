@@ -46,9 +46,9 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
-use crate::daemon::endpoint::Endpoint;
+use crate::daemon::autopilot::endpoint::Endpoint;
 use crate::daemon::params::CoopParams;
-use crate::daemon::rotation::Limit;
+use crate::daemon::shell::rotation::Limit;
 use cotiming_mav::geodesy::Geodetic;
 use cotiming_mav::signing::Key;
 

@@ -4,25 +4,25 @@
 //! (`daemon::run`) and the deterministic team simulation in the tests drive the same `Node`.
 //!
 //! Inside, frames are routed to the concerns' own machines: the link watch
-//! ([`heartbeat`](crate::daemon::heartbeat)), mission/fence sync ([`sync`](crate::daemon::sync)),
+//! ([`heartbeat`](crate::daemon::autopilot::heartbeat)), mission/fence sync ([`sync`](crate::daemon::autopilot::stores)),
 //! the parameter server, the telemetry and the flight with its team.
 
 use std::collections::BTreeMap;
 use std::net::SocketAddr;
 
 use crate::daemon::COMPONENT;
+use crate::daemon::autopilot::endpoint::Gate;
+use crate::daemon::autopilot::heartbeat::{self, BootWatch, LinkEvent, LinkWatch};
+use crate::daemon::autopilot::param_server::{ParamOut, ParamServer};
+use crate::daemon::autopilot::stores::{StoreOut, StoreSync};
+use crate::daemon::autopilot::streams::Streams;
+use crate::daemon::autopilot::telemetry::{ClockGuard, TelemetryState, Verdict};
 use crate::daemon::config::DaemonConfig;
-use crate::daemon::endpoint::Gate;
+use crate::daemon::flight::resume::Resume;
 use crate::daemon::flight::{Flight, FlightConfig, Out, PlanJob};
-use crate::daemon::heartbeat::{self, BootWatch, LinkEvent, LinkWatch};
-use crate::daemon::param_server::{ParamOut, ParamServer};
 use crate::daemon::params::CoopParams;
-use crate::daemon::planner::{Candidates, PlanError};
-use crate::daemon::repeats::Repeats;
-use crate::daemon::resume::Resume;
-use crate::daemon::streams::Streams;
-use crate::daemon::sync::{Sync, SyncOut};
-use crate::daemon::telemetry::{ClockGuard, TelemetryState, Verdict};
+use crate::daemon::planning::{Candidates, PlanningError};
+use crate::daemon::texts::Repeats;
 use cotiming_core::team::Dest;
 use cotiming_core::team::wire::bit;
 use cotiming_mav::dialect::cotiming::*;
@@ -96,7 +96,7 @@ pub struct Node {
     gate: Gate,
     foreign: u64,
     watch: LinkWatch,
-    sync: Sync,
+    sync: StoreSync,
     streams: Streams,
     params: ParamServer,
     telemetry: TelemetryState,
@@ -161,7 +161,7 @@ impl Node {
             gate: Gate::of(&cfg.autopilot),
             foreign: 0,
             watch: LinkWatch::default(),
-            sync: Sync::new(cfg.system_id, COMPONENT),
+            sync: StoreSync::new(cfg.system_id, COMPONENT),
             streams: Streams::new(cfg.system_id),
             params: ParamServer::new(cfg.system_id, params),
             telemetry: TelemetryState::new(frame),
@@ -370,15 +370,15 @@ impl Node {
         }
     }
 
-    fn sync_out(&mut self, now: f64, outs: Vec<SyncOut>, fx: &mut Vec<Effect>) {
+    fn sync_out(&mut self, now: f64, outs: Vec<StoreOut>, fx: &mut Vec<Effect>) {
         for o in outs {
             match o {
-                SyncOut::Send(m) => self.send_autopilot(&m, fx),
-                SyncOut::Stores(s) => {
+                StoreOut::Send(m) => self.send_autopilot(&m, fx),
+                StoreOut::Stores(s) => {
                     let out = self.flight.on_stores(now, s);
                     self.flight_out(out, fx);
                 }
-                SyncOut::InSync(b) => {
+                StoreOut::InSync(b) => {
                     let out = self.flight.on_in_sync(now, b);
                     self.flight_out(out, fx);
                 }
@@ -654,7 +654,7 @@ impl Node {
         &mut self,
         now: f64,
         id: u64,
-        result: Result<Candidates, PlanError>,
+        result: Result<Candidates, PlanningError>,
     ) -> Vec<Effect> {
         self.now = now;
         let mut fx = Vec::new();

@@ -6,9 +6,13 @@
 
 use std::fmt::Write as _;
 
+use cotiming_core::wpp;
+
 /// One parameter: name (at most 16 characters, the MAVLink limit), range, meaning.
 #[derive(Debug, Clone, Copy)]
 pub struct Spec {
+    /// Its index in [`SPECS`] (the constant code reads it by, checked at compile time).
+    pub index: usize,
     pub name: &'static str,
     /// Built-in default (the Aerosonde on the bundled SITL: ground speeds with 5 m/s of room
     /// each side of its 15..35 m/s airspeed limits for wind, and a turn rate its 30 degree bank
@@ -22,6 +26,7 @@ pub struct Spec {
 }
 
 const fn spec(
+    index: usize,
     name: &'static str,
     default: f32,
     min: f64,
@@ -30,6 +35,7 @@ const fn spec(
     help: &'static str,
 ) -> Spec {
     Spec {
+        index,
         name,
         default,
         min,
@@ -42,6 +48,7 @@ const fn spec(
 /// Every parameter, in index order (PARAM_VALUE's param_index).
 pub const SPECS: [Spec; 15] = [
     spec(
+        TIMING,
         "COOP_TIMING",
         0.0,
         0.0,
@@ -50,6 +57,7 @@ pub const SPECS: [Spec; 15] = [
         "timing kind: 0 simultaneous, 1 tight, 2 loose (documentation; DELTA/TAU decide)",
     ),
     spec(
+        DELTA,
         "COOP_DELTA",
         0.0,
         0.0,
@@ -58,6 +66,7 @@ pub const SPECS: [Spec; 15] = [
         "this UAV's window opens at Ts + DELTA (s)",
     ),
     spec(
+        TAU,
         "COOP_TAU",
         0.0,
         0.0,
@@ -66,38 +75,43 @@ pub const SPECS: [Spec; 15] = [
         "this UAV's window width (s); 0 for an exact time",
     ),
     spec(
+        KAPPA,
         "COOP_KAPPA",
-        0.5,
+        wpp::DEFAULT_KAPPA as f32,
         0.0,
         1.0,
         false,
         "weight of fuel against threat exposure",
     ),
     spec(
+        K,
         "COOP_K",
-        10.0,
+        wpp::DEFAULT_K_PATHS as f32,
         1.0,
         100.0,
         true,
         "candidate paths in the coordination function",
     ),
     spec(
+        C_THREAT,
         "COOP_C_THREAT",
-        3.0e9,
+        wpp::DEFAULT_C_THREAT as f32,
         0.0,
         1e15,
         false,
         "threat cost constant (c_threat * I / v)",
     ),
     spec(
+        C_FUEL,
         "COOP_C_FUEL",
-        1.0e-4,
+        wpp::DEFAULT_C_FUEL as f32,
         0.0,
         1e3,
         false,
         "fuel cost constant (c_fuel * v * L)",
     ),
     spec(
+        V_MIN,
         "COOP_V_MIN",
         20.0,
         5.0,
@@ -106,6 +120,7 @@ pub const SPECS: [Spec; 15] = [
         "slowest ground speed a plan may ask for (m/s)",
     ),
     spec(
+        V_MAX,
         "COOP_V_MAX",
         28.0,
         5.0,
@@ -114,6 +129,7 @@ pub const SPECS: [Spec; 15] = [
         "fastest ground speed a plan may ask for (m/s)",
     ),
     spec(
+        TURN_RATE,
         "COOP_TURN_RATE",
         8.0,
         1.0,
@@ -122,6 +138,7 @@ pub const SPECS: [Spec; 15] = [
         "turn-rate limit of planned paths (deg/s)",
     ),
     spec(
+        TEAM,
         "COOP_TEAM",
         0.0,
         0.0,
@@ -130,6 +147,7 @@ pub const SPECS: [Spec; 15] = [
         "team members: bit i-1 set for system id i (1..24); 0 flies alone",
     ),
     spec(
+        TS_MIN,
         "COOP_TS_MIN",
         0.0,
         0.0,
@@ -138,6 +156,7 @@ pub const SPECS: [Spec; 15] = [
         "earliest Ts, in seconds after MISSION_START",
     ),
     spec(
+        ACC_RAD,
         "COOP_ACC_RAD",
         30.0,
         1.0,
@@ -146,6 +165,7 @@ pub const SPECS: [Spec; 15] = [
         "acceptance radius at the target when the mission item gives none (m)",
     ),
     spec(
+        END,
         "COOP_END",
         0.0,
         0.0,
@@ -154,14 +174,28 @@ pub const SPECS: [Spec; 15] = [
         "at the arrival: 0 LOITER at the target, 1 RTL, 2 AUTO (the autopilot's mission)",
     ),
     spec(
+        MARGIN,
         "COOP_MARGIN",
-        cotiming_core::wpp::DEFAULT_MARGIN_M as f32,
+        wpp::DEFAULT_MARGIN_M as f32,
         0.0,
         1000.0,
         false,
         "clearance planned paths keep from the fence's edges and keep-out zones, for tracking error (m)",
     ),
 ];
+
+// Each spec sits at the index its constant names, so `p.get(V_MIN)` reads COOP_V_MIN: a
+// table edited out of step with the constants does not compile.
+const _: () = {
+    let mut i = 0;
+    while i < SPECS.len() {
+        assert!(
+            SPECS[i].index == i,
+            "SPECS is out of step with its index constants"
+        );
+        i += 1;
+    }
+};
 
 /// The values, in `SPECS` order.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -8,7 +8,7 @@
 //! Pure, in the house style of `daemon::pilot`: wall time and messages in, messages to send
 //! and what happened out. The shell (`demo::shell`) owns the sockets and the clock.
 
-use crate::daemon::world;
+use crate::daemon::planning::world;
 use cotiming_core::geom::V2;
 use cotiming_mav::dialect::cotiming::{
     COMMAND_LONG_DATA, COOP_STATUS_DATA, CoopState, HEARTBEAT_DATA, MISSION_ITEM_INT_DATA,
@@ -66,9 +66,9 @@ enum Prep {
     Ready,
 }
 
-/// One vehicle as the ground station sees it.
+/// One team member (its vehicle and daemon) as the ground station sees it.
 #[derive(Debug, Clone)]
-pub struct Vehicle {
+pub struct Member {
     pub setup: Setup,
     prep: Prep,
     uploads_left: Vec<MavMissionType>,
@@ -83,9 +83,9 @@ pub struct Vehicle {
     pending: Option<(u16, String)>,
 }
 
-impl Vehicle {
-    fn new(setup: Setup) -> Vehicle {
-        Vehicle {
+impl Member {
+    fn new(setup: Setup) -> Member {
+        Member {
             setup,
             prep: Prep::Heartbeat,
             // Popped from the end: the mission, then the fence.
@@ -226,7 +226,7 @@ pub enum Effect {
 /// The ground station of a team of vehicles with system ids 1..=n.
 pub struct Ground {
     frame: LocalFrame,
-    pub vehicles: Vec<Vehicle>,
+    pub vehicles: Vec<Member>,
     pub phase: Phase,
     next_heartbeat: f64,
     /// The wall time every UAV had arrived (the run ends a moment later, for the last fixes).
@@ -238,7 +238,7 @@ impl Ground {
     pub fn new(frame: LocalFrame, setups: Vec<Setup>) -> Ground {
         Ground {
             frame,
-            vehicles: setups.into_iter().map(Vehicle::new).collect(),
+            vehicles: setups.into_iter().map(Member::new).collect(),
             phase: Phase::Preparing,
             next_heartbeat: f64::NEG_INFINITY,
             arrived_at: None,
@@ -498,7 +498,7 @@ impl Ground {
             );
             return self.fail(why);
         }
-        let arrived = |v: &Vehicle| {
+        let arrived = |v: &Member| {
             v.status
                 .as_ref()
                 .is_some_and(|s| s.state == CoopState::COOP_STATE_ARRIVED)

@@ -187,7 +187,7 @@ fn prepares_starts_follows_and_ends() {
     let mut team = Team::new(3);
     team.view = 0b011;
     run(&mut g, &mut team, 0.0, 2.0);
-    assert!(g.vehicles.iter().all(Vehicle::ready));
+    assert!(g.vehicles.iter().all(Member::ready));
     assert_eq!(g.phase, Phase::Preparing, "UAV 3 is not heard by all yet");
     assert_eq!(team.starts, 0);
     for u in &team.uploads {

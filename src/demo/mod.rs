@@ -18,7 +18,7 @@ pub mod teamlink;
 pub mod upload;
 pub mod wpl;
 
-use crate::daemon::world::{self, World};
+use crate::daemon::planning::world::{self, World};
 use crate::offline::scenario::Scenario;
 use cotiming_mav::dialect::cotiming::MavMissionType;
 use cotiming_mav::geodesy::{Geodetic, LocalFrame};

@@ -9,9 +9,9 @@
 use serde::Serialize;
 use serde_json::{Value, json};
 
-use super::ground::{Vehicle, closest_approach};
+use super::ground::{Member, closest_approach};
 use super::teamlink::TeamLink;
-use crate::daemon::world::World;
+use crate::daemon::planning::world::World;
 use crate::figures::{self, CfPanel, FigureError, MapUav, RangeSeries};
 use cotiming_core::geom::V2;
 use cotiming_mav::geodesy::{Geodetic, LocalFrame};
@@ -28,7 +28,7 @@ pub struct Flown<'a> {
     pub frame: LocalFrame,
     /// Each UAV's world as its daemon builds it from the uploaded items.
     pub worlds: Vec<World>,
-    pub vehicles: &'a [Vehicle],
+    pub vehicles: &'a [Member],
     pub link: &'a TeamLink,
     /// Each daemon's last plan as it wrote it (GeoJSON), if it did.
     pub plans: Vec<Option<Value>>,
@@ -119,7 +119,7 @@ fn lines(frame: &LocalFrame, doc: Option<&Value>, kind: &str) -> Vec<(Vec<V2>, V
 }
 
 /// The offset of a UAV's unix clock from its boot clock (s), from its status.
-fn unix_minus_boot(v: &Vehicle) -> Option<f64> {
+fn unix_minus_boot(v: &Member) -> Option<f64> {
     let s = v.status.as_ref()?;
     (s.arrival_unix_usec > 0)
         .then(|| s.arrival_unix_usec as f64 * 1e-6 - f64::from(s.arrival_boot_ms) * 1e-3)

@@ -18,8 +18,8 @@ use super::ground::{Effect, Ground, Phase};
 use super::report::{self, MissionReport};
 use super::teamlink::TeamLink;
 use super::{Prepared, Wind};
-use crate::daemon::link::{self, TlogThread, TlogTx};
-use crate::daemon::rotation::Limit;
+use crate::daemon::shell::link::{self, TlogThread, TlogTx};
+use crate::daemon::shell::rotation::Limit;
 use cotiming_mav::frame;
 
 /// The ground station's MAVLink identity (a GCS: system 255, MAV_COMP_ID_MISSIONPLANNER).

@@ -8,7 +8,7 @@
 //! Pure: wall time is an argument and messages go out as return values (the house style of
 //! `daemon::mission_client`, the download side).
 
-use crate::daemon::mission_client::{RETRIES, SPEC_TIMEOUT_S};
+use crate::daemon::autopilot::mission_client::{RETRIES, SPEC_TIMEOUT_S};
 use cotiming_mav::dialect::cotiming::{
     MISSION_COUNT_DATA, MISSION_ITEM_INT_DATA, MavMessage, MavMissionResult, MavMissionType,
 };

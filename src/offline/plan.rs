@@ -17,7 +17,7 @@ use cotiming_core::team::{self, Offer};
 use cotiming_core::wpp::{self, Candidate, Planner, SearchParams, SearchStats, WppError};
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum PlanError {
+pub enum TeamPlanError {
     #[error("{location}: the operating area: {source}")]
     Area { location: String, source: WppError },
     #[error("{location}: UAV {id}: {source}")]
@@ -80,7 +80,7 @@ pub fn operating_area(sc: &Scenario) -> Rect {
 }
 
 /// Plans the whole team.
-pub fn plan_team(sc: &Scenario) -> Result<TeamPlan, PlanError> {
+pub fn plan_team(sc: &Scenario) -> Result<TeamPlan, TeamPlanError> {
     let (area, found) = plan_candidates(sc)?;
     let offers: Vec<(u8, Offer)> = sc
         .uavs
@@ -94,7 +94,7 @@ pub fn plan_team(sc: &Scenario) -> Result<TeamPlan, PlanError> {
             (u.id, Offer::new(&pieces, 0.0, None, delta, tau))
         })
         .collect();
-    let agreement = team::agree_offline(&offers).map_err(|source| PlanError::Timing {
+    let agreement = team::agree_offline(&offers).map_err(|source| TeamPlanError::Timing {
         location: sc.timing_location(),
         source,
     })?;
@@ -112,7 +112,7 @@ pub fn plan_team(sc: &Scenario) -> Result<TeamPlan, PlanError> {
         let c = &cands[a.piece];
         let (speed, path) = c
             .smooth_for(a.theta, u.vehicle.turn_rate)
-            .map_err(|source| PlanError::Smooth {
+            .map_err(|source| TeamPlanError::Smooth {
                 location: sc.uav_location(i),
                 id: u.id,
                 source,
@@ -139,7 +139,7 @@ pub type Found = (Vec<Candidate>, SearchStats);
 
 /// Step 1 for every UAV: the operating area and each UAV's candidate paths (the WPP's), in
 /// the scenario's order.
-pub fn plan_candidates(sc: &Scenario) -> Result<(Rect, Vec<Found>), PlanError> {
+pub fn plan_candidates(sc: &Scenario) -> Result<(Rect, Vec<Found>), TeamPlanError> {
     let area = operating_area(sc);
     // Room at the graph's edge for the widest corner of the team.
     let room = cotiming_core::wpp::EDGE_ROOM
@@ -149,7 +149,7 @@ pub fn plan_candidates(sc: &Scenario) -> Result<(Rect, Vec<Found>), PlanError> {
             .fold(0.0, f64::max);
     let mut planner =
         Planner::with_margin(&sc.threats, area, sc.planner.margin, room).map_err(|source| {
-            PlanError::Area {
+            TeamPlanError::Area {
                 location: format!("{}:1:1", sc.file),
                 source,
             }
@@ -163,7 +163,7 @@ pub fn plan_candidates(sc: &Scenario) -> Result<(Rect, Vec<Found>), PlanError> {
     for (i, u) in sc.uavs.iter().enumerate() {
         let f = planner
             .plan(&u.vehicle, &params)
-            .map_err(|source| PlanError::Uav {
+            .map_err(|source| TeamPlanError::Uav {
                 location: sc.uav_location(i),
                 id: u.id,
                 source,
@@ -513,7 +513,7 @@ mod tests {
                         }
                         UavSpec {
                             id: i as u8 + 1,
-                            vehicle: cotiming_core::wpp::Vehicle {
+                            vehicle: cotiming_core::wpp::Uav {
                                 start,
                                 heading,
                                 target,
@@ -652,7 +652,7 @@ mod tests {
             Err(e) => {
                 let msg = e.to_string();
                 prop_assert!(msg.starts_with("random.toml:"), "{}", msg);
-                if let PlanError::Timing { .. } = e {
+                if let TeamPlanError::Timing { .. } = e {
                     prop_assert!(!some_ts_fits(sc, -1e-3), "{msg}: the oracle finds a Ts");
                     Ok(Outcome::Timing)
                 } else {

@@ -13,7 +13,7 @@ use toml::Spanned;
 use cotiming_core::cf::CostWeights;
 use cotiming_core::geom::{Rect, V2};
 use cotiming_core::wpp::{
-    DEFAULT_C_FUEL, DEFAULT_C_THREAT, DEFAULT_K_PATHS, DEFAULT_KAPPA, DEFAULT_MARGIN_M, Vehicle,
+    DEFAULT_C_FUEL, DEFAULT_C_THREAT, DEFAULT_K_PATHS, DEFAULT_KAPPA, DEFAULT_MARGIN_M, Uav,
 };
 
 /// Largest coordinate accepted (m): 10,000 km from the origin.
@@ -79,7 +79,7 @@ impl Default for PlannerConfig {
 pub struct UavSpec {
     /// MAVLink system id.
     pub id: u8,
-    pub vehicle: Vehicle,
+    pub vehicle: Uav,
 }
 
 /// Where each part of the file is, for errors found after parsing (infeasible timing, ...):
@@ -389,7 +389,7 @@ impl Scenario {
             }
             uavs.push(UavSpec {
                 id: id as u8,
-                vehicle: Vehicle {
+                vehicle: Uav {
                     start,
                     heading,
                     target,

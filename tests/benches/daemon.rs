@@ -16,11 +16,11 @@ use std::time::Duration;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 
+use cotiming::daemon::guidance::pilot::{Action, Flown, Pilot};
+use cotiming::daemon::guidance::tracker::{Measured, TrackerConfig};
 use cotiming::daemon::params::CoopParams;
-use cotiming::daemon::pilot::{Action, Flown, Pilot};
-use cotiming::daemon::planner;
-use cotiming::daemon::tracker::{Measured, TrackerConfig};
-use cotiming::daemon::world::{Target, World};
+use cotiming::daemon::planning;
+use cotiming::daemon::planning::world::{Target, World};
 use cotiming::offline::scenario::Scenario;
 use cotiming_core::cf::Piece;
 use cotiming_core::geom::{V2, unit};
@@ -84,9 +84,9 @@ fn daemon(c: &mut Criterion) {
     let mut g = c.benchmark_group("daemon");
     g.sample_size(20).measurement_time(Duration::from_secs(4));
     g.bench_function("plan_from_mission_start_paper_uav1", |b| {
-        b.iter(|| planner::plan_alone(black_box(&world), &p, 1, black_box(&m), None))
+        b.iter(|| planning::plan_alone(black_box(&world), &p, 1, black_box(&m), None))
     });
-    let plan = match planner::plan_alone(&world, &p, 1, &m, None) {
+    let plan = match planning::plan_alone(&world, &p, 1, &m, None) {
         Ok(pl) => pl,
         Err(e) => panic!("{e}"),
     };

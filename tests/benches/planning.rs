@@ -15,7 +15,7 @@ use cotiming_core::dts::Route;
 use cotiming_core::exposure::segment_exposure;
 use cotiming_core::geom::{Rect, V2};
 use cotiming_core::testkit::oracle::random_points;
-use cotiming_core::wpp::{Planner, SearchParams, Vehicle};
+use cotiming_core::wpp::{Planner, SearchParams, Uav};
 
 /// A small deterministic generator (SplitMix64) so every run benchmarks the same inputs.
 struct Rng(u64);
@@ -30,14 +30,14 @@ impl Rng {
 }
 
 /// `m` threats at the paper's density (33 per 25 km^2), a UAV crossing the field corner to corner.
-fn threat_field(m: usize) -> (Vec<V2>, Rect, Vehicle) {
+fn threat_field(m: usize) -> (Vec<V2>, Rect, Uav) {
     let side = 5000.0 * (m as f64 / 33.0).sqrt();
     let threats = random_points(m, side, m as u64);
     let area = Rect {
         min: V2::new(-0.05 * side, -0.05 * side),
         max: V2::new(1.05 * side, 1.05 * side),
     };
-    let veh = Vehicle {
+    let veh = Uav {
         start: V2::new(0.02 * side, 0.04 * side),
         heading: 0.5,
         target: V2::new(0.95 * side, 0.9 * side),

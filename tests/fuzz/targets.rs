@@ -396,7 +396,7 @@ pub fn config_files(data: &[u8]) {
             let _ = p.apply_file(&text, "fuzz.params");
         }
         5 => {
-            let _ = cotiming::daemon::resume::Resume::parse(&text);
+            let _ = cotiming::daemon::flight::resume::Resume::parse(&text);
         }
         6 => {
             let _ = cotiming_mav::signing::Key::parse(rest);

@@ -12,9 +12,9 @@
 use std::net::SocketAddr;
 
 use cotiming::daemon::config::DaemonConfig;
+use cotiming::daemon::guidance::pilot::Phase;
 use cotiming::daemon::node::{Effect, Node};
-use cotiming::daemon::pilot::Phase;
-use cotiming::daemon::planner::{Candidates, PlanError};
+use cotiming::daemon::planning::{Candidates, PlanningError};
 use cotiming::offline::scenario::Scenario;
 use cotiming_core::geom::V2;
 use cotiming_mav::dialect::cotiming::*;
@@ -113,7 +113,7 @@ pub struct Sim {
     pub net: Net,
     /// Simulated time (s) since the start; the vehicles' clocks are EPOCH_US + this.
     pub t: f64,
-    jobs: Vec<(f64, usize, u64, Result<Candidates, PlanError>)>,
+    jobs: Vec<(f64, usize, u64, Result<Candidates, PlanningError>)>,
     pub target: V2,
     pub frame: LocalFrame,
     steps: u64,
@@ -526,7 +526,7 @@ impl Sim {
         if !self.params_files[i].is_empty() {
             let _ = p.apply_file(&self.params_files[i], "params");
         }
-        let resume = cotiming::daemon::resume::Resume::from_text(&self.state_files[i]);
+        let resume = cotiming::daemon::flight::resume::Resume::from_text(&self.state_files[i]);
         let mut node = Node::new(cfg, p, resume);
         node.set_unix_epoch(EPOCH_US as f64 * 1e-6);
         self.nodes[i] = Some(node);

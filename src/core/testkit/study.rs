@@ -12,7 +12,7 @@ use crate::cf::CostWeights;
 use crate::geom::{Rect, V2};
 use crate::testkit::oracle::random_points;
 
-use crate::wpp::{Planner, SearchParams, Vehicle, WppError};
+use crate::wpp::{Planner, SearchParams, Uav, WppError};
 
 /// Side of the square field (m).
 pub const SIDE: f64 = 5000.0;
@@ -36,7 +36,7 @@ const SLOWEST_DEG_S: f64 = 8.0;
 /// its turn circles at 8 deg/s and 30 m/s fits: close to the edge and heading out) is drawn
 /// again, with the target and the heading: no path can keep it in, and a real one would
 /// already be crossing the fence.
-pub fn mission(threats: usize, turn_rate_deg: f64, seed: u64) -> (Vec<V2>, Rect, Vehicle) {
+pub fn mission(threats: usize, turn_rate_deg: f64, seed: u64) -> (Vec<V2>, Rect, Uav) {
     let field = random_points(
         threats,
         SIDE,
@@ -66,7 +66,7 @@ pub fn mission(threats: usize, turn_rate_deg: f64, seed: u64) -> (Vec<V2>, Rect,
             .iter()
             .any(|&c| inner.contains(c - V2::new(r, r)) && inner.contains(c + V2::new(r, r)));
         if fits {
-            let veh = Vehicle {
+            let veh = Uav {
                 start,
                 heading,
                 target,
@@ -95,7 +95,7 @@ pub fn params() -> SearchParams {
 /// Independent of the planner's search: its own augmentation, exact exposures, Dijkstra. It
 /// ignores the start heading too, so a threat just ahead of the start (inside the turn the
 /// aircraft cannot avoid) makes any flyable path dearer than it by a large factor.
-pub fn reference_cost(planner: &Planner, veh: &Vehicle, params: &SearchParams) -> Option<f64> {
+pub fn reference_cost(planner: &Planner, veh: &Uav, params: &SearchParams) -> Option<f64> {
     reference(planner, veh, params, false)
 }
 
@@ -106,23 +106,14 @@ pub fn reference_cost(planner: &Planner, veh: &Vehicle, params: &SearchParams) -
 /// own entry options). The corners after it are still ignored. A threat inside the turn the
 /// aircraft cannot avoid costs this reference too, so the best candidate over it measures what
 /// the planner loses at its corners, apart from what the start heading costs.
-pub fn heading_reference_cost(
-    planner: &Planner,
-    veh: &Vehicle,
-    params: &SearchParams,
-) -> Option<f64> {
+pub fn heading_reference_cost(planner: &Planner, veh: &Uav, params: &SearchParams) -> Option<f64> {
     reference(planner, veh, params, true)
 }
 
 /// Dijkstra over the planner's clipped graph, every edge costed exactly at the search speed,
 /// the target joined straight to its own cell's corners; the start joined straight to its own
 /// cell's corners or, `heading`, to its own and the neighbouring cells' by its cheapest entry.
-fn reference(
-    planner: &Planner,
-    veh: &Vehicle,
-    params: &SearchParams,
-    heading: bool,
-) -> Option<f64> {
+fn reference(planner: &Planner, veh: &Uav, params: &SearchParams, heading: bool) -> Option<f64> {
     let g = planner.graph();
     let field = planner.field();
     let vs = params.search_speed.unwrap_or(0.5 * (veh.v_min + veh.v_max));
@@ -205,7 +196,7 @@ impl Outcome {
 
 /// The planner a mission is planned with: the default margin, room for the vehicle's
 /// corners at the graph's edge.
-pub fn planner(field: &[V2], area: Rect, veh: &Vehicle) -> Result<Planner, WppError> {
+pub fn planner(field: &[V2], area: Rect, veh: &Uav) -> Result<Planner, WppError> {
     Planner::with_margin(
         field,
         area,

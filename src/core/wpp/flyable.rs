@@ -7,7 +7,7 @@ use crate::cf::CostWeights;
 use crate::dts::Route;
 use crate::geom::{Rect, V2};
 
-use super::{Augmented, Planner, Vehicle, merge};
+use super::{Augmented, Planner, Uav, merge};
 
 /// One way of leaving the start for a given first waypoint, with what its own part (the turn
 /// and the straight to that waypoint) costs at the search speed.
@@ -24,7 +24,7 @@ pub(crate) enum Entry {
 /// right and to the left that exist, and the entry point along the heading.
 pub(crate) fn entry_options(
     me: &Planner,
-    veh: &Vehicle,
+    veh: &Uav,
     next: V2,
     vs: f64,
     w: CostWeights,
@@ -74,7 +74,7 @@ impl Entry {
 /// legs kept out of the keep-outs and inside the area) and the merged route is taken if it can
 /// be flown faster.
 pub(super) fn flyable_route(
-    veh: &Vehicle,
+    veh: &Uav,
     aug: &Augmented,
     vertices: &[u32],
     entries: &[Entry],
@@ -139,7 +139,7 @@ pub(super) struct Flyable {
 
 /// [`flyable_route`] with one entry.
 fn flyable_with(
-    veh: &Vehicle,
+    veh: &Uav,
     pts: &[V2],
     entry: &Entry,
     limits: &Limits,
@@ -265,7 +265,7 @@ pub const APPROACH_S: f64 = 3.0;
 
 /// The highest speed at which the last leg holds its corner's manoeuvre and [`APPROACH_S`]
 /// of straight flight (`f64::INFINITY` when the route has no corner).
-fn approach_speed(r: &Route, veh: &Vehicle, has_entry: bool) -> f64 {
+fn approach_speed(r: &Route, veh: &Uav, has_entry: bool) -> f64 {
     let wp = r.waypoints();
     let n = wp.len();
     if n < 3 {

@@ -47,7 +47,7 @@ pub const DEFAULT_MARGIN_M: f64 = 10.0;
 
 /// One UAV as the planner sees it.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Vehicle {
+pub struct Uav {
     pub start: V2,
     /// Current heading (rad, from north towards east).
     pub heading: f64,
@@ -58,7 +58,7 @@ pub struct Vehicle {
     pub turn_rate: f64,
 }
 
-impl Vehicle {
+impl Uav {
     /// Radius of the entry turn: the widest the aircraft ever needs, flyable at any speed.
     pub fn entry_radius(&self) -> f64 {
         self.v_max / self.turn_rate
@@ -326,7 +326,7 @@ impl Planner {
         }
     }
 
-    fn check(&self, veh: &Vehicle, params: &SearchParams) -> Result<(), WppError> {
+    fn check(&self, veh: &Uav, params: &SearchParams) -> Result<(), WppError> {
         let finite = [
             veh.start.x,
             veh.start.y,
@@ -389,7 +389,7 @@ impl Planner {
     /// The k best flyable candidate paths for `veh`, best first.
     pub fn plan(
         &mut self,
-        veh: &Vehicle,
+        veh: &Uav,
         params: &SearchParams,
     ) -> Result<(Vec<Candidate>, SearchStats), WppError> {
         let w = params.weights;
@@ -454,7 +454,7 @@ impl Planner {
     /// graph search on its own, as benchmarked and as compared with brute force).
     pub fn best_walks(
         &mut self,
-        veh: &Vehicle,
+        veh: &Uav,
         params: &SearchParams,
     ) -> Result<(Vec<GraphWalk>, SearchStats), WppError> {
         self.search(
@@ -481,7 +481,7 @@ impl Planner {
     /// certainly the best.
     fn search<T, P>(
         &mut self,
-        veh: &Vehicle,
+        veh: &Uav,
         params: &SearchParams,
         mut pre: impl FnMut(&Self, &Augmented, &walks::Walk) -> Result<P, f64>,
         mut accept: impl FnMut(&Self, &Augmented, &walks::Walk, &[f64], Cost, P) -> Option<T>,
@@ -586,7 +586,7 @@ impl Planner {
     #[allow(clippy::too_many_arguments)]
     fn candidate(
         &self,
-        veh: &Vehicle,
+        veh: &Uav,
         route: Route,
         v_hi: f64,
         arc_exposure: Option<f64>,
@@ -635,7 +635,7 @@ impl Planner {
 
     /// The base graph plus this vehicle's start and target, joined to the corners of their cells
     /// and of the cells next to them.
-    fn augment(&self, veh: &Vehicle) -> Augmented {
+    fn augment(&self, veh: &Uav) -> Augmented {
         let g = &self.graph;
         let mut points: Vec<V2> = g.vertices().to_vec();
         let node = |p: V2, points: &mut Vec<V2>| match g.vertex_at(p) {

@@ -8,8 +8,8 @@ fn weights() -> CostWeights {
     }
 }
 
-fn vehicle(start: V2, target: V2) -> Vehicle {
-    Vehicle {
+fn vehicle(start: V2, target: V2) -> Uav {
+    Uav {
         start,
         heading: 0.7,
         target,

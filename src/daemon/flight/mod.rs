@@ -11,21 +11,22 @@
 //! coordination function, flies the new decision) whenever the world, the parameters or the
 //! team change, or it falls too far behind.
 
+pub mod resume;
 pub mod rounds;
 mod status;
 mod tracking;
 
 use std::sync::Arc;
 
+use crate::daemon::autopilot::stores::Stores;
+use crate::daemon::autopilot::telemetry::Telemetry;
 use crate::daemon::config::Airframe;
+use crate::daemon::flight::resume::Resume;
+use crate::daemon::guidance::pilot::{self, Action, Flown, Phase, Pilot};
+use crate::daemon::guidance::tracker::{Measured, TrackerConfig};
 use crate::daemon::params::{self, CoopParams};
-use crate::daemon::pilot::{self, Action, Flown, Phase, Pilot};
-use crate::daemon::planner::{self, Candidates, Plan, PlanError};
-use crate::daemon::resume::Resume;
-use crate::daemon::sync::Stores;
-use crate::daemon::telemetry::Telemetry;
-use crate::daemon::tracker::{Measured, TrackerConfig};
-use crate::daemon::world::{self, World};
+use crate::daemon::planning::world::{self, World};
+use crate::daemon::planning::{self, Candidates, Plan, PlanningError};
 use cotiming_core::geom::V2;
 use cotiming_core::team::{Dest, Team, wire::Circle};
 use cotiming_mav::dialect::cotiming::*;
@@ -87,8 +88,8 @@ pub struct PlanJob {
 }
 
 impl PlanJob {
-    pub fn run(&self) -> Result<Candidates, PlanError> {
-        planner::candidates(&self.world, &self.params, &self.start)
+    pub fn run(&self) -> Result<Candidates, PlanningError> {
+        planning::candidates(&self.world, &self.params, &self.start)
     }
 }
 
@@ -328,7 +329,7 @@ impl Flight {
     }
 
     /// Asks for the target's altitude, in the frame its mission item gives it.
-    fn target_altitude(&self, out: &mut Vec<Out>, target: &crate::daemon::world::Target) {
+    fn target_altitude(&self, out: &mut Vec<Out>, target: &crate::daemon::planning::world::Target) {
         self.command_int(
             out,
             MavCmd::MAV_CMD_GUIDED_CHANGE_ALTITUDE,

@@ -404,8 +404,8 @@ impl Flight {
         // Each step down that chain is said: the new plan starts somewhere less good.
         let mut fallback = None;
         let spliced = self.pilot.latest().and_then(|f| {
-            planner::splice(&f.plan, t_from, min_straight, &w.keep_out)
-                .or_else(|| planner::splice(&f.plan, t_from, 0.0, &w.keep_out))
+            planning::splice(&f.plan, t_from, min_straight, &w.keep_out)
+                .or_else(|| planning::splice(&f.plan, t_from, 0.0, &w.keep_out))
                 .or_else(|| {
                     if f.hold {
                         None
@@ -414,7 +414,7 @@ impl Flight {
                             "re-planning from mid-turn: plan {} has no straight left clear of the keep-outs",
                             f.id
                         ));
-                        planner::state_at(&f.plan, t_from)
+                        planning::state_at(&f.plan, t_from)
                     }
                 })
         });
@@ -435,7 +435,7 @@ impl Flight {
                 let held = self
                     .pilot
                     .latest()
-                    .and_then(|f| planner::splice(&f.plan, t_from, 0.0, &[]));
+                    .and_then(|f| planning::splice(&f.plan, t_from, 0.0, &[]));
                 match held {
                     Some(s) => s,
                     None => return,
@@ -503,7 +503,7 @@ impl Flight {
         &mut self,
         now: f64,
         id: u64,
-        result: Result<Candidates, PlanError>,
+        result: Result<Candidates, PlanningError>,
     ) -> Vec<Out> {
         let mut out = Vec::new();
         let current = self.work.as_ref().and_then(|w| w.job).filter(|j| j.0 == id);
@@ -545,7 +545,7 @@ impl Flight {
             let (mission, round) = (work.mission, work.round);
             match result {
                 Ok(c) => {
-                    let offer = planner::offer(&c, &self.params, ts_min);
+                    let offer = planning::offer(&c, &self.params, ts_min);
                     work.candidates = Some(c);
                     let mut ev = Vec::new();
                     self.team.publish(now, mission, round, &offer, &mut ev);
@@ -582,7 +582,7 @@ impl Flight {
             return;
         };
         let from = (now_v - p.t0).max(0.0);
-        let Some((i, at)) = planner::entered_after(&p.path, from, &w.keep_out) else {
+        let Some((i, at)) = planning::entered_after(&p.path, from, &w.keep_out) else {
             return;
         };
         let text = format!(
@@ -643,7 +643,7 @@ impl Flight {
             );
             return;
         };
-        let plan = planner::smooth(
+        let plan = planning::smooth(
             &c,
             mine.piece,
             mine.theta,
@@ -756,16 +756,18 @@ impl Flight {
             plan.path.duration(),
         );
         if self.cfg.geojson {
-            out.push(Out::SaveGeoJson(crate::daemon::geojson::plan_geojson(
-                &self.cfg.frame,
-                &plan,
-                self.plan_id,
-                &w,
-            )));
+            out.push(Out::SaveGeoJson(
+                crate::daemon::planning::geojson::plan_geojson(
+                    &self.cfg.frame,
+                    &plan,
+                    self.plan_id,
+                    &w,
+                ),
+            ));
         }
         let wind = self.pilot.wind();
         let (need_lo, need_hi) =
-            planner::airspeeds_needed(&plan.path, wind, self.pilot.eas_per_tas());
+            planning::airspeeds_needed(&plan.path, wind, self.pilot.eas_per_tas());
         let af = &self.cfg.airframe;
         let outside = need_lo < af.airspeed_min - 0.5 || need_hi > af.airspeed_max + 0.5;
         self.pilot.fly(Flown {

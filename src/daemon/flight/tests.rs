@@ -351,7 +351,7 @@ fn a_failed_re_agreement_goes_back_to_the_last_good_plan() {
     let j = job.expect("re-agreed");
     assert!(f.pilot().latest().unwrap().hold, "held for the round");
     let why = cotiming_core::wpp::WppError::BadParams("no walk can be flown (a test)");
-    let out = f.on_planned(0.0, j.id, Err(PlanError::Wpp(why)));
+    let out = f.on_planned(0.0, j.id, Err(PlanningError::Wpp(why)));
     let said = texts(&out);
     assert!(
         said.iter()
@@ -480,7 +480,7 @@ fn a_new_fence_circle_in_flight_starts_a_round_around_it() {
         texts(&out)
     );
     let p = &f.pilot().latest().unwrap().plan;
-    assert!(planner::first_entered(&p.path, &[(mid, 100.0)]).is_none());
+    assert!(planning::first_entered(&p.path, &[(mid, 100.0)]).is_none());
     assert_eq!(p.round, 2);
 }
 
@@ -526,7 +526,7 @@ fn a_round_far_from_the_plan_plans_from_where_the_aircraft_is() {
             .iter()
             .any(|x| x.contains("m off plan 1") && x.contains("from where the aircraft is"));
         assert_eq!(from_here, off_plan, "{said:?}");
-        let on_plan = planner::state_at(&plan, j.start.t).unwrap().pos;
+        let on_plan = planning::state_at(&plan, j.start.t).unwrap().pos;
         let ahead = m.m.pos + m.m.vel * (j.start.t - m.m.t);
         if off_plan {
             assert!(f.pilot().latest().unwrap().hold, "held for the round");

@@ -255,7 +255,7 @@ impl Flight {
     /// Holds the measured course from `m` (the next plan starts on this straight).
     pub(super) fn hold_here(&mut self, m: &Measured) {
         let rate = self.params.get(params::TURN_RATE).to_radians();
-        if let Ok(plan) = planner::hold(m, HOLD_S, rate) {
+        if let Ok(plan) = planning::hold(m, HOLD_S, rate) {
             let target = self.world.as_ref().map_or(V2::zeros(), |w| w.target.pos);
             self.pilot.fly(Flown {
                 id: self.plan_id,

@@ -2,8 +2,8 @@
 //! flown, exactly (its path primitives), and the agreement it came from, so a restarted daemon
 //! tracks the same reference as if it had never stopped.
 
-use crate::daemon::planner::Plan;
-use crate::daemon::sync::Stores;
+use crate::daemon::autopilot::stores::Stores;
+use crate::daemon::planning::Plan;
 use cotiming_core::geom::V2;
 
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -116,12 +116,12 @@ impl Resume {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::daemon::guidance::tracker::Measured;
     use crate::daemon::params::CoopParams;
-    use crate::daemon::planner;
-    use crate::daemon::tracker::Measured;
+    use crate::daemon::planning;
 
     fn a_plan() -> Plan {
-        let w = crate::daemon::world::tests::world();
+        let w = crate::daemon::planning::world::tests::world();
         let m = Measured {
             t: 1.8e9,
             pos: V2::zeros(),
@@ -129,7 +129,7 @@ mod tests {
             yaw: 0.0,
             airspeed: 25.0,
         };
-        match planner::plan_alone(&w, &CoopParams::default(), 1, &m, None) {
+        match planning::plan_alone(&w, &CoopParams::default(), 1, &m, None) {
             Ok(p) => p,
             Err(e) => panic!("{e}"),
         }

@@ -4,9 +4,9 @@
 //!
 //! Pure: measurements in, actions out.
 
-use crate::daemon::pacing::Pacing;
-use crate::daemon::planner::Plan;
-use crate::daemon::tracker::{Measured, Setpoint, Tracker, TrackerConfig};
+use crate::daemon::guidance::pacing::Pacing;
+use crate::daemon::guidance::tracker::{Measured, Setpoint, Tracker, TrackerConfig};
+use crate::daemon::planning::Plan;
 use cotiming_core::geom::{V2, wrap_pi};
 
 /// Setpoints go out at least this often (vehicle time, s): a little more than 5 Hz, so that
@@ -292,8 +292,8 @@ impl Pilot {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::daemon::planner;
-    use crate::daemon::tracker::Measured;
+    use crate::daemon::guidance::tracker::Measured;
+    use crate::daemon::planning;
     use cotiming_core::geom::unit;
 
     /// The aircraft exactly on `f`'s path at vehicle time `t`, at the plan's speed.
@@ -309,7 +309,7 @@ mod tests {
     }
 
     fn flown() -> Flown {
-        let w = crate::daemon::world::tests::world();
+        let w = crate::daemon::planning::world::tests::world();
         let p = crate::daemon::params::CoopParams::default();
         let m = Measured {
             t: 100.0,
@@ -318,7 +318,7 @@ mod tests {
             yaw: 0.0,
             airspeed: 25.0,
         };
-        let plan = planner::plan_alone(&w, &p, 1, &m, None).unwrap();
+        let plan = planning::plan_alone(&w, &p, 1, &m, None).unwrap();
         Flown {
             id: 1,
             plan,

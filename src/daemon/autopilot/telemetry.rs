@@ -14,7 +14,7 @@
 //!
 //! Pure: messages in, the latest state out.
 
-use crate::daemon::tracker::Measured;
+use crate::daemon::guidance::tracker::Measured;
 use cotiming_core::geom::V2;
 use cotiming_mav::dialect::cotiming::MavMessage;
 use cotiming_mav::geodesy::{Geodetic, LocalFrame};

@@ -1,5 +1,5 @@
 //! Keeping the mission and the fence in step with the autopilot, one download at a time
-//! ([`crate::daemon::mission_client`] runs each), a failed one retried after 2 s. The stores
+//! ([`crate::daemon::autopilot::mission_client`] runs each), a failed one retried after 2 s. The stores
 //! are published once both are in; "in sync" says the stores held are the ones the autopilot
 //! has now (MISSION_START waits for it).
 //!
@@ -17,7 +17,7 @@
 
 use std::sync::Arc;
 
-use crate::daemon::mission_client::{Downloader, Event, Partial, Rtt};
+use crate::daemon::autopilot::mission_client::{Downloader, Event, Partial, Rtt};
 use cotiming_mav::dialect::cotiming::{
     MISSION_ITEM_INT_DATA, MavAutopilot, MavMessage, MavMissionType,
 };
@@ -54,7 +54,7 @@ pub struct Stores {
 // Outputs live for an instant between handling and sending (see ParamOut).
 #[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, PartialEq)]
-pub enum SyncOut {
+pub enum StoreOut {
     Send(MavMessage),
     /// New stores (different from the last published).
     Stores(Arc<Stores>),
@@ -85,7 +85,7 @@ fn digest(items: &[MISSION_ITEM_INT_DATA]) -> u32 {
 }
 
 #[derive(Debug, Clone)]
-pub struct Sync {
+pub struct StoreSync {
     /// The autopilot (system, component 1) and this daemon (system, component).
     autopilot: (u8, u8),
     me: (u8, u8),
@@ -116,9 +116,9 @@ pub struct Sync {
     in_sync: bool,
 }
 
-impl Sync {
-    pub fn new(system_id: u8, component: u8) -> Sync {
-        Sync {
+impl StoreSync {
+    pub fn new(system_id: u8, component: u8) -> StoreSync {
+        StoreSync {
             autopilot: (system_id, 1),
             me: (system_id, component),
             have: [None, None],
@@ -153,7 +153,7 @@ impl Sync {
     /// stores held stay (they are the last known good ones, and a download in progress goes
     /// on), with ids MISSION_CURRENT says whether they are still current, and polled ones are
     /// read again before they count as in sync.
-    pub fn on_link(&mut self, now: f64, up: bool) -> Vec<SyncOut> {
+    pub fn on_link(&mut self, now: f64, up: bool) -> Vec<StoreOut> {
         self.link_up = up;
         if up {
             for i in 0..2 {
@@ -176,7 +176,7 @@ impl Sync {
     /// (the autopilot began reporting ids since the stores were published as polled, as the
     /// SITL does once a first upload gives its lists ids), which a start waiting on the
     /// refresh would otherwise wait for in vain.
-    pub fn refresh(&mut self, now: f64) -> Vec<SyncOut> {
+    pub fn refresh(&mut self, now: f64) -> Vec<StoreOut> {
         let mut asked = false;
         for i in 0..2 {
             if self.polled(i) {
@@ -186,8 +186,8 @@ impl Sync {
         }
         let mut out = Vec::new();
         self.advance(now, &mut out);
-        if !asked && self.in_sync && !out.contains(&SyncOut::InSync(true)) {
-            out.push(SyncOut::InSync(true));
+        if !asked && self.in_sync && !out.contains(&StoreOut::InSync(true)) {
+            out.push(StoreOut::InSync(true));
         }
         out
     }
@@ -201,7 +201,7 @@ impl Sync {
     }
 
     /// A frame from the autopilot (the caller checks the sender); `msg` is its parsed form.
-    pub fn on_frame(&mut self, now: f64, frame: &Frame, msg: Option<&MavMessage>) -> Vec<SyncOut> {
+    pub fn on_frame(&mut self, now: f64, frame: &Frame, msg: Option<&MavMessage>) -> Vec<StoreOut> {
         let mut events = Vec::new();
         match msg {
             Some(MavMessage::HEARTBEAT(h)) => {
@@ -239,7 +239,7 @@ impl Sync {
     }
 
     /// Time passing: the download's timeouts, and the next download when one is due.
-    pub fn tick(&mut self, now: f64) -> Vec<SyncOut> {
+    pub fn tick(&mut self, now: f64) -> Vec<StoreOut> {
         let events = match &mut self.active {
             Some((d, _, _)) => d.on_tick(now),
             None => Vec::new(),
@@ -260,13 +260,13 @@ impl Sync {
         base.max(n / POLL_ITEMS_PER_S)
     }
 
-    fn apply(&mut self, now: f64, events: Vec<Event>, out: &mut Vec<SyncOut>) {
+    fn apply(&mut self, now: f64, events: Vec<Event>, out: &mut Vec<StoreOut>) {
         if let (Some((d, _, _)), false) = (&self.active, events.is_empty()) {
             self.rtt = d.rtt();
         }
         for e in events {
             match e {
-                Event::Send(m) => out.push(SyncOut::Send(*m)),
+                Event::Send(m) => out.push(StoreOut::Send(*m)),
                 Event::Done(dl) => {
                     let (want, generation) = self.active.as_ref().map_or((0, 0), |a| (a.1, a.2));
                     if let Some(r) = self.active.as_ref().map(|a| a.0.resumed).filter(|r| *r > 0) {
@@ -312,7 +312,7 @@ impl Sync {
                         if self.published.as_deref() != Some(&s) {
                             let s = Arc::new(s);
                             self.published = Some(s.clone());
-                            out.push(SyncOut::Stores(s));
+                            out.push(StoreOut::Stores(s));
                         }
                     }
                 }
@@ -347,7 +347,7 @@ impl Sync {
     }
 
     /// Updates "in sync" and starts the next download needed.
-    fn advance(&mut self, now: f64, out: &mut Vec<SyncOut>) {
+    fn advance(&mut self, now: f64, out: &mut Vec<StoreOut>) {
         let current = |i: usize| match (&self.have[i], self.reported[i]) {
             (Some(_), Some(0)) => self.asked[i] <= self.answered[i],
             (Some((id, _)), Some(r)) => *id == r,
@@ -356,7 +356,7 @@ impl Sync {
         let synced = self.active.is_none() && current(0) && current(1);
         if synced != self.in_sync {
             self.in_sync = synced;
-            out.push(SyncOut::InSync(synced));
+            out.push(StoreOut::InSync(synced));
         }
         if self.active.is_some() || !self.link_up {
             return;
@@ -369,12 +369,12 @@ impl Sync {
                 let want = self.reported[i].unwrap_or(0);
                 self.active = Some((d, want, self.asked[i]));
                 if let Event::Send(m) = first {
-                    out.push(SyncOut::Send(*m));
+                    out.push(StoreOut::Send(*m));
                 }
                 let ids_changed = self.reported[i] != Some(0);
                 if self.in_sync && (ids_changed || self.asked[i] > self.answered[i]) {
                     self.in_sync = false;
-                    out.push(SyncOut::InSync(false));
+                    out.push(StoreOut::InSync(false));
                 }
                 break;
             }
@@ -407,19 +407,19 @@ pub(super) mod tests {
 
     /// An autopilot that answers every request at once from its stores.
     pub fn serve(
-        s: &mut Sync,
+        s: &mut StoreSync,
         now: f64,
-        out: Vec<SyncOut>,
+        out: Vec<StoreOut>,
         stores: &[Vec<MISSION_ITEM_INT_DATA>; 2],
         ids: [u32; 2],
-    ) -> Vec<SyncOut> {
+    ) -> Vec<StoreOut> {
         let mut all = Vec::new();
         let mut todo = out;
         while !todo.is_empty() {
             let mut next = Vec::new();
             for o in todo {
                 let reply = match &o {
-                    SyncOut::Send(MavMessage::MISSION_REQUEST_LIST(r)) => {
+                    StoreOut::Send(MavMessage::MISSION_REQUEST_LIST(r)) => {
                         let i = idx(r.mission_type);
                         Some(MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
                             count: stores[i].len() as u16,
@@ -429,7 +429,7 @@ pub(super) mod tests {
                             opaque_id: ids[i],
                         }))
                     }
-                    SyncOut::Send(MavMessage::MISSION_REQUEST_INT(r)) => {
+                    StoreOut::Send(MavMessage::MISSION_REQUEST_INT(r)) => {
                         let i = idx(r.mission_type);
                         let mut it = stores[i][r.seq as usize].clone();
                         it.target_system = 1;
@@ -459,7 +459,7 @@ pub(super) mod tests {
 
     #[test]
     fn downloads_both_stores_then_again_when_an_id_changes_or_the_link_returns() {
-        let mut s = Sync::new(1, 191);
+        let mut s = StoreSync::new(1, 191);
         let stores = [
             vec![item(0, MISSION), item(1, MISSION)],
             vec![item(0, FENCE)],
@@ -470,7 +470,7 @@ pub(super) mod tests {
         let published: Vec<&Arc<Stores>> = all
             .iter()
             .filter_map(|o| match o {
-                SyncOut::Stores(s) => Some(s),
+                StoreOut::Stores(s) => Some(s),
                 _ => None,
             })
             .collect();
@@ -480,21 +480,21 @@ pub(super) mod tests {
         assert!(s.in_sync());
         // The fence changes on the autopilot: out of sync until downloaded again.
         let out = s.on_frame(1.0, &frame(&current(5, 10)), Some(&current(5, 10)));
-        assert!(out.contains(&SyncOut::InSync(false)));
+        assert!(out.contains(&StoreOut::InSync(false)));
         let stores2 = [stores[0].clone(), vec![item(0, FENCE), item(1, FENCE)]];
         let all = serve(&mut s, 1.0, out, &stores2, [5, 10]);
         assert!(
             all.iter()
-                .any(|o| matches!(o, SyncOut::Stores(st) if st.fence.len() == 2))
+                .any(|o| matches!(o, StoreOut::Stores(st) if st.fence.len() == 2))
         );
         assert!(s.in_sync());
         // After a link loss the stores are kept, but not in sync until MISSION_CURRENT says
         // they are still the autopilot's: the same ids, nothing downloaded again...
         s.on_link(2.0, false);
         let out = s.on_link(3.0, true);
-        assert_eq!(out, vec![SyncOut::InSync(false)]);
+        assert_eq!(out, vec![StoreOut::InSync(false)]);
         let out = s.on_frame(3.1, &frame(&current(5, 10)), Some(&current(5, 10)));
-        assert_eq!(out, vec![SyncOut::InSync(true)]);
+        assert_eq!(out, vec![StoreOut::InSync(true)]);
         // ...a changed mission id: the mission only, published once.
         s.on_link(4.0, false);
         s.on_link(5.0, true);
@@ -504,14 +504,14 @@ pub(super) mod tests {
         let lists: Vec<MavMissionType> = all
             .iter()
             .filter_map(|o| match o {
-                SyncOut::Send(MavMessage::MISSION_REQUEST_LIST(r)) => Some(r.mission_type),
+                StoreOut::Send(MavMessage::MISSION_REQUEST_LIST(r)) => Some(r.mission_type),
                 _ => None,
             })
             .collect();
         assert_eq!(lists, vec![MISSION]);
         assert_eq!(
             all.iter()
-                .filter(|o| matches!(o, SyncOut::Stores(st) if st.mission.len() == 1))
+                .filter(|o| matches!(o, StoreOut::Stores(st) if st.mission.len() == 1))
                 .count(),
             1
         );
@@ -520,12 +520,12 @@ pub(super) mod tests {
 
     #[test]
     fn a_silent_autopilot_fails_the_download_and_it_is_retried() {
-        let mut s = Sync::new(1, 191);
+        let mut s = StoreSync::new(1, 191);
         s.on_link(0.0, true);
         let out = s.on_frame(0.0, &frame(&current(1, 1)), Some(&current(1, 1)));
         assert!(matches!(
             out[0],
-            SyncOut::Send(MavMessage::MISSION_REQUEST_LIST(_))
+            StoreOut::Send(MavMessage::MISSION_REQUEST_LIST(_))
         ));
         let mut lists = 1;
         let mut t = 0.0;
@@ -534,7 +534,7 @@ pub(super) mod tests {
             lists += s
                 .tick(t)
                 .iter()
-                .filter(|o| matches!(o, SyncOut::Send(MavMessage::MISSION_REQUEST_LIST(_))))
+                .filter(|o| matches!(o, StoreOut::Send(MavMessage::MISSION_REQUEST_LIST(_))))
                 .count();
         }
         // 6 tries of 1.5 s, a 2 s pause, 6 more, ...: more than one download was started.
@@ -548,18 +548,18 @@ mod poll_tests {
     use super::tests::{current_with_total, frame, item, serve};
     use super::*;
 
-    fn stores_of(all: &[SyncOut]) -> Vec<Arc<Stores>> {
+    fn stores_of(all: &[StoreOut]) -> Vec<Arc<Stores>> {
         all.iter()
             .filter_map(|o| match o {
-                SyncOut::Stores(s) => Some(s.clone()),
+                StoreOut::Stores(s) => Some(s.clone()),
                 _ => None,
             })
             .collect()
     }
 
-    fn lists(all: &[SyncOut]) -> usize {
+    fn lists(all: &[StoreOut]) -> usize {
         all.iter()
-            .filter(|o| matches!(o, SyncOut::Send(MavMessage::MISSION_REQUEST_LIST(_))))
+            .filter(|o| matches!(o, StoreOut::Send(MavMessage::MISSION_REQUEST_LIST(_))))
             .count()
     }
 
@@ -568,7 +568,7 @@ mod poll_tests {
     /// back unchanged is not published again.
     #[test]
     fn without_ids_the_stores_are_polled() {
-        let mut s = Sync::new(1, 191);
+        let mut s = StoreSync::new(1, 191);
         let mut stores = [
             vec![item(0, MISSION), item(1, MISSION)],
             vec![item(0, FENCE)],
@@ -583,7 +583,7 @@ mod poll_tests {
         assert!(s.in_sync());
         // MISSION_START asks for a fresh read: out of sync until both are in, nothing new.
         let out = s.refresh(1.0);
-        assert!(out.contains(&SyncOut::InSync(false)));
+        assert!(out.contains(&StoreOut::InSync(false)));
         let all = serve(&mut s, 1.0, out, &stores, [0, 0]);
         let out = s.tick(1.0);
         let all2 = serve(&mut s, 1.0, out, &stores, [0, 0]);
@@ -616,7 +616,7 @@ mod poll_tests {
 
     #[test]
     fn a_refresh_with_nothing_to_read_still_answers_in_sync() {
-        let mut s = Sync::new(1, 191);
+        let mut s = StoreSync::new(1, 191);
         let stores = [vec![item(0, MISSION)], vec![item(0, FENCE)]];
         s.on_link(0.0, true);
         // Published as polled (the autopilot reported no ids yet)...
@@ -625,7 +625,7 @@ mod poll_tests {
         let all = serve(&mut s, 0.1, out, &stores, [0, 0]);
         assert!(
             all.iter()
-                .any(|o| matches!(o, SyncOut::Stores(st) if st.polled))
+                .any(|o| matches!(o, StoreOut::Stores(st) if st.polled))
         );
         // ...then ids appear: read again (new ids), in sync, no store polled now.
         let cur = current_with_total(5, 9, 1);
@@ -633,6 +633,6 @@ mod poll_tests {
         serve(&mut s, 0.2, out, &stores, [5, 9]);
         assert!(s.in_sync());
         // A start's refresh: nothing to read, and the answer comes at once.
-        assert_eq!(s.refresh(0.3), vec![SyncOut::InSync(true)]);
+        assert_eq!(s.refresh(0.3), vec![StoreOut::InSync(true)]);
     }
 }

@@ -5,8 +5,8 @@
 
 use serde_json::{Value, json};
 
-use crate::daemon::planner::Plan;
-use crate::daemon::world::World;
+use crate::daemon::planning::Plan;
+use crate::daemon::planning::world::World;
 use cotiming_core::geom::V2;
 use cotiming_mav::geodesy::LocalFrame;
 

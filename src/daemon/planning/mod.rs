@@ -10,15 +10,18 @@
 //! The offline `cotiming plan` runs the same steps (`cotiming::offline::plan`). Pure: the vehicle's
 //! state and time are arguments.
 
+pub mod geojson;
+pub mod world;
+
+use crate::daemon::guidance::tracker::Measured;
 use crate::daemon::params::{self, CoopParams};
-use crate::daemon::tracker::Measured;
-use crate::daemon::world::World;
+use crate::daemon::planning::world::World;
 use cotiming_core::cf::{CostWeights, Piece};
 use cotiming_core::cm::CmError;
 use cotiming_core::dts::{DtsError, Path};
 use cotiming_core::geom::{Rect, V2};
 use cotiming_core::team::{self, Offer};
-use cotiming_core::wpp::{self, Candidate, Planner, SearchParams, Vehicle, WppError};
+use cotiming_core::wpp::{self, Candidate, Planner, SearchParams, Uav, WppError};
 
 /// Step 1's result: the candidate paths from one start state.
 #[derive(Debug, Clone)]
@@ -107,7 +110,7 @@ pub fn airspeeds_needed(path: &Path, wind: V2, eas_per_tas: f64) -> (f64, f64) {
 }
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum PlanError {
+pub enum PlanningError {
     #[error("path planner: {0}")]
     Wpp(#[from] WppError),
     #[error("timing: {0}")]
@@ -123,8 +126,8 @@ pub enum PlanError {
 }
 
 /// The vehicle as the path planner sees it, from the parameters and the measurement.
-pub fn vehicle(world: &World, p: &CoopParams, at: &Measured) -> Vehicle {
-    Vehicle {
+pub fn vehicle(world: &World, p: &CoopParams, at: &Measured) -> Uav {
+    Uav {
         start: at.pos,
         heading: at.course(),
         target: world.target.pos,
@@ -154,7 +157,11 @@ const MAX_WAIVED: usize = 3;
 /// nothing). A re-plan after a pop-up threat appears just ahead then turns away across the
 /// zone's edge instead of keeping the old plan, which may cross its middle. The shrunk zones
 /// are in the result, to be said.
-pub fn candidates(world: &World, p: &CoopParams, at: &Measured) -> Result<Candidates, PlanError> {
+pub fn candidates(
+    world: &World,
+    p: &CoopParams,
+    at: &Measured,
+) -> Result<Candidates, PlanningError> {
     let veh = vehicle(world, p, at);
     let pts = world.threats.iter().copied().chain([veh.start, veh.target]);
     let area = world
@@ -167,9 +174,9 @@ pub fn candidates(world: &World, p: &CoopParams, at: &Measured) -> Result<Candid
     let mut attempt = |waived: &[Waived]| search(&mut planner, world, p, at, &veh, waived);
     let first = attempt(&[]);
     let trapped = match &first {
-        Err(PlanError::Wpp(WppError::InsideKeepOut { what, .. })) => *what == "start",
+        Err(PlanningError::Wpp(WppError::InsideKeepOut { what, .. })) => *what == "start",
         // (A best speed of zero or more: legs too short, not a turn into a keep-out.)
-        Err(PlanError::Wpp(WppError::NoFlyablePath { best, .. })) => *best < 0.0,
+        Err(PlanningError::Wpp(WppError::NoFlyablePath { best, .. })) => *best < 0.0,
         _ => false,
     };
     if !trapped {
@@ -206,7 +213,7 @@ pub fn candidates(world: &World, p: &CoopParams, at: &Measured) -> Result<Candid
 
 /// How far from `centre` turning at once, at the entry radius, to the better side keeps the
 /// aircraft (m, may be negative), less 2% so that a path can also reach its next waypoint.
-fn turn_clearance(veh: &Vehicle, centre: V2) -> f64 {
+fn turn_clearance(veh: &Uav, centre: V2) -> f64 {
     let r = veh.entry_radius();
     let left = cotiming_core::geom::unit(veh.heading - std::f64::consts::FRAC_PI_2);
     [1.0, -1.0]
@@ -222,9 +229,9 @@ fn search(
     world: &World,
     p: &CoopParams,
     at: &Measured,
-    veh: &Vehicle,
+    veh: &Uav,
     waived: &[Waived],
-) -> Result<Candidates, PlanError> {
+) -> Result<Candidates, PlanningError> {
     planner.set_keep_out(kept(&world.keep_out, waived))?;
     let search = SearchParams {
         k: p.get(params::K) as usize,
@@ -279,17 +286,17 @@ pub fn smooth(
     cost: f64,
     keep_out: &[(V2, f64)],
     agreed: (u32, u32, u32),
-) -> Result<Plan, PlanError> {
+) -> Result<Plan, PlanningError> {
     let cand = c
         .candidates
         .get(piece)
-        .ok_or(PlanError::NoSuchPiece(piece))?;
+        .ok_or(PlanningError::NoSuchPiece(piece))?;
     let (speed, path) = cand.smooth_for(theta, c.turn_rate)?;
     if let Some(i) = first_entered(&path, &kept(keep_out, &c.waived)) {
-        return Err(PlanError::EntersKeepOut(i));
+        return Err(PlanningError::EntersKeepOut(i));
     }
     if let Some(i) = first_outside(&path, &c.area) {
-        return Err(PlanError::LeavesArea(i));
+        return Err(PlanningError::LeavesArea(i));
     }
     Ok(Plan {
         t0,
@@ -316,13 +323,13 @@ pub fn plan_alone(
     sysid: u8,
     at: &Measured,
     ts_min: Option<f64>,
-) -> Result<Plan, PlanError> {
+) -> Result<Plan, PlanningError> {
     let c = candidates(world, p, at)?;
     let a = team::agree_offline(&[(sysid, offer(&c, p, ts_min))])?;
     let mine = a
         .assignment(sysid)
         .copied()
-        .ok_or(PlanError::Cm(CmError::Empty))?;
+        .ok_or(PlanningError::Cm(CmError::Empty))?;
     let t0 = a.function(sysid).map_or(c.start.t, |f| f.t0());
     smooth(
         &c,
@@ -474,7 +481,7 @@ pub fn first_outside(path: &Path, area: &Rect) -> Option<usize> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::daemon::world::Target;
+    use crate::daemon::planning::world::Target;
     use cotiming_mav::dialect::cotiming::MavFrame;
 
     /// The field of the scripted tests: ten threats with 80 m keep-outs between a start at the
@@ -612,7 +619,7 @@ mod tests {
         let c = candidates(&w, &p, &start).unwrap();
         assert_eq!(
             smooth(&c, 99, 100.0, 0.0, 0.0, 0.0, &[], (0, 0, 0)).unwrap_err(),
-            PlanError::NoSuchPiece(99)
+            PlanningError::NoSuchPiece(99)
         );
     }
 

@@ -7,7 +7,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
-use crate::daemon::rotation::{Limit, Rotated, RotatingFile};
+use crate::daemon::shell::rotation::{Limit, Rotated, RotatingFile};
 
 /// The sending end of a `.tlog`: cheap to clone, never blocks the link. A full queue (a disk
 /// that cannot keep up) drops the record and counts it; the writer says how many.
@@ -152,7 +152,7 @@ fn say_rotated(path: &Path, limit: Limit, r: &Rotated) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::daemon::rotation::rotated;
+    use crate::daemon::shell::rotation::rotated;
 
     /// The `.tlog` records of a file: (time, frame length) as `mavlogdump.py` would split
     /// them (here every frame is a 21-byte HEARTBEAT).

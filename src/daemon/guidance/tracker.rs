@@ -12,7 +12,7 @@
 //! behind its command as its bank needs (about 2 s at 20 m/s), and a fixed lead flies wide.
 //! Pure: time comes with the measurement.
 
-use crate::daemon::pacing::{Pacing, ground_speed};
+use crate::daemon::guidance::pacing::{Pacing, ground_speed};
 use cotiming_core::dts::Reference;
 use cotiming_core::geom::{V2, unit, wrap_pi};
 
@@ -264,7 +264,7 @@ impl Tracker {
         self.last_t = m.t;
     }
 
-    /// The setpoint `tau` seconds into the paced path (see [`crate::daemon::pacing`]): the
+    /// The setpoint `tau` seconds into the paced path (see [`crate::daemon::guidance::pacing`]): the
     /// course from the nearest point of the path (its heading, its turn led by the learned
     /// lag, the cross-track correction), the airspeed that flies the rest of it in the time
     /// left in this wind, and how far ahead of the plan the aircraft is.

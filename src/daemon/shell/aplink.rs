@@ -1,7 +1,7 @@
 //! The autopilot link's transport, as the shell runs it: a UDP socket (udpout, udpin), a TCP
 //! client or a serial port, each reconnecting, with the same framing. Streams are cut into
 //! frames by [`Reassembler`]; which datagrams are the autopilot's is the node's rule
-//! ([`crate::daemon::endpoint::Gate`]), not decided here.
+//! ([`crate::daemon::autopilot::endpoint::Gate`]), not decided here.
 
 use std::net::SocketAddr;
 use std::time::Duration;
@@ -10,7 +10,7 @@ use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::{TcpStream, UdpSocket};
 use tokio::time::Instant;
 
-use crate::daemon::endpoint::Endpoint;
+use crate::daemon::autopilot::endpoint::Endpoint;
 use cotiming_mav::frame::Reassembler;
 
 /// A closed or failed stream is tried again this often.

@@ -3,6 +3,10 @@
 //! asks (send, plan on the blocking pool, write files atomically, record the tlog). No rule
 //! lives here: everything decided is decided in the node, where it is tested.
 
+pub mod aplink;
+pub mod link;
+pub mod rotation;
+
 use std::net::SocketAddr;
 use std::time::{Duration, Instant};
 
@@ -10,13 +14,13 @@ use tokio::net::UdpSocket;
 use tokio::sync::mpsc;
 
 use crate::daemon::COMPONENT;
-use crate::daemon::aplink::{ApLink, Incoming};
 use crate::daemon::config::DaemonConfig;
-use crate::daemon::link::{self, TlogTx};
+use crate::daemon::flight::resume::Resume;
 use crate::daemon::node::{Effect, FileKind, Node};
 use crate::daemon::params::{self, CoopParams};
-use crate::daemon::planner::{Candidates, PlanError};
-use crate::daemon::resume::Resume;
+use crate::daemon::planning::{Candidates, PlanningError};
+use crate::daemon::shell::aplink::{ApLink, Incoming};
+use link::TlogTx;
 
 /// How often the node's timers are looked at (wall).
 const TICK: Duration = Duration::from_millis(50);
@@ -43,7 +47,7 @@ pub enum DaemonError {
     StateDir { dir: String, source: std::io::Error },
 }
 
-type Planned = (u64, Result<Candidates, PlanError>);
+type Planned = (u64, Result<Candidates, PlanningError>);
 
 /// Runs the daemon until SIGINT/SIGTERM.
 pub async fn run(cfg: DaemonConfig) -> Result<(), DaemonError> {
