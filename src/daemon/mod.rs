@@ -26,6 +26,7 @@ pub mod guidance;
 pub mod node;
 pub mod params;
 pub mod planning;
+pub mod route;
 pub mod shell;
 pub mod texts;
 

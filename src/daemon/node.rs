@@ -3,11 +3,15 @@
 //! planning jobs to run and files to write come out ([`Effect`]). The tokio shell
 //! (`daemon::run`) and the deterministic team simulation in the tests drive the same `Node`.
 //!
-//! Inside, frames are routed to the concerns' own machines: the link watch
-//! ([`heartbeat`](crate::daemon::autopilot::heartbeat)), mission/fence sync ([`sync`](crate::daemon::autopilot::stores)),
-//! the parameter server, the telemetry and the flight with its team.
+//! Inside, each frame goes to the machines [`route`](crate::daemon::route) names: the link
+//! watch ([`heartbeat`](crate::daemon::autopilot::heartbeat)), the mission and fence
+//! ([`stores`](crate::daemon::autopilot::stores)), the parameter server, the telemetry and the
+//! flight with its team. What a machine asks of another (the flight asking for the stores to be
+//! read again, new stores for the flight, a parameter changed) goes through one queue, drained
+//! in one loop ([`Node::drain`]) in the order the asks were made, depth first, so one input's
+//! effects come out in the order its causes happened.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, VecDeque};
 use std::net::SocketAddr;
 
 use crate::daemon::COMPONENT;
@@ -22,7 +26,8 @@ use crate::daemon::flight::resume::Resume;
 use crate::daemon::flight::{Flight, FlightConfig, Out, PlanJob};
 use crate::daemon::params::CoopParams;
 use crate::daemon::planning::{Candidates, PlanningError};
-use crate::daemon::texts::Repeats;
+use crate::daemon::route::{self, Machine};
+use crate::daemon::texts::{self, Notices, Repeats};
 use cotiming_core::team::Dest;
 use cotiming_core::team::wire::bit;
 use cotiming_mav::dialect::cotiming::*;
@@ -51,43 +56,15 @@ pub enum Effect {
     Write(FileKind, String),
 }
 
-/// A notice from the start is said again this often...
-pub const NOTICE_EVERY_S: f64 = 10.0;
-/// ...this many times after the first.
-pub const NOTICE_REPEATS: u32 = 3;
 /// Nothing taken from the autopilot this long after the start (or since last said): said.
 pub const SILENT_AUTOPILOT_S: f64 = 10.0;
 
-/// STATUSTEXT messages for `text`, split into 50-byte chunks (MAVLink 2 chunk ids when long).
-pub fn statustext(severity: MavSeverity, text: &str, id: u16) -> Vec<MavMessage> {
-    let bytes = text.as_bytes();
-    let chunks: Vec<&[u8]> = bytes.chunks(50).collect();
-    let many = chunks.len() > 1;
-    chunks
-        .iter()
-        .enumerate()
-        .map(|(i, c)| {
-            let mut t = [0u8; 50];
-            t[..c.len()].copy_from_slice(c);
-            MavMessage::STATUSTEXT(STATUSTEXT_DATA {
-                severity,
-                text: t.into(),
-                id: if many { id } else { 0 },
-                chunk_seq: i as u8,
-            })
-        })
-        .collect()
-}
-
-fn log(severity: MavSeverity, text: &str) {
-    match severity {
-        MavSeverity::MAV_SEVERITY_EMERGENCY
-        | MavSeverity::MAV_SEVERITY_ALERT
-        | MavSeverity::MAV_SEVERITY_CRITICAL
-        | MavSeverity::MAV_SEVERITY_ERROR => tracing::error!("{text}"),
-        MavSeverity::MAV_SEVERITY_WARNING => tracing::warn!("{text}"),
-        _ => tracing::info!("{text}"),
-    }
+/// A machine's output, waiting in the node's queue to be carried out.
+#[derive(Debug)]
+enum Work {
+    Flight(Out),
+    Stores(StoreOut),
+    Params(ParamOut),
 }
 
 pub struct Node {
@@ -112,10 +89,8 @@ pub struct Node {
     now: f64,
     text_id: u16,
     repeats: Repeats,
-    /// Said (logged at once) before the autopilot link was up: STATUSTEXT once it is, and
-    /// again [`NOTICE_REPEATS`] times [`NOTICE_EVERY_S`] apart for a ground station that
-    /// connects later: (severity, text, times said, next at).
-    notices: Vec<(MavSeverity, String, u32, f64)>,
+    /// Said before the autopilot link was up: STATUSTEXT once it is, and again later.
+    notices: Notices,
     /// When the autopilot link was declared lost, while it is.
     lost_at: Option<f64>,
     bad_frames: u64,
@@ -175,7 +150,7 @@ impl Node {
             now: 0.0,
             text_id: 0,
             repeats: Repeats::default(),
-            notices: Vec::new(),
+            notices: Notices::default(),
             lost_at: None,
             bad_frames: 0,
             has_geojson: cfg.geojson.is_some(),
@@ -284,29 +259,15 @@ impl Node {
     }
 
     fn say_now(&mut self, severity: MavSeverity, text: &str, fx: &mut Vec<Effect>) {
-        log(severity, text);
+        texts::log(severity, text);
         self.send_text(severity, text, fx);
     }
 
     /// STATUSTEXT to the autopilot link (and on to the ground station), not logged.
     fn send_text(&mut self, severity: MavSeverity, text: &str, fx: &mut Vec<Effect>) {
         self.text_id = self.text_id.wrapping_add(1).max(1);
-        for m in statustext(severity, text, self.text_id) {
+        for m in texts::statustext(severity, text, self.text_id) {
             self.send_autopilot(&m, fx);
-        }
-    }
-
-    fn param_out(&mut self, now: f64, outs: Vec<ParamOut>, fx: &mut Vec<Effect>) {
-        for o in outs {
-            match o {
-                ParamOut::Send(m) => self.send_autopilot(&m, fx),
-                ParamOut::Say(s, t) => self.say(s, &t, fx),
-                ParamOut::Save(text) => fx.push(Effect::Write(FileKind::Params, text)),
-                ParamOut::Changed(p, i) => {
-                    let out = self.flight.on_params(now, p, i);
-                    self.flight_out(out, fx);
-                }
-            }
         }
     }
 
@@ -320,8 +281,35 @@ impl Node {
     }
 
     fn flight_out(&mut self, outs: Vec<Out>, fx: &mut Vec<Effect>) {
-        for o in outs {
-            match o {
+        self.drain(outs.into_iter().map(Work::Flight).collect(), fx);
+    }
+
+    fn sync_out(&mut self, outs: Vec<StoreOut>, fx: &mut Vec<Effect>) {
+        self.drain(outs.into_iter().map(Work::Stores).collect(), fx);
+    }
+
+    fn param_out(&mut self, outs: Vec<ParamOut>, fx: &mut Vec<Effect>) {
+        self.drain(outs.into_iter().map(Work::Params).collect(), fx);
+    }
+
+    /// Carries out the machines' outputs, in one loop: what one asks of another machine is
+    /// handed to it, and that machine's outputs are carried out next, before the rest of the
+    /// queue (depth first: the order the calls would have had).
+    fn drain(&mut self, work: Vec<Work>, fx: &mut Vec<Effect>) {
+        let mut queue: VecDeque<Work> = work.into();
+        while let Some(w) = queue.pop_front() {
+            let next = self.carry_out(w, fx);
+            for w in next.into_iter().rev() {
+                queue.push_front(w);
+            }
+        }
+    }
+
+    /// One output: an effect, or another machine's inputs (whose outputs are returned).
+    fn carry_out(&mut self, w: Work, fx: &mut Vec<Effect>) -> Vec<Work> {
+        let now = self.now;
+        match w {
+            Work::Flight(o) => match o {
                 Out::Autopilot(m) => self.send_autopilot(&m, fx),
                 Out::UnknownCommandAck { command, to } => {
                     self.ap_seq = self.ap_seq.wrapping_add(1);
@@ -335,23 +323,7 @@ impl Node {
                     );
                     self.push_autopilot(bytes, fx);
                 }
-                Out::Team(dest, m) => {
-                    if !self.team_link {
-                        continue;
-                    }
-                    let addrs = match dest {
-                        Dest::All => self.peers.clone(),
-                        Dest::Member(id) => match self.heard_at.get(&id) {
-                            Some(a) => vec![*a],
-                            None => self.peers.clone(),
-                        },
-                    };
-                    if addrs.is_empty() {
-                        continue;
-                    }
-                    let bytes = self.team_frame(&m);
-                    fx.push(Effect::Team(addrs, bytes));
-                }
+                Out::Team(dest, m) => self.send_team(dest, &m, fx),
                 Out::Plan(job) => fx.push(Effect::Plan(job)),
                 Out::Say(severity, text) => self.say(severity, &text, fx),
                 Out::SaveState(text) => fx.push(Effect::Write(FileKind::State, text)),
@@ -361,50 +333,79 @@ impl Node {
                     }
                 }
                 Out::RefreshStores => {
-                    let now = self.now;
-                    let out = self.sync.refresh(now);
-                    self.sync_out(now, out, fx);
+                    return self
+                        .sync
+                        .refresh(now)
+                        .into_iter()
+                        .map(Work::Stores)
+                        .collect();
                 }
-                Out::InMission(b) => self.sync.set_fast(self.now, b),
-            }
-        }
-    }
-
-    fn sync_out(&mut self, now: f64, outs: Vec<StoreOut>, fx: &mut Vec<Effect>) {
-        for o in outs {
-            match o {
+                Out::InMission(b) => self.sync.set_fast(now, b),
+            },
+            Work::Stores(o) => match o {
                 StoreOut::Send(m) => self.send_autopilot(&m, fx),
                 StoreOut::Stores(s) => {
-                    let out = self.flight.on_stores(now, s);
-                    self.flight_out(out, fx);
+                    return self
+                        .flight
+                        .on_stores(now, s)
+                        .into_iter()
+                        .map(Work::Flight)
+                        .collect();
                 }
                 StoreOut::InSync(b) => {
-                    let out = self.flight.on_in_sync(now, b);
-                    self.flight_out(out, fx);
+                    return self
+                        .flight
+                        .on_in_sync(now, b)
+                        .into_iter()
+                        .map(Work::Flight)
+                        .collect();
                 }
-            }
+            },
+            Work::Params(o) => match o {
+                ParamOut::Send(m) => self.send_autopilot(&m, fx),
+                ParamOut::Say(s, t) => self.say(s, &t, fx),
+                ParamOut::Save(text) => fx.push(Effect::Write(FileKind::Params, text)),
+                ParamOut::Changed(p, i) => {
+                    return self
+                        .flight
+                        .on_params(now, p, i)
+                        .into_iter()
+                        .map(Work::Flight)
+                        .collect();
+                }
+            },
         }
+        Vec::new()
+    }
+
+    /// A message for teammates: all of them, or one at the address it was last heard from.
+    fn send_team(&mut self, dest: Dest, m: &MavMessage, fx: &mut Vec<Effect>) {
+        if !self.team_link {
+            return;
+        }
+        let addrs = match dest {
+            Dest::All => self.peers.clone(),
+            Dest::Member(id) => match self.heard_at.get(&id) {
+                Some(a) => vec![*a],
+                None => self.peers.clone(),
+            },
+        };
+        if addrs.is_empty() {
+            return;
+        }
+        let bytes = self.team_frame(m);
+        fx.push(Effect::Team(addrs, bytes));
     }
 
     /// Something the ground station must hear about from before the link was up (a corrupt
     /// state file at start): logged now, said by STATUSTEXT when the autopilot link comes up.
     pub fn notice(&mut self, severity: MavSeverity, text: String) {
-        log(severity, &text);
-        self.notices.push((severity, text, 0, f64::INFINITY));
+        self.notices.push(severity, text);
     }
 
     /// The notices due now (all of them when the link comes up).
     fn say_notices(&mut self, now: f64, link_up: bool, fx: &mut Vec<Effect>) {
-        let mut due = Vec::new();
-        for n in &mut self.notices {
-            if (link_up && n.2 == 0) || now >= n.3 {
-                n.2 += 1;
-                n.3 = now + NOTICE_EVERY_S;
-                due.push((n.0, n.1.clone()));
-            }
-        }
-        self.notices.retain(|n| n.2 <= NOTICE_REPEATS);
-        for (severity, text) in due {
+        for (severity, text) in self.notices.due(now, link_up) {
             self.send_text(severity, &text, fx);
         }
     }
@@ -440,7 +441,7 @@ impl Node {
         }
         for up in [false, true] {
             let out = self.sync.on_link(now, up);
-            self.sync_out(now, out, fx);
+            self.sync_out(out, fx);
         }
         self.flight.on_autopilot_restart();
     }
@@ -481,7 +482,7 @@ impl Node {
             }
         }
         let out = self.sync.on_link(now, e == LinkEvent::Up);
-        self.sync_out(now, out, fx);
+        self.sync_out(out, fx);
     }
 
     /// Where to answer the autopilot on a UDP link (the udpin peer once linked).
@@ -513,7 +514,7 @@ impl Node {
         let heartbeat = frames
             .iter()
             .flatten()
-            .any(|f| f.msgid == 0 && f.sysid == self.system_id && f.compid == 1);
+            .any(|f| route::is_autopilot_heartbeat(self.system_id, f));
         let was = self.gate.peer();
         if !self.gate.admit(from, heartbeat) {
             self.foreign += 1;
@@ -547,77 +548,94 @@ impl Node {
         }
     }
 
+    /// One frame of the autopilot link, to each machine [`route::autopilot_link`] names.
     fn on_frame(&mut self, now: f64, frame: &Frame, fx: &mut Vec<Effect>) {
         let msg = frame.parse().ok();
-        let from_autopilot = frame.sysid == self.system_id && frame.compid == 1;
-        if from_autopilot {
+        let route = route::autopilot_link(self.system_id, frame, msg.as_ref());
+        if route::from_autopilot(self.system_id, frame) {
             self.heard_autopilot = true;
-            if let Some(MavMessage::HEARTBEAT(_)) = &msg {
-                if let Some(e) = self.watch.heard(now) {
-                    self.link_event(now, e, fx);
-                }
-            } else {
-                self.watch.alive(now);
-            }
-            if let Some(MavMessage::SYSTEM_TIME(st)) = &msg
-                && let Some((before, after)) = self.boot.on_boot_ms(now, st.time_boot_ms)
-            {
-                self.autopilot_restarted(now, before, after, fx);
-            }
-            if let Some(m) = &msg {
-                if let Some(tel) = self.telemetry.on_message(m) {
-                    match self.clock.check(now, tel.m.t) {
-                        Verdict::Ok => {
-                            for r in self.streams.on_position(tel.m.t) {
-                                self.send_autopilot(&r, fx);
-                            }
-                            let out = self.flight.on_telemetry(now, tel);
-                            self.flight_out(out, fx);
+        }
+        for machine in route.machines() {
+            match machine {
+                Machine::LinkWatch => {
+                    let event = match &msg {
+                        Some(MavMessage::HEARTBEAT(_)) => self.watch.heard(now),
+                        _ => {
+                            self.watch.alive(now);
+                            None
                         }
-                        Verdict::Ignored { jump, first } => {
-                            if first {
-                                let text = format!(
-                                    "vehicle clock jumped by {jump:+.1} s: position reports ignored until it is consistent"
-                                );
-                                self.say(MavSeverity::MAV_SEVERITY_WARNING, &text, fx);
-                            }
-                        }
-                        Verdict::Reset { jump } => {
-                            let out = self.flight.on_clock_reset(now, tel, jump);
-                            self.flight_out(out, fx);
-                        }
+                    };
+                    if let Some(e) = event {
+                        self.link_event(now, e, fx);
                     }
                 }
-            }
-            if matches!(frame.msgid, 0 | 42 | 44 | 47 | 73) {
-                let out = self.sync.on_frame(now, frame, msg.as_ref());
-                self.sync_out(now, out, fx);
-            }
-            if let Some(MavMessage::COMMAND_ACK(a)) = &msg {
-                if a.target_system == self.system_id && a.target_component == COMPONENT {
-                    if a.command == MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL {
-                        if let Some(text) = self.streams.on_ack(a) {
-                            tracing::info!("{text}");
-                        }
-                    } else {
+                Machine::BootWatch => {
+                    if let Some(MavMessage::SYSTEM_TIME(st)) = &msg
+                        && let Some((before, after)) = self.boot.on_boot_ms(now, st.time_boot_ms)
+                    {
+                        self.autopilot_restarted(now, before, after, fx);
+                    }
+                }
+                Machine::Telemetry => {
+                    if let Some(m) = &msg {
+                        self.on_telemetry(now, m, fx);
+                    }
+                }
+                Machine::Stores => {
+                    let out = self.sync.on_frame(now, frame, msg.as_ref());
+                    self.sync_out(out, fx);
+                }
+                Machine::Streams => {
+                    if let Some(MavMessage::COMMAND_ACK(a)) = &msg
+                        && let Some(text) = self.streams.on_ack(a)
+                    {
+                        tracing::info!("{text}");
+                    }
+                }
+                Machine::FlightAck => {
+                    if let Some(MavMessage::COMMAND_ACK(a)) = &msg {
                         let out = self.flight.on_ack(now, a);
                         self.flight_out(out, fx);
                     }
                 }
+                Machine::Params => {
+                    if let Some(m) = &msg {
+                        let out = self.params.on_message(now, m);
+                        self.param_out(out, fx);
+                    }
+                }
+                Machine::Command => {
+                    let out = self.flight.on_command(now, frame, msg.as_ref());
+                    self.flight_out(out, fx);
+                }
             }
         }
-        if let Some(
-            m @ (MavMessage::PARAM_REQUEST_LIST(_)
-            | MavMessage::PARAM_REQUEST_READ(_)
-            | MavMessage::PARAM_SET(_)),
-        ) = &msg
-        {
-            let out = self.params.on_message(now, m);
-            self.param_out(now, out, fx);
-        }
-        if let Some((_, ts, tc)) = frame.raw_command() {
-            if ts == self.system_id && tc == COMPONENT {
-                let out = self.flight.on_command(now, frame, msg.as_ref());
+    }
+
+    /// A telemetry message: a position report, once the clock guard takes its time, goes to
+    /// the flight (and paces the stream requests).
+    fn on_telemetry(&mut self, now: f64, m: &MavMessage, fx: &mut Vec<Effect>) {
+        let Some(tel) = self.telemetry.on_message(m) else {
+            return;
+        };
+        match self.clock.check(now, tel.m.t) {
+            Verdict::Ok => {
+                for r in self.streams.on_position(tel.m.t) {
+                    self.send_autopilot(&r, fx);
+                }
+                let out = self.flight.on_telemetry(now, tel);
+                self.flight_out(out, fx);
+            }
+            Verdict::Ignored { jump, first } => {
+                if first {
+                    let text = format!(
+                        "vehicle clock jumped by {jump:+.1} s: position reports ignored until it is consistent"
+                    );
+                    self.say(MavSeverity::MAV_SEVERITY_WARNING, &text, fx);
+                }
+            }
+            Verdict::Reset { jump } => {
+                let out = self.flight.on_clock_reset(now, tel, jump);
                 self.flight_out(out, fx);
             }
         }
@@ -679,9 +697,9 @@ impl Node {
             self.link_event(now, e, &mut fx);
         }
         let out = self.sync.tick(now);
-        self.sync_out(now, out, &mut fx);
+        self.sync_out(out, &mut fx);
         let out = self.params.tick(now);
-        self.param_out(now, out, &mut fx);
+        self.param_out(out, &mut fx);
         for (severity, text) in self.repeats.tick(now) {
             self.say_now(severity, &text, &mut fx);
         }
@@ -703,29 +721,5 @@ impl Node {
         let out = self.flight.tick(now);
         self.flight_out(out, &mut fx);
         fx
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn long_statustext_is_chunked() {
-        let text = "x".repeat(120);
-        let m = statustext(MavSeverity::MAV_SEVERITY_INFO, &text, 7);
-        assert_eq!(m.len(), 3);
-        for (i, msg) in m.iter().enumerate() {
-            match msg {
-                MavMessage::STATUSTEXT(s) => {
-                    assert_eq!((s.id, s.chunk_seq as usize), (7, i));
-                }
-                _ => panic!(),
-            }
-        }
-        assert_eq!(
-            statustext(MavSeverity::MAV_SEVERITY_INFO, "short", 7).len(),
-            1
-        );
     }
 }

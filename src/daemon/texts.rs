@@ -1,14 +1,21 @@
-//! Holding back repeated texts: a ground station flooding a command (MISSION_START 1,000 times a
-//! second, a refused PARAM_SET) would otherwise get a STATUSTEXT and a log line for each, a
-//! flood out for a flood in. The first of a kind is said at once; the same text again within
-//! [`REPEAT_WINDOW_S`] is counted, not said, and the count is said when the window ends, so
-//! nothing is lost but the copies.
+//! What the daemon says to the ground station: STATUSTEXT (through the autopilot, which routes
+//! it on) and the log, for every text alike.
 //!
-//! Pure: wall time in, what to say out.
+//! - Long texts go out in MAVLink 2 chunks of 50 bytes with one id ([`statustext`]).
+//! - Repeated texts are held back ([`Repeats`]): a ground station flooding a command
+//!   (MISSION_START 1,000 times a second, a refused PARAM_SET) would otherwise get a
+//!   STATUSTEXT and a log line for each, a flood out for a flood in. The first of a kind is said
+//!   at once; the same text again within [`REPEAT_WINDOW_S`] is counted, not said, and the count
+//!   is said when the window ends, so nothing is lost but the copies.
+//! - Notices from before the autopilot link was up (a corrupt state file at start) are logged
+//!   at once and said by STATUSTEXT when the link comes up, and again [`NOTICE_REPEATS`] times
+//!   [`NOTICE_EVERY_S`] apart for a ground station that connects later ([`Notices`]).
+//!
+//! Pure: wall time in, the messages to send out.
 
 use std::collections::BTreeMap;
 
-use cotiming_mav::dialect::cotiming::MavSeverity;
+use cotiming_mav::dialect::cotiming::{MavMessage, MavSeverity, STATUSTEXT_DATA};
 
 /// The same text is said at most once in this long (wall s).
 pub const REPEAT_WINDOW_S: f64 = 5.0;
@@ -74,6 +81,86 @@ impl Repeats {
     }
 }
 
+/// A notice from the start is said again this often...
+pub const NOTICE_EVERY_S: f64 = 10.0;
+/// ...this many times after the first.
+pub const NOTICE_REPEATS: u32 = 3;
+
+/// STATUSTEXT messages for `text`, split into 50-byte chunks (MAVLink 2 chunk ids when long).
+pub fn statustext(severity: MavSeverity, text: &str, id: u16) -> Vec<MavMessage> {
+    let bytes = text.as_bytes();
+    let chunks: Vec<&[u8]> = bytes.chunks(50).collect();
+    let many = chunks.len() > 1;
+    chunks
+        .iter()
+        .enumerate()
+        .map(|(i, c)| {
+            let mut t = [0u8; 50];
+            t[..c.len()].copy_from_slice(c);
+            MavMessage::STATUSTEXT(STATUSTEXT_DATA {
+                severity,
+                text: t.into(),
+                id: if many { id } else { 0 },
+                chunk_seq: i as u8,
+            })
+        })
+        .collect()
+}
+
+/// A text in the log at its severity.
+pub fn log(severity: MavSeverity, text: &str) {
+    match severity {
+        MavSeverity::MAV_SEVERITY_EMERGENCY
+        | MavSeverity::MAV_SEVERITY_ALERT
+        | MavSeverity::MAV_SEVERITY_CRITICAL
+        | MavSeverity::MAV_SEVERITY_ERROR => tracing::error!("{text}"),
+        MavSeverity::MAV_SEVERITY_WARNING => tracing::warn!("{text}"),
+        _ => tracing::info!("{text}"),
+    }
+}
+
+/// One notice from before the autopilot link was up.
+#[derive(Debug, Clone)]
+struct Notice {
+    severity: MavSeverity,
+    text: String,
+    /// How many times it was said by STATUSTEXT.
+    said: u32,
+    /// When it is said again (wall s).
+    next_at: f64,
+}
+
+/// The notices still to be said again.
+#[derive(Debug, Clone, Default)]
+pub struct Notices(Vec<Notice>);
+
+impl Notices {
+    /// Logged now, said by STATUSTEXT when the autopilot link comes up.
+    pub fn push(&mut self, severity: MavSeverity, text: String) {
+        log(severity, &text);
+        self.0.push(Notice {
+            severity,
+            text,
+            said: 0,
+            next_at: f64::INFINITY,
+        });
+    }
+
+    /// The notices due now (all of them when the link comes up), not logged again.
+    pub fn due(&mut self, now: f64, link_up: bool) -> Vec<(MavSeverity, String)> {
+        let mut due = Vec::new();
+        for n in &mut self.0 {
+            if (link_up && n.said == 0) || now >= n.next_at {
+                n.said += 1;
+                n.next_at = now + NOTICE_EVERY_S;
+                due.push((n.severity, n.text.clone()));
+            }
+        }
+        self.0.retain(|n| n.said <= NOTICE_REPEATS);
+        due
+    }
+}
+
 fn severity_of(v: u8) -> MavSeverity {
     use MavSeverity::*;
     [
@@ -125,6 +212,25 @@ mod tests {
         assert!(r.seen.len() <= MAX_TRACKED);
         assert!(r.tick(10.0).is_empty());
         assert!(r.seen.is_empty());
+    }
+
+    #[test]
+    fn long_statustext_is_chunked() {
+        let text = "x".repeat(120);
+        let m = statustext(MavSeverity::MAV_SEVERITY_INFO, &text, 7);
+        assert_eq!(m.len(), 3);
+        for (i, msg) in m.iter().enumerate() {
+            match msg {
+                MavMessage::STATUSTEXT(s) => {
+                    assert_eq!((s.id, s.chunk_seq as usize), (7, i));
+                }
+                _ => panic!(),
+            }
+        }
+        assert_eq!(
+            statustext(MavSeverity::MAV_SEVERITY_INFO, "short", 7).len(),
+            1
+        );
     }
 
     #[test]

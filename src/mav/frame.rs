@@ -6,9 +6,14 @@
 //! than dropped. So a frame is kept raw until parsed, and the few messages that need an answer
 //! either way (commands, mission items) have raw accessors for the fields the answer needs.
 
-use mavlink_core::{MAVLinkV2MessageRaw, MavHeader, MavlinkVersion, Message};
+use mavlink_core::{MAVLinkV2MessageRaw, MavHeader, MavlinkVersion, Message, MessageData};
 
-use crate::dialect::cotiming::MavMessage;
+// MISSION_ITEM is deprecated, but ground stations still send it (and are answered).
+#[allow(deprecated)]
+use crate::dialect::cotiming::MISSION_ITEM_DATA;
+use crate::dialect::cotiming::{
+    COMMAND_ACK_DATA, COMMAND_INT_DATA, COMMAND_LONG_DATA, MISSION_ITEM_INT_DATA, MavMessage,
+};
 
 const STX_V1: u8 = 0xFE;
 const STX_V2: u8 = 0xFD;
@@ -68,42 +73,55 @@ impl Frame {
             self.payload[off + 3],
         ])
     }
+    fn i32_at(&self, off: usize) -> i32 {
+        i32::from_le_bytes([
+            self.payload[off],
+            self.payload[off + 1],
+            self.payload[off + 2],
+            self.payload[off + 3],
+        ])
+    }
     fn u16_at(&self, off: usize) -> u16 {
         u16::from_le_bytes([self.payload[off], self.payload[off + 1]])
     }
 
+    fn is_command(&self) -> bool {
+        matches!(self.msgid, COMMAND_INT_DATA::ID | COMMAND_LONG_DATA::ID)
+    }
+
+    #[allow(deprecated)]
+    fn is_mission_item(&self) -> bool {
+        matches!(
+            self.msgid,
+            MISSION_ITEM_DATA::ID | MISSION_ITEM_INT_DATA::ID
+        )
+    }
+
     /// COMMAND_LONG or COMMAND_INT read raw: (command, target system, target component).
     pub fn raw_command(&self) -> Option<(u16, u8, u8)> {
-        match self.msgid {
-            75 | 76 => Some((self.u16_at(28), self.payload[30], self.payload[31])),
-            _ => None,
-        }
+        self.is_command().then(|| {
+            (
+                self.u16_at(layout::COMMAND),
+                self.payload[layout::COMMAND_TARGET],
+                self.payload[layout::COMMAND_TARGET + 1],
+            )
+        })
     }
 
     /// The seven parameters of a raw COMMAND_LONG (p1..p7) or COMMAND_INT (p1..p4, x, y, z as
     /// stored: x and y are integers there).
     pub fn raw_command_params(&self) -> Option<[f64; 7]> {
         match self.msgid {
-            76 => Some(std::array::from_fn(|i| self.f32_at(4 * i) as f64)),
-            75 => {
-                let i32_at = |o: usize| {
-                    i32::from_le_bytes([
-                        self.payload[o],
-                        self.payload[o + 1],
-                        self.payload[o + 2],
-                        self.payload[o + 3],
-                    ]) as f64
-                };
-                Some([
-                    self.f32_at(0) as f64,
-                    self.f32_at(4) as f64,
-                    self.f32_at(8) as f64,
-                    self.f32_at(12) as f64,
-                    i32_at(16),
-                    i32_at(20),
-                    self.f32_at(24) as f64,
-                ])
-            }
+            COMMAND_LONG_DATA::ID => Some(std::array::from_fn(|i| self.f32_at(4 * i) as f64)),
+            COMMAND_INT_DATA::ID => Some([
+                self.f32_at(0) as f64,
+                self.f32_at(4) as f64,
+                self.f32_at(8) as f64,
+                self.f32_at(12) as f64,
+                self.i32_at(layout::COMMAND_INT_X) as f64,
+                self.i32_at(layout::COMMAND_INT_X + 4) as f64,
+                self.f32_at(layout::COMMAND_INT_X + 8) as f64,
+            ]),
             _ => None,
         }
     }
@@ -111,20 +129,46 @@ impl Frame {
     /// Target (system, component) of a message whose typed form did not parse, where the raw
     /// layout is known (commands, mission items); `None` otherwise.
     pub fn raw_target(&self) -> Option<(u8, u8)> {
-        match self.msgid {
-            75 | 76 => Some((self.payload[30], self.payload[31])),
-            39 | 73 => Some((self.payload[32], self.payload[33])),
-            _ => None,
-        }
+        let at = if self.is_command() {
+            layout::COMMAND_TARGET
+        } else if self.is_mission_item() {
+            layout::ITEM_TARGET
+        } else {
+            return None;
+        };
+        Some((self.payload[at], self.payload[at + 1]))
     }
 
     /// MISSION_ITEM or MISSION_ITEM_INT read raw: (seq, command, mission type).
     pub fn raw_mission_item(&self) -> Option<(u16, u16, u8)> {
-        match self.msgid {
-            39 | 73 => Some((self.u16_at(28), self.u16_at(30), self.payload[37])),
-            _ => None,
-        }
+        self.is_mission_item().then(|| {
+            (
+                self.u16_at(layout::ITEM_SEQ),
+                self.u16_at(layout::ITEM_SEQ + 2),
+                self.payload[layout::ITEM_MISSION_TYPE],
+            )
+        })
     }
+}
+
+/// Where the fields the raw accessors read sit in their payloads. MAVLink orders a message's
+/// fields by size (largest first, extensions last), which puts them at the same offsets in
+/// COMMAND_LONG and COMMAND_INT (seven 4-byte params or p1-4, x, y, z, then the command), and
+/// in MISSION_ITEM and MISSION_ITEM_INT. A test reads each back from a frame the generated
+/// encoder wrote, so an offset out of step with the dialect fails there.
+mod layout {
+    /// COMMAND_LONG / COMMAND_INT: `command` (u16) after seven 4-byte fields...
+    pub const COMMAND: usize = 28;
+    /// ...then `target_system`, `target_component`.
+    pub const COMMAND_TARGET: usize = 30;
+    /// COMMAND_INT's `x`, `y` (i32) and `z` (f32) after `param1`..`param4`.
+    pub const COMMAND_INT_X: usize = 16;
+    /// MISSION_ITEM(_INT): `seq`, `command` (u16 each) after seven 4-byte fields...
+    pub const ITEM_SEQ: usize = 28;
+    /// ...then `target_system`, `target_component`, `frame`, `current`, `autocontinue`...
+    pub const ITEM_TARGET: usize = 32;
+    /// ...and the extension `mission_type`.
+    pub const ITEM_MISSION_TYPE: usize = 37;
 }
 
 /// Every frame found in `buf`, with errors for corrupt ones; bytes between frames are skipped.
@@ -292,7 +336,7 @@ pub fn encode_unknown_command_ack(
     payload[2] = result;
     payload[8] = target.0;
     payload[9] = target.1;
-    encode_raw(sysid, compid, seq, 77, &payload)
+    encode_raw(sysid, compid, seq, COMMAND_ACK_DATA::ID, &payload)
 }
 
 /// A MAVLink 2 frame of message `msgid` around `payload` as given (trailing zeros dropped),
@@ -351,7 +395,10 @@ mod tests {
         let got = frames(&dgram);
         assert_eq!(got.len(), 2);
         let f = got[0].as_ref().unwrap();
-        assert_eq!((f.sysid, f.compid, f.seq, f.msgid), (255, 190, 9, 44));
+        assert_eq!(
+            (f.sysid, f.compid, f.seq, f.msgid),
+            (255, 190, 9, MISSION_COUNT_DATA::ID)
+        );
         assert_eq!(f.parse().unwrap(), count);
         let g = got[1].as_ref().unwrap();
         assert_eq!(g.raw_command(), Some((43002, 7, 191)));
@@ -439,10 +486,14 @@ mod tests {
     fn unknown_command_is_kept_raw() {
         // A command id the dialect does not know: typed parsing fails, the raw fields remain.
         let mut bytes = encode(1, 1, 0, &cmd_long(MavCmd::MAV_CMD_DO_SET_MODE));
-        // Patch the command field (payload offset 28) to 43999 and fix the CRC.
+        // Patch the command field to 43999 and fix the CRC.
         let len = bytes[1] as usize;
-        bytes[10 + 28..10 + 30].copy_from_slice(&43999u16.to_le_bytes());
-        let crc = mavlink_core::calculate_crc(&bytes[1..10 + len], MavMessage::extra_crc(76));
+        let at = 10 + layout::COMMAND;
+        bytes[at..at + 2].copy_from_slice(&43999u16.to_le_bytes());
+        let crc = mavlink_core::calculate_crc(
+            &bytes[1..10 + len],
+            MavMessage::extra_crc(COMMAND_LONG_DATA::ID),
+        );
         bytes[10 + len..12 + len].copy_from_slice(&crc.to_le_bytes());
         let f = frames(&bytes).remove(0).unwrap();
         assert!(f.parse().is_err());
@@ -454,7 +505,10 @@ mod tests {
         let mut b = encode(1, 1, 0, &cmd_long(MavCmd::MAV_CMD_DO_SET_MODE));
         let last = b.len() - 1;
         b[last] ^= 0xFF;
-        assert!(matches!(frames(&b)[0], Err(FrameError::Checksum(76))));
+        assert!(matches!(
+            frames(&b)[0],
+            Err(FrameError::Checksum(COMMAND_LONG_DATA::ID))
+        ));
         let b = encode(1, 1, 0, &cmd_long(MavCmd::MAV_CMD_DO_SET_MODE));
         assert!(matches!(
             frames(&b[..b.len() - 3])[0],
@@ -473,7 +527,10 @@ mod tests {
     fn unknown_command_ack_is_a_valid_frame() {
         let b = encode_unknown_command_ack(1, 1, 5, 43999, 3, (255, 190));
         let f = frames(&b).remove(0).unwrap();
-        assert_eq!((f.msgid, f.sysid, f.compid, f.seq), (77, 1, 1, 5));
+        assert_eq!(
+            (f.msgid, f.sysid, f.compid, f.seq),
+            (COMMAND_ACK_DATA::ID, 1, 1, 5)
+        );
         assert_eq!(&f.payload()[..3], &[0xDF, 0xAB, 3]);
         assert_eq!((f.payload()[8], f.payload()[9]), (255, 190));
         // A known command id encoded the same way parses as the typed ACK.
@@ -497,5 +554,78 @@ mod tests {
         let f = frames(&encode(255, 190, 0, &item)).remove(0).unwrap();
         assert_eq!(f.raw_mission_item(), Some((4, 5004, 1)));
         assert_eq!(f.parse().unwrap(), item);
+    }
+
+    /// The raw offsets against the generated encoder: every field they read, given a value no
+    /// other field has, comes back from a frame it wrote.
+    #[test]
+    #[allow(deprecated)]
+    fn raw_offsets_match_the_dialect() {
+        let long = MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            param1: 1.0,
+            param2: 2.0,
+            param3: 3.0,
+            param4: 4.0,
+            param5: 5.0,
+            param6: 6.0,
+            param7: 7.0,
+            command: MavCmd::MAV_CMD_GUIDED_CHANGE_SPEED,
+            target_system: 8,
+            target_component: 9,
+            confirmation: 10,
+        });
+        let int = MavMessage::COMMAND_INT(COMMAND_INT_DATA {
+            param1: 1.0,
+            param2: 2.0,
+            param3: 3.0,
+            param4: 4.0,
+            x: -5,
+            y: 6,
+            z: 7.0,
+            command: MavCmd::MAV_CMD_GUIDED_CHANGE_ALTITUDE,
+            target_system: 8,
+            target_component: 9,
+            frame: MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT,
+            current: 1,
+            autocontinue: 1,
+        });
+        for (m, command, x) in [(long, 43000, 5.0), (int, 43001, -5.0)] {
+            let f = frames(&encode(1, 1, 0, &m)).remove(0).unwrap();
+            assert_eq!(f.raw_command(), Some((command, 8, 9)));
+            assert_eq!(f.raw_target(), Some((8, 9)));
+            assert_eq!(
+                f.raw_command_params(),
+                Some([1.0, 2.0, 3.0, 4.0, x, 6.0, 7.0])
+            );
+            assert_eq!(f.raw_mission_item(), None);
+        }
+        let int_item = MavMessage::MISSION_ITEM_INT(MISSION_ITEM_INT_DATA {
+            seq: 11,
+            command: MavCmd::MAV_CMD_NAV_WAYPOINT,
+            target_system: 12,
+            target_component: 13,
+            frame: MavFrame::MAV_FRAME_GLOBAL_INT,
+            current: 1,
+            autocontinue: 1,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_RALLY,
+            ..Default::default()
+        });
+        let item = MavMessage::MISSION_ITEM(MISSION_ITEM_DATA {
+            seq: 11,
+            command: MavCmd::MAV_CMD_NAV_WAYPOINT,
+            target_system: 12,
+            target_component: 13,
+            frame: MavFrame::MAV_FRAME_GLOBAL,
+            current: 1,
+            autocontinue: 1,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_RALLY,
+            ..Default::default()
+        });
+        for m in [int_item, item] {
+            let f = frames(&encode(1, 1, 0, &m)).remove(0).unwrap();
+            assert_eq!(f.raw_mission_item(), Some((11, 16, 2)));
+            assert_eq!(f.raw_target(), Some((12, 13)));
+            assert_eq!(f.raw_command(), None);
+        }
     }
 }

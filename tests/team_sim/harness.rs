@@ -26,7 +26,7 @@ use cotiming_sitl::mission::Peer;
 use cotiming_sitl::sim::DT;
 use cotiming_sitl::vehicle::{Dest, Reply, Start, Vehicle};
 use cotiming_sitl::wind::Wind;
-use mavlink_core::Message as _;
+use mavlink_core::{Message as _, MessageData};
 
 pub const ORIGIN: [f64; 3] = [40.2338, -111.6585, 1387.0];
 pub const EPOCH_US: u64 = 1_800_000_000_000_000;
@@ -587,7 +587,8 @@ impl Sim {
                     Effect::Autopilot(bytes) => {
                         for f in frame::frames(&bytes).into_iter().flatten() {
                             if f.raw_command().is_some_and(|c| {
-                                f.msgid == 75 && c.0 == MavCmd::MAV_CMD_GUIDED_CHANGE_HEADING as u16
+                                f.msgid == COMMAND_INT_DATA::ID
+                                    && c.0 == MavCmd::MAV_CMD_GUIDED_CHANGE_HEADING as u16
                             }) {
                                 self.seen[i].setpoints.push(self.t);
                             }

@@ -12,12 +12,13 @@
 use cotiming_mav::dialect::cotiming::*;
 use cotiming_mav::frame::Frame;
 use cotiming_mav::signing::{Check, Key, Signing};
+use mavlink_core::MessageData;
 
 use super::{Dest, Msgs, Vehicle};
 use crate::mission::Peer;
 
 /// RADIO_STATUS and RADIO: ArduPilot takes them unsigned on a signed link.
-const UNSIGNED_OK: [u32; 2] = [109, 166];
+const UNSIGNED_OK: [u32; 2] = [RADIO_STATUS_DATA::ID, RADIO_DATA::ID];
 
 impl Vehicle {
     /// Signs with `key` from now on (None: unsigned, the default).

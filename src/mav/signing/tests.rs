@@ -1,6 +1,7 @@
 use super::*;
 use crate::dialect::cotiming::{HEARTBEAT_DATA, MavMessage};
 use crate::frame;
+use mavlink_core::MessageData;
 
 const EPOCH: f64 = 1_800_000_000.0;
 
@@ -23,7 +24,7 @@ fn a_signed_frame_is_still_a_frame_and_passes_the_check_once() {
     let mut rx = Signing::new(key(7), 0, EPOCH);
     let signed = tx.sign(1.0, &beat(2, 0));
     let frames = frame::frames(&signed);
-    assert!(matches!(frames.as_slice(), [Ok(f)] if f.sysid == 2 && f.msgid == 0));
+    assert!(matches!(frames.as_slice(), [Ok(f)] if f.sysid == 2 && f.msgid == HEARTBEAT_DATA::ID));
     assert_eq!(signed.len(), beat(2, 0).len() + 13);
     assert_eq!(rx.check(1.0, &signed), Check::Good);
     // The same bytes again: a replay.
