@@ -289,8 +289,8 @@ fn a_team_link_flood_leaves_the_tracker_its_rate() {
 /// `THREAT_ROUND_GAP_S` (around all reported by then), and the team still arrives.
 #[test]
 fn a_stream_of_threat_reports_is_bounded_and_said() {
+    use cotiming::daemon::flight::MAX_REPORTED_THREATS;
     use cotiming::daemon::flight::THREAT_ROUND_GAP_S;
-    use cotiming::daemon::flight::rounds::MAX_REPORTED_THREATS;
     let (mut sim, sc) = paper_sim("simultaneous", Net::new(44, 0.0, 0.0, 0.01));
     start_and_agree(&mut sim, "threat stream");
     sim.run_for(10.0);

@@ -326,7 +326,7 @@ fn without_ids_new_missions_and_pop_up_threats_are_still_seen() {
 /// guard takes it for a clock fault, not for the end of the mission.
 #[test]
 fn forged_position_reports_change_nothing() {
-    use cotiming::daemon::guidance::pilot::Phase;
+    use cotiming::daemon::guidance::pilot::Progress;
     use cotiming_mav::dialect::cotiming::{GLOBAL_POSITION_INT_DATA, MavCmd, MavMessage};
     let (mut sim, sc) = paper_sim("simultaneous", Net::new(1, 0.0, 0.0, 0.01));
     sim.command(0, MavCmd::MAV_CMD_MISSION_START);
@@ -348,8 +348,8 @@ fn forged_position_reports_change_nothing() {
         sim.run_for(1.0);
     }
     assert!(matches!(
-        sim.node(1).flight().pilot().phase(),
-        Phase::Flying
+        sim.node(1).flight().pilot().progress(),
+        Progress::Flying
     ));
     assert!(
         sim.seen[1]

@@ -12,7 +12,7 @@
 use std::net::SocketAddr;
 
 use cotiming::daemon::config::DaemonConfig;
-use cotiming::daemon::guidance::pilot::Phase;
+use cotiming::daemon::guidance::pilot::Progress;
 use cotiming::daemon::node::{Effect, Node};
 use cotiming::daemon::planning::{Candidates, PlanningError};
 use cotiming::offline::scenario::Scenario;
@@ -848,8 +848,8 @@ impl Sim {
     pub fn all_arrived(&self) -> bool {
         self.nodes.iter().flatten().all(|n| {
             matches!(
-                n.flight().pilot().phase(),
-                Phase::Arrived(_) | Phase::Missed { .. }
+                n.flight().pilot().progress(),
+                Progress::Arrived(_) | Progress::Missed { .. }
             )
         })
     }

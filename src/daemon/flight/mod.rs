@@ -11,18 +11,32 @@
 //! coordination function, flies the new decision) whenever the world, the parameters or the
 //! team change, or it falls too far behind.
 
+mod ending;
+mod freshness;
+pub mod phase;
 pub mod resume;
-pub mod rounds;
+mod rounds;
+mod start;
 mod status;
+mod surroundings;
 mod tracking;
 
 use std::sync::Arc;
+
+pub use ending::{END_RETRY_S, END_TRIES};
+use freshness::Freshness;
+pub use freshness::TEL_STALE_S;
+use phase::{Phase, Starting};
+use rounds::Rounds;
+use status::Reporting;
+pub use surroundings::MAX_REPORTED_THREATS;
+use surroundings::Surroundings;
 
 use crate::daemon::autopilot::stores::Stores;
 use crate::daemon::autopilot::telemetry::Telemetry;
 use crate::daemon::config::Airframe;
 use crate::daemon::flight::resume::Resume;
-use crate::daemon::guidance::pilot::{self, Action, Flown, Phase, Pilot};
+use crate::daemon::guidance::pilot::{self, Action, Flown, Pilot, Progress};
 use crate::daemon::guidance::tracker::{Measured, TrackerConfig};
 use crate::daemon::params::{self, CoopParams};
 use crate::daemon::planning::world::{self, World};
@@ -51,14 +65,8 @@ pub const RETRY_FAST_S: f64 = 3.0;
 /// (or a forger, on an unsigned team link) reporting a threat every 100 ms kept the team
 /// re-agreeing ten times a second.
 pub const THREAT_ROUND_GAP_S: f64 = 5.0;
-/// Telemetry older than this (wall s) is stale: the UAV cannot plan from it (it keeps its plan
-/// and time in a round) nor join a mission.
-pub const TEL_STALE_S: f64 = 2.0;
 /// A MISSION_START waiting for the stores to be read again fails after this long (wall s).
 pub const START_REFRESH_S: f64 = 10.0;
-/// The end-of-mission mode is asked for this many times, this far apart (vehicle s).
-pub const END_TRIES: u32 = 3;
-pub const END_RETRY_S: f64 = 2.0;
 /// How long a hold lasts at most (vehicle s): far longer than any agreement.
 pub const HOLD_S: f64 = 1800.0;
 /// Airspeed kept in hand beyond the wind when narrowing the planning speeds (m/s): the
@@ -116,106 +124,26 @@ pub enum Out {
     InMission(bool),
 }
 
-#[derive(Debug, Clone, Copy, PartialEq)]
-enum Mission {
-    Idle,
-    /// In a team mission; `ts_min` bounds Ts (COOP_TS_MIN after its start).
-    Active {
-        ts_min: Option<f64>,
-        arrived: bool,
-    },
-}
-
-/// This member's work on the current round.
-#[derive(Debug, Clone)]
-struct RoundWork {
-    mission: u32,
-    round: u32,
-    /// Wall time the round began here.
-    started: f64,
-    /// A planning job running for it: (id, wall time asked).
-    job: Option<(u64, f64)>,
-    candidates: Option<Candidates>,
-    /// Published a fixed arrival (arrived, or too close to change).
-    fixed: bool,
-}
-
-/// Vehicle seconds per wall second (the simulator's speedup; 1 in flight), estimated from the
-/// telemetry's time against the wall clock.
-#[derive(Debug, Clone, Copy)]
-struct ClockRate {
-    rate: f64,
-    sample: Option<(f64, f64)>,
-}
-
-impl ClockRate {
-    fn observe(&mut self, vehicle: f64, wall: f64) {
-        match self.sample {
-            Some((v, w)) if wall - w >= 0.5 => {
-                let r = (vehicle - v) / (wall - w);
-                if r.is_finite() && r > 0.0 {
-                    self.rate = 0.5 * self.rate + 0.5 * r;
-                }
-                self.sample = Some((vehicle, wall));
-            }
-            None => self.sample = Some((vehicle, wall)),
-            _ => {}
-        }
-    }
-}
-
+/// The mission of one UAV in its team (see the module's documentation).
 pub struct Flight {
     cfg: FlightConfig,
     params: CoopParams,
-    stores: Option<Arc<Stores>>,
-    in_sync: bool,
-    /// The world from this autopilot's stores, and with teammates' reported threats added.
-    own: Option<World>,
-    reported: Vec<(V2, f64)>,
-    world: Option<World>,
-    tel: Option<Telemetry>,
-    clock: ClockRate,
-    mission: Mission,
-    /// Someone else took the vehicle out of GUIDED: out of the team until the next start.
-    paused: bool,
+    /// Where the flight is in a mission; each phase owns its data.
+    phase: Phase,
+    /// The autopilot's stores and the world built from them.
+    known: Surroundings,
+    /// The latest telemetry and its freshness.
+    fresh: Freshness,
     team: Team,
     pilot: Pilot,
     plan_id: u16,
-    work: Option<RoundWork>,
-    next_job: u64,
-    resume: Option<Resume>,
-    last_status: f64,
-    last_ack_warning: f64,
+    /// This member's part in the team's rounds.
+    rounds: Rounds,
+    /// What has been told, and when.
+    reporting: Reporting,
+    /// The vehicle was seen in GUIDED since the daemon last asked for it (until then, a
+    /// report of the mode it had is not someone else taking the vehicle back).
     saw_guided: bool,
-    retry_at: Option<f64>,
-    /// Rounds for teammates' threat reports: when the last began, and the one waiting for
-    /// [`THREAT_ROUND_GAP_S`] to pass (vehicle s).
-    threat_round_at: f64,
-    threat_round_due: Option<f64>,
-    behind_since: Option<f64>,
-    last_behind: f64,
-    /// Wall seconds planning and agreeing took last (moving averages).
-    plan_wall: f64,
-    agree_wall: f64,
-    /// Grows when agreements come too late for their start.
-    lead_boost: f64,
-    clock_warned: bool,
-    /// The world changed while the stores were downloading: a round is due once they are in.
-    round_when_synced: bool,
-    /// Wall time of the latest telemetry, and whether it is older than TEL_STALE_S.
-    tel_wall: f64,
-    tel_stale: bool,
-    /// A MISSION_START answered IN_PROGRESS while the stores are read again: who asked, and
-    /// when (wall s).
-    start_pending: Option<((u8, u8), f64)>,
-    /// Told the shell whether a mission is in progress.
-    said_in_mission: bool,
-    /// The end-of-mission mode asked for and not yet seen: (mode, name, tries, next try at,
-    /// vehicle s).
-    end: Option<(u32, &'static str, u32, f64)>,
-    /// The autopilot restarted mid-mission: hold and re-agree from the first position report
-    /// of the new boot.
-    replan_on_fix: bool,
 }
 
 impl Flight {
@@ -232,46 +160,26 @@ impl Flight {
                 r.plan_id
             );
         }
+        let idle = Phase::Idle { paused: false };
         Flight {
             team: Team::new(cfg.system_id, mask),
             plan_id: resume.as_ref().map_or(0, |r| r.plan_id),
+            phase: match resume {
+                Some(r) => Phase::Starting(Box::new(Starting {
+                    resume: Some(r),
+                    command: None,
+                    before: idle,
+                })),
+                None => idle,
+            },
             cfg,
             params,
-            stores: None,
-            in_sync: false,
-            own: None,
-            reported: Vec::new(),
-            world: None,
-            tel: None,
-            clock: ClockRate {
-                rate: 1.0,
-                sample: None,
-            },
-            mission: Mission::Idle,
-            paused: false,
+            known: Surroundings::default(),
+            fresh: Freshness::new(),
             pilot: Pilot::new(tcfg),
-            work: None,
-            next_job: 0,
-            resume,
-            last_status: f64::NEG_INFINITY,
-            last_ack_warning: f64::NEG_INFINITY,
+            rounds: Rounds::new(),
+            reporting: Reporting::new(),
             saw_guided: false,
-            retry_at: None,
-            threat_round_at: f64::NEG_INFINITY,
-            threat_round_due: None,
-            behind_since: None,
-            last_behind: f64::NEG_INFINITY,
-            plan_wall: 0.01,
-            agree_wall: 0.05,
-            lead_boost: 1.0,
-            clock_warned: false,
-            round_when_synced: false,
-            tel_wall: f64::NEG_INFINITY,
-            tel_stale: false,
-            start_pending: None,
-            said_in_mission: false,
-            end: None,
-            replan_on_fix: false,
         }
     }
 
@@ -284,12 +192,17 @@ impl Flight {
     }
 
     pub fn world(&self) -> Option<&World> {
-        self.world.as_ref()
+        self.known.world.as_ref()
+    }
+
+    /// Where the flight is in a mission.
+    pub fn phase(&self) -> &Phase {
+        &self.phase
     }
 
     /// The vehicle's time now (s, absolute), from the latest telemetry.
     fn now_v(&self) -> Option<f64> {
-        self.tel.map(|t| t.m.t)
+        self.fresh.now_v()
     }
 
     fn say(&mut self, out: &mut Vec<Out>, severity: MavSeverity, text: String) {
@@ -375,9 +288,9 @@ impl Flight {
     /// flight is not a reason to leave the team); to join one it also needs the stores in
     /// step with the autopilot and, in a team, an absolute clock.
     fn update_ready(&mut self) {
-        let clock_ok = self.team.solo() || self.tel.is_some_and(|t| t.absolute);
-        let base = self.tel.is_some() && self.world.is_some() && !self.paused;
-        let joinable = self.in_sync && clock_ok && !self.tel_stale;
+        let clock_ok = self.team.solo() || self.fresh.tel.is_some_and(|t| t.absolute);
+        let base = self.fresh.tel.is_some() && self.known.world.is_some() && !self.phase.paused();
+        let joinable = self.known.in_sync && clock_ok && !self.fresh.stale();
         self.team.set_ready(base && (self.in_mission() || joinable));
     }
 
@@ -394,147 +307,6 @@ impl Flight {
         )
     }
 
-    /// The world from the stores and parameters, with teammates' reported threats; a problem
-    /// is said, and the last good world (and plan) stays. `true` when the world changed.
-    fn rebuild_world(&mut self, out: &mut Vec<Out>) -> bool {
-        if let Some(s) = self.stores.clone() {
-            match world::build(
-                &self.cfg.frame,
-                &s.mission,
-                &s.fence,
-                s.skip_home,
-                self.params.get(params::ACC_RAD),
-            ) {
-                Ok(w) => {
-                    for note in &w.ignored {
-                        tracing::info!("{note}");
-                    }
-                    self.own = Some(w);
-                }
-                Err(world::WorldError::NoTarget) if s.mission.is_empty() => {
-                    tracing::info!("no mission on the autopilot yet");
-                }
-                Err(e) => {
-                    let keep = if self.pilot.flown().is_some() {
-                        "; keeping the current plan"
-                    } else {
-                        ""
-                    };
-                    self.say(
-                        out,
-                        MavSeverity::MAV_SEVERITY_ERROR,
-                        format!("mission/fence rejected: {e}{keep}"),
-                    );
-                }
-            }
-        }
-        let Some(mut w) = self.own.clone() else {
-            return false;
-        };
-        for &(c, r) in &self.reported {
-            let known = w
-                .keep_out
-                .iter()
-                .any(|&(k, kr)| (k - c).norm() < 1.0 && (kr - r).abs() < 1.0);
-            let at_target = (c - w.target.pos).norm() <= r;
-            if !known && !at_target {
-                w.threats.push(c);
-                w.keep_out.push((c, r));
-            }
-        }
-        let changed = self.world.as_ref() != Some(&w);
-        self.world = Some(w);
-        self.update_ready();
-        changed
-    }
-
-    /// New stores from the autopilot. In a mission, new exclusion circles are reported to the
-    /// team, and a changed world starts a new round.
-    pub fn on_stores(&mut self, now: f64, stores: Arc<Stores>) -> Vec<Out> {
-        let mut out = Vec::new();
-        let before: Vec<(V2, f64)> = self.own.as_ref().map_or(Vec::new(), |w| w.keep_out.clone());
-        self.stores = Some(stores.clone());
-        let changed = self.rebuild_world(&mut out);
-        if changed && self.in_mission() {
-            let popped = self.new_circles(&stores, &before);
-            if !popped.is_empty() {
-                let n = popped.len();
-                let mut ev = Vec::new();
-                self.team.report_threats(now, &popped, &mut ev);
-                self.handle(now, ev, &mut out);
-                if !self.team.solo() {
-                    tracing::info!("reported {n} new threat(s) to the team");
-                }
-            }
-            if let Mission::Active { arrived: true, .. } = self.mission {
-                // This UAV's part is flown: a new mission is flown when it is started, not
-                // because it was uploaded (teammates still flying re-agree on what was
-                // reported to them, with this UAV's arrival fixed).
-                self.say(
-                    &mut out,
-                    MavSeverity::MAV_SEVERITY_INFO,
-                    "mission or fence changed after the arrival: MISSION_START flies it".into(),
-                );
-            } else {
-                self.say(
-                    &mut out,
-                    MavSeverity::MAV_SEVERITY_INFO,
-                    "mission or fence changed: re-agreeing".into(),
-                );
-                // The round starts once the stores are in step with the autopilot (at once
-                // when they are already), so it plans against what the autopilot holds.
-                if self.in_sync {
-                    self.new_round(now, &mut out);
-                } else {
-                    self.round_when_synced = true;
-                }
-            }
-        }
-        self.try_resume(now, &mut out);
-        out
-    }
-
-    /// Exclusion circles of `stores` that were not among the keep-outs `before`.
-    fn new_circles(&self, stores: &Stores, before: &[(V2, f64)]) -> Vec<Circle> {
-        let mut v = Vec::new();
-        for it in &stores.fence {
-            if it.command != MavCmd::MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION {
-                continue;
-            }
-            let Ok(c) = world::local(&self.cfg.frame, it.x, it.y) else {
-                continue;
-            };
-            let r = it.param1 as f64;
-            if !before
-                .iter()
-                .any(|&(k, kr)| (k - c).norm() < 1.0 && (kr - r).abs() < 1.0)
-            {
-                v.push(Circle {
-                    lat_e7: it.x,
-                    lon_e7: it.y,
-                    radius: it.param1,
-                });
-            }
-        }
-        v
-    }
-
-    pub fn on_in_sync(&mut self, now: f64, in_sync: bool) -> Vec<Out> {
-        self.in_sync = in_sync;
-        self.update_ready();
-        let mut out = Vec::new();
-        if in_sync && std::mem::take(&mut self.round_when_synced) && self.in_mission() {
-            self.new_round(now, &mut out);
-        }
-        if in_sync {
-            if let Some((from, _)) = self.start_pending.take() {
-                self.mission_start_now(now, from, &mut out);
-            }
-        }
-        self.try_resume(now, &mut out);
-        out
-    }
-
     /// New parameters (one changed): COOP_TEAM changes the team; in a mission every other
     /// change but COOP_TIMING (documentation) starts a new round.
     pub fn on_params(&mut self, now: f64, p: CoopParams, changed: usize) -> Vec<Out> {
@@ -548,9 +320,10 @@ impl Flight {
         out
     }
 
-    /// Whether a team mission is being flown (agreed or being agreed).
+    /// Whether a team mission is being flown (being agreed, flown, or arrived: an arrived
+    /// member's time is fixed in the team's later rounds).
     pub fn in_mission(&self) -> bool {
-        matches!(self.mission, Mission::Active { .. })
+        self.phase.in_mission()
     }
 
     /// A command addressed to this daemon: MISSION_START starts (or joins) the team mission;
@@ -580,32 +353,16 @@ impl Flight {
         out
     }
 
-    /// Time passing (wall): the team's heartbeat, re-sends and membership.
+    /// Time passing (wall): a start that waited too long for the stores, the team's
+    /// heartbeat, re-sends and membership.
     pub fn tick(&mut self, now: f64) -> Vec<Out> {
         let mut out = Vec::new();
-        if let Some((from, since)) = self.start_pending {
-            if now - since > START_REFRESH_S {
-                self.start_pending = None;
-                self.ack(
-                    &mut out,
-                    from,
-                    MavCmd::MAV_CMD_MISSION_START,
-                    MavResult::MAV_RESULT_FAILED,
-                );
-                self.say(
-                    &mut out,
-                    MavSeverity::MAV_SEVERITY_WARNING,
-                    format!("mission start failed: the mission and fence could not be read again in {START_REFRESH_S:.0} s"),
-                );
-            }
+        self.start_timeout(now, &mut out);
+        if self.in_mission() != self.reporting.said_in_mission {
+            self.reporting.said_in_mission = self.in_mission();
+            out.push(Out::InMission(self.reporting.said_in_mission));
         }
-        if self.in_mission() != self.said_in_mission {
-            self.said_in_mission = self.in_mission();
-            out.push(Out::InMission(self.said_in_mission));
-        }
-        let stale = self.tel.is_some() && now - self.tel_wall > TEL_STALE_S;
-        if stale != self.tel_stale {
-            self.tel_stale = stale;
+        if self.fresh.tick(now) {
             self.update_ready();
         }
         let mut ev = Vec::new();
@@ -623,76 +380,16 @@ impl Flight {
         out
     }
 
-    /// After a restart with a mission in flight: once world and telemetry are back, fly the
-    /// stored plan on and take part in the team again (a new round if the mission or fence
-    /// changed meanwhile, or the plan cannot be read back).
-    fn try_resume(&mut self, now: f64, out: &mut Vec<Out>) {
-        let Some(r) = self.resume.clone() else { return };
-        let (Some(w), Some(stores), Some(tel)) =
-            (self.world.clone(), self.stores.clone(), self.tel)
-        else {
-            return;
-        };
-        if !self.in_sync {
-            return;
-        }
-        self.resume = None;
-        self.paused = false;
-        self.update_ready();
-        self.mission = Mission::Active {
-            ts_min: r.ts_min,
-            arrived: false,
-        };
-        self.team.resume(r.team_mission, r.round);
-        match r.plan() {
-            Ok(plan) => {
-                self.say(
-                    out,
-                    MavSeverity::MAV_SEVERITY_NOTICE,
-                    format!("resuming plan {} after a restart", r.plan_id),
-                );
-                self.pilot.fly(Flown {
-                    id: r.plan_id,
-                    plan,
-                    target: w.target.pos,
-                    radius: w.target.radius,
-                    hold: false,
-                });
-                self.set_guided(out);
-                self.target_altitude(out, &w.target);
-                if stores.mission_id != r.mission_id || stores.fence_id != r.fence_id {
-                    self.say(
-                        out,
-                        MavSeverity::MAV_SEVERITY_INFO,
-                        "mission or fence changed meanwhile: re-agreeing".into(),
-                    );
-                    self.new_round(now, out);
-                }
-                self.status(out);
-            }
-            Err(e) => {
-                self.say(
-                    out,
-                    MavSeverity::MAV_SEVERITY_WARNING,
-                    format!("resuming after a restart: stored plan unusable ({e}); re-agreeing"),
-                );
-                self.hold_here(&tel.m);
-                self.set_guided(out);
-                self.new_round(now, out);
-            }
-        }
-    }
-
     /// The lead (vehicle s) of a round's plan: enough for planning and agreeing at the
     /// vehicle's clock rate, three times over, and never less than [`REPLAN_LEAD_S`].
     fn lead(&self) -> f64 {
-        let wall = self.plan_wall
+        let wall = self.rounds.plan_wall
             + if self.team.solo() {
                 0.0
             } else {
-                self.agree_wall
+                self.rounds.agree_wall
             };
-        REPLAN_LEAD_S.max(3.0 * wall * self.clock.rate) * self.lead_boost
+        REPLAN_LEAD_S.max(3.0 * wall * self.fresh.clock.rate) * self.rounds.lead_boost
     }
 }
 

@@ -1,18 +1,11 @@
-//! The flight's part in the team's rounds: starting or joining the mission, planning this
+//! The flight's part in the team's rounds: joining a teammate's mission, planning this
 //! member's function when a round begins (from where it will be, on the plan it flies now),
-//! publishing it, and flying what the team agrees.
+//! publishing it, and flying what the team agrees. A round under way is the Agreeing phase;
+//! its agreement (or failure) settles it into Flying.
 
 use super::*;
 use cotiming_core::cf::Piece;
 use cotiming_core::team::{Agreement, Event, Offer, list};
-
-/// Teammates' pop-up threats kept (for as long as the daemon runs): each is planned around,
-/// so without a bound a teammate gone wrong (or a forger on an unsigned team) could grow the
-/// world, and every plan's time, without end. The paper's field has 33 threats.
-pub const MAX_REPORTED_THREATS: usize = 256;
-
-/// Without a fence area, a reported threat this far (m) beyond the target is ignored.
-pub const FAR_THREAT_M: f64 = 50_000.0;
 
 /// An aircraft further than this from where its plan has it (seconds of the plan's speed,
 /// along and across together) is off the plan: a re-plan starts from where it really is,
@@ -26,118 +19,72 @@ fn us(t: f64) -> u64 {
     (t * 1e6).round().max(0.0) as u64
 }
 
+/// A planning job running for a round.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Job {
+    pub id: u64,
+    /// When it was asked for (wall s).
+    pub asked: f64,
+}
+
+/// This member's work on the current round.
+#[derive(Debug, Clone)]
+pub(super) struct RoundWork {
+    pub mission: u32,
+    pub round: u32,
+    /// Wall time the round began here.
+    pub started: f64,
+    pub job: Option<Job>,
+    pub candidates: Option<Candidates>,
+    /// Published a fixed arrival (arrived, or too close to change).
+    pub fixed: bool,
+}
+
+/// The rounds as this member takes part in them: its work on the current one, how long
+/// planning and agreeing took (the lead of the next), and when the next is due for a reason
+/// of its own (a retry, threats reported, falling behind).
+#[derive(Debug, Clone)]
+pub(super) struct Rounds {
+    pub work: Option<RoundWork>,
+    pub next_job: u64,
+    /// Wall seconds planning and agreeing took last (moving averages).
+    pub plan_wall: f64,
+    pub agree_wall: f64,
+    /// Grows when agreements come too late for their start.
+    pub lead_boost: f64,
+    /// A round again then (vehicle s): after one that failed, or a plan entering a keep-out.
+    pub retry_at: Option<f64>,
+    /// Rounds for teammates' threat reports: when the last began, and the one waiting for
+    /// [`THREAT_ROUND_GAP_S`] to pass (vehicle s).
+    pub threat_round_at: f64,
+    pub threat_round_due: Option<f64>,
+    /// Falling behind the plan beyond recovery since then, and when it last made the team
+    /// re-agree (vehicle s).
+    pub behind_since: Option<f64>,
+    pub last_behind: f64,
+    /// The world changed while the stores were downloading: a round is due once they are in.
+    pub when_synced: bool,
+}
+
+impl Rounds {
+    pub fn new() -> Rounds {
+        Rounds {
+            work: None,
+            next_job: 0,
+            plan_wall: 0.01,
+            agree_wall: 0.05,
+            lead_boost: 1.0,
+            retry_at: None,
+            threat_round_at: f64::NEG_INFINITY,
+            threat_round_due: None,
+            behind_since: None,
+            last_behind: f64::NEG_INFINITY,
+            when_synced: false,
+        }
+    }
+}
+
 impl Flight {
-    /// MISSION_START: refused with the reason while the daemon cannot take part; otherwise
-    /// accepted, and the team mission is started (or, when one is in progress, it is kept:
-    /// a repeated start changes nothing).
-    pub(super) fn mission_start(&mut self, now: f64, from: (u8, u8), out: &mut Vec<Out>) {
-        let command = MavCmd::MAV_CMD_MISSION_START;
-        let polled = self.stores.as_ref().is_some_and(|s| s.polled);
-        let why = if self.tel.is_none() {
-            Some("no telemetry from the vehicle yet")
-        } else if self.stores.is_none() || (!self.in_sync && !polled) {
-            Some("mission and fence still downloading")
-        } else {
-            None
-        };
-        if let Some(text) = why {
-            self.ack(
-                out,
-                from,
-                command,
-                MavResult::MAV_RESULT_TEMPORARILY_REJECTED,
-            );
-            let text = format!("mission start refused: {text}");
-            self.say(out, MavSeverity::MAV_SEVERITY_WARNING, text);
-            return;
-        }
-        if let Mission::Active { arrived: false, .. } = self.mission {
-            self.ack(out, from, command, MavResult::MAV_RESULT_ACCEPTED);
-            self.say(
-                out,
-                MavSeverity::MAV_SEVERITY_INFO,
-                format!(
-                    "mission start: team mission {} already in progress (round {})",
-                    self.team.mission(),
-                    self.team.round()
-                ),
-            );
-            return;
-        }
-        // An autopilot that gives no ids for its stores (ArduPilot): they are read again first,
-        // so a mission uploaded a moment ago is the one flown; the final answer follows.
-        if polled {
-            if self.start_pending.is_none() {
-                self.start_pending = Some((from, now));
-                self.say(
-                    out,
-                    MavSeverity::MAV_SEVERITY_INFO,
-                    "mission start: reading the mission and fence again".into(),
-                );
-                out.push(Out::RefreshStores);
-            }
-            self.ack(out, from, command, MavResult::MAV_RESULT_IN_PROGRESS);
-            return;
-        }
-        self.mission_start_now(now, from, out);
-    }
-
-    /// The start itself, with the stores known to be the autopilot's: refused (DENIED, with the
-    /// reason) without a usable target or, in a team, an absolute clock.
-    pub(super) fn mission_start_now(&mut self, now: f64, from: (u8, u8), out: &mut Vec<Out>) {
-        let command = MavCmd::MAV_CMD_MISSION_START;
-        let why = match self.tel {
-            _ if self.world.is_none() => Some("no usable mission target (see earlier errors)"),
-            Some(t) if !t.absolute && !self.team.solo() => Some(
-                "no absolute clock: the vehicle's SYSTEM_TIME has no unix time (no GPS fix?), and a team mission compares times",
-            ),
-            _ => None,
-        };
-        if let Some(text) = why {
-            self.ack(out, from, command, MavResult::MAV_RESULT_DENIED);
-            let text = format!("mission start refused: {text}");
-            self.say(out, MavSeverity::MAV_SEVERITY_WARNING, text);
-            return;
-        }
-        self.ack(out, from, command, MavResult::MAV_RESULT_ACCEPTED);
-        let Some(tel) = self.tel else { return };
-        if !tel.absolute && !self.clock_warned {
-            self.clock_warned = true;
-            self.say(
-                out,
-                MavSeverity::MAV_SEVERITY_WARNING,
-                "no absolute clock (SYSTEM_TIME has no unix time): timing on the vehicle's boot time".into(),
-            );
-        }
-        self.paused = false;
-        self.resume = None;
-        self.retry_at = None;
-        self.begin(&tel);
-        self.update_ready();
-        self.pilot.forget_last_plan();
-        self.hold_here(&tel.m);
-        self.set_guided(out);
-        // After an arrival the team still counts this member arrived (`begin` leaves that to
-        // the team): so the start is a new mission, not a new round of the one flown, whose
-        // arrived members would join it with their old times.
-        let mut ev = Vec::new();
-        if !self.team.start_mission(now, &mut ev) {
-            self.team.new_round(now, &mut ev);
-        }
-        self.handle(now, ev, out);
-        self.status(out);
-    }
-
-    /// The mission begins here (started or joined): Ts no earlier than COOP_TS_MIN from now.
-    fn begin(&mut self, tel: &Telemetry) {
-        let ts_min = self.params.get(params::TS_MIN);
-        self.mission = Mission::Active {
-            ts_min: (ts_min > 0.0).then_some(tel.m.t + ts_min),
-            arrived: false,
-        };
-        self.update_ready();
-    }
-
     /// What the team machine said.
     pub(super) fn handle(&mut self, now: f64, events: Vec<Event>, out: &mut Vec<Out>) {
         for e in events {
@@ -149,14 +96,15 @@ impl Flight {
                 Event::Joined { mission, by } => {
                     // Idle, or arrived in an earlier mission: this one is new work. Flying an
                     // earlier mission's plan, it keeps it until this one's round re-plans.
-                    let fresh = !matches!(self.mission, Mission::Active { arrived: false, .. });
-                    if let (true, Some(tel)) = (fresh, self.tel) {
+                    let fresh = !self.phase.underway();
+                    if let (true, Some(tel)) = (fresh, self.fresh.tel) {
                         self.say(
                             out,
                             MavSeverity::MAV_SEVERITY_INFO,
                             format!("joining team mission {mission} (started by UAV {by})"),
                         );
-                        self.begin(&tel);
+                        *self.phase.settled_mut() = Phase::Agreeing(self.begin(&tel));
+                        self.update_ready();
                         self.hold_here(&tel.m);
                         self.set_guided(out);
                     }
@@ -214,126 +162,26 @@ impl Flight {
         }
     }
 
-    /// A teammate's pop-up threats: planned around from now on; in a mission, a new round.
-    fn on_threats(&mut self, now: f64, from: u8, circles: &[Circle], out: &mut Vec<Out>) {
-        let mut added = 0;
-        let mut refused = 0;
-        for c in circles {
-            let Ok(p) = world::local(&self.cfg.frame, c.lat_e7, c.lon_e7) else {
-                continue;
-            };
-            let r = c.radius as f64;
-            if !(r.is_finite() && (0.0..cotiming_mav::fence::MAX_KEEP_OUT_RADIUS_M).contains(&r)) {
-                self.say(
-                    out,
-                    MavSeverity::MAV_SEVERITY_WARNING,
-                    format!("UAV {from} reports a threat of radius {r:.0} m: ignored"),
-                );
-                continue;
-            }
-            if let Some(far) = self.far_from_the_area(p, r) {
-                self.say(
-                    out,
-                    MavSeverity::MAV_SEVERITY_WARNING,
-                    format!(
-                        "UAV {from} reports a threat {:.1} km outside the operating area: ignored",
-                        far / 1000.0
-                    ),
-                );
-                continue;
-            }
-            if self
-                .reported
-                .iter()
-                .any(|&(q, qr)| (q - p).norm() < 1.0 && (qr - r).abs() < 1.0)
-            {
-                continue;
-            }
-            if self.reported.len() >= MAX_REPORTED_THREATS {
-                refused += 1;
-                continue;
-            }
-            self.reported.push((p, r));
-            added += 1;
+    /// The round under way is settled (agreed, or failed): Agreeing becomes Flying.
+    fn settle(&mut self) {
+        if let Phase::Agreeing(m) = *self.phase.settled() {
+            *self.phase.settled_mut() = Phase::Flying(m);
         }
-        if refused > 0 {
-            self.say(
-                out,
-                MavSeverity::MAV_SEVERITY_WARNING,
-                format!(
-                    "UAV {from} reports {refused} more threat(s) than the {MAX_REPORTED_THREATS} kept from teammates: ignored"
-                ),
-            );
-        }
-        if added > 0 && self.rebuild_world(out) && self.in_mission() {
-            let due = self.threat_round_at + THREAT_ROUND_GAP_S;
-            // Without telemetry, or with a clock gone back, the gap cannot be measured.
-            let t = self.now_v().filter(|&t| t >= self.threat_round_at);
-            let Some(t) = t.filter(|&t| t < due) else {
-                self.say(
-                    out,
-                    MavSeverity::MAV_SEVERITY_INFO,
-                    format!("UAV {from} reports {added} pop-up threat(s): re-agreeing"),
-                );
-                self.new_round(now, out);
-                self.threat_round_at = self.now_v().unwrap_or(f64::NEG_INFINITY);
-                return;
-            };
-            if self.threat_round_due.is_none() {
-                self.threat_round_due = Some(due);
-                self.say(
-                    out,
-                    MavSeverity::MAV_SEVERITY_NOTICE,
-                    format!(
-                        "UAV {from} reports {added} pop-up threat(s) {:.1} s after the last round for threats: re-agreeing in {:.1} s, around all reported by then",
-                        t - self.threat_round_at,
-                        due - t
-                    ),
-                );
-            }
-        }
-    }
-
-    /// A round for threats reported since the last one, once [`THREAT_ROUND_GAP_S`] has passed.
-    pub(super) fn threat_round_if_due(&mut self, now: f64, t: f64, out: &mut Vec<Out>) {
-        if self
-            .threat_round_due
-            .is_some_and(|due| t >= due || t < self.threat_round_at)
-        {
-            self.threat_round_due = None;
-            if self.in_mission() {
-                self.new_round(now, out);
-                self.threat_round_at = t;
-            }
-        }
-    }
-
-    /// How far a threat disc lies outside where this UAV can fly (the fence's area, or
-    /// [`FAR_THREAT_M`] around the target without one), if it does: such a report cannot change
-    /// a path, and re-agreeing on it would let one bad report move the whole team.
-    fn far_from_the_area(&self, p: V2, r: f64) -> Option<f64> {
-        let own = self.own.as_ref()?;
-        let gap = match own.area {
-            Some(a) => {
-                let dx = (a.min.x - p.x).max(p.x - a.max.x).max(0.0);
-                let dy = (a.min.y - p.y).max(p.y - a.max.y).max(0.0);
-                dx.hypot(dy) - r
-            }
-            None => (p - own.target.pos).norm() - r - FAR_THREAT_M,
-        };
-        (gap > 0.0).then_some(gap)
     }
 
     pub(super) fn new_round(&mut self, now: f64, out: &mut Vec<Out>) {
         // Any round plans in the world as it is now: threats waiting for theirs are in it.
-        self.threat_round_due = None;
+        self.rounds.threat_round_due = None;
         let mut ev = Vec::new();
         self.team.new_round(now, &mut ev);
         self.handle(now, ev, out);
     }
 
     fn need_function(&mut self, now: f64, mission: u32, round: u32, out: &mut Vec<Out>) {
-        self.work = Some(RoundWork {
+        if let Phase::Flying(m) = *self.phase.settled() {
+            *self.phase.settled_mut() = Phase::Agreeing(m);
+        }
+        self.rounds.work = Some(RoundWork {
             mission,
             round,
             started: now,
@@ -341,12 +189,12 @@ impl Flight {
             candidates: None,
             fixed: false,
         });
-        if let Mission::Active { arrived: true, .. } = self.mission {
+        if self.phase.arrived() {
             let at = flown_plan(&self.pilot).map(|p| p.arrival);
             self.publish_fixed(now, at, out);
             return;
         }
-        if self.tel_stale {
+        if self.fresh.stale() {
             // No fresh telemetry (the autopilot link is down): where the aircraft will be is
             // not known, so it keeps its plan and time.
             let at = flown_plan(&self.pilot).map(|p| p.arrival);
@@ -366,7 +214,7 @@ impl Flight {
     /// Plans this member's function for the current round, from where the aircraft will be
     /// `lead` seconds from now on the plan it flies (a straight held if it flies none).
     fn start_job(&mut self, now: f64, out: &mut Vec<Out>) {
-        let (Some(w), Some(tel)) = (self.world.clone(), self.tel) else {
+        let (Some(w), Some(tel)) = (self.known.world.clone(), self.fresh.tel) else {
             return;
         };
         let t_from = tel.m.t + self.lead();
@@ -442,10 +290,10 @@ impl Flight {
                 }
             }
         };
-        self.next_job += 1;
-        let id = self.next_job;
-        if let Some(work) = &mut self.work {
-            work.job = Some((id, now));
+        self.rounds.next_job += 1;
+        let id = self.rounds.next_job;
+        if let Some(work) = &mut self.rounds.work {
+            work.job = Some(Job { id, asked: now });
         }
         out.push(Out::Plan(Box::new(PlanJob {
             id,
@@ -456,18 +304,15 @@ impl Flight {
     }
 
     fn ts_min_us(&self) -> u64 {
-        match self.mission {
-            Mission::Active {
-                ts_min: Some(t), ..
-            } => us(t).max(1),
-            _ => 0,
-        }
+        self.ts_min().map_or(0, |t| us(t).max(1))
     }
 
     /// Publishes a function fixed at `arrival` (arrived, or no time to change): the team's Ts
     /// must fit it. Without an arrival, a function with no pieces (no path).
     fn publish_fixed(&mut self, now: f64, arrival: Option<f64>, out: &mut Vec<Out>) {
-        let Some(work) = &mut self.work else { return };
+        let Some(work) = &mut self.rounds.work else {
+            return;
+        };
         work.fixed = true;
         let (mission, round) = (work.mission, work.round);
         let offer = match arrival {
@@ -506,10 +351,15 @@ impl Flight {
         result: Result<Candidates, PlanningError>,
     ) -> Vec<Out> {
         let mut out = Vec::new();
-        let current = self.work.as_ref().and_then(|w| w.job).filter(|j| j.0 == id);
-        if let Some((_, asked)) = current {
+        let current = self
+            .rounds
+            .work
+            .as_ref()
+            .and_then(|w| w.job)
+            .filter(|j| j.id == id);
+        if let Some(Job { asked, .. }) = current {
             let took = (now - asked).max(0.0);
-            self.plan_wall = 0.5 * self.plan_wall + 0.5 * took;
+            self.rounds.plan_wall = 0.5 * self.rounds.plan_wall + 0.5 * took;
             let ts_min = self.ts_min();
             if let Some(c) = result.as_ref().ok().filter(|c| c.truncated) {
                 self.say(
@@ -538,7 +388,7 @@ impl Flight {
                     self.say(&mut out, MavSeverity::MAV_SEVERITY_CRITICAL, text);
                 }
             }
-            let Some(work) = &mut self.work else {
+            let Some(work) = &mut self.rounds.work else {
                 return out;
             };
             work.job = None;
@@ -576,9 +426,11 @@ impl Flight {
     /// The plan kept (no new one could be made) enters a keep-out ahead: said at CRITICAL, and
     /// the team tries again soon, from further on (the geometry changes as the aircraft flies).
     fn warn_if_entering(&mut self, out: &mut Vec<Out>) {
-        let (Some(p), Some(w), Some(now_v)) =
-            (flown_plan(&self.pilot), self.world.as_ref(), self.now_v())
-        else {
+        let (Some(p), Some(w), Some(now_v)) = (
+            flown_plan(&self.pilot),
+            self.known.world.as_ref(),
+            self.now_v(),
+        ) else {
             return;
         };
         let from = (now_v - p.t0).max(0.0);
@@ -591,27 +443,33 @@ impl Flight {
             RETRY_FAST_S
         );
         self.say(out, MavSeverity::MAV_SEVERITY_CRITICAL, text);
-        self.retry_at = Some(now_v + RETRY_FAST_S);
+        self.rounds.retry_at = Some(now_v + RETRY_FAST_S);
     }
 
     fn ts_min(&self) -> Option<f64> {
-        match self.mission {
-            Mission::Active { ts_min, .. } => ts_min,
-            Mission::Idle => None,
-        }
+        self.phase.mission().and_then(|m| m.ts_min)
     }
 
     fn on_agreed(&mut self, now: f64, a: Agreement, out: &mut Vec<Out>) {
         let me = self.cfg.system_id;
+        let ours = self
+            .rounds
+            .work
+            .as_ref()
+            .is_none_or(|w| (w.mission, w.round) == (a.mission, a.round));
+        if ours {
+            self.settle();
+        }
         let (Some(mine), Some(f)) = (a.assignment(me).copied(), a.function(me).cloned()) else {
             return;
         };
-        if let Some(w) = &self.work {
+        if let Some(w) = &self.rounds.work {
             if (w.mission, w.round) == (a.mission, a.round) {
-                self.agree_wall = 0.5 * self.agree_wall + 0.5 * (now - w.started).max(0.0);
+                self.rounds.agree_wall =
+                    0.5 * self.rounds.agree_wall + 0.5 * (now - w.started).max(0.0);
             }
         }
-        let boot = |t: f64| t - self.tel.map_or(0.0, |t| t.clock_offset);
+        let boot = |t: f64| t - self.fresh.tel.map_or(0.0, |t| t.clock_offset);
         if !self.team.solo() {
             let text = format!(
                 "team round {} agreed (UAVs {}): Ts boot {:.1} s; UAV {me} arrives Ts{:+.1} s (boot {:.1} s)",
@@ -628,11 +486,12 @@ impl Flight {
             return;
         }
         let cands = self
+            .rounds
             .work
             .as_ref()
             .filter(|w| (w.mission, w.round) == (a.mission, a.round))
             .and_then(|w| w.candidates.clone());
-        let (Some(c), Some(w)) = (cands, self.world.clone()) else {
+        let (Some(c), Some(w)) = (cands, self.known.world.clone()) else {
             self.say(
                 out,
                 MavSeverity::MAV_SEVERITY_ERROR,
@@ -657,7 +516,7 @@ impl Flight {
             Ok(p) => {
                 let late = self.now_v().map_or(0.0, |t| t - p.t0);
                 if late > LATE_S {
-                    self.lead_boost = (self.lead_boost * 2.0).min(16.0);
+                    self.rounds.lead_boost = (self.rounds.lead_boost * 2.0).min(16.0);
                     self.say(
                         out,
                         MavSeverity::MAV_SEVERITY_WARNING,
@@ -669,7 +528,7 @@ impl Flight {
                     self.new_round(now, out);
                     return;
                 }
-                self.lead_boost = (self.lead_boost * 0.5).max(1.0);
+                self.rounds.lead_boost = (self.rounds.lead_boost * 0.5).max(1.0);
                 self.fly(now, p, out);
             }
             Err(e) => {
@@ -678,7 +537,7 @@ impl Flight {
                     MavSeverity::MAV_SEVERITY_ERROR,
                     format!("cannot fly the agreed path: {e}; keeping the current plan"),
                 );
-                self.retry_at = self.now_v().map(|t| t + RETRY_S);
+                self.rounds.retry_at = self.now_v().map(|t| t + RETRY_S);
             }
         }
     }
@@ -690,6 +549,7 @@ impl Flight {
         error: &cotiming_core::cm::CmError,
         out: &mut Vec<Out>,
     ) {
+        self.settle();
         let who = if self.team.solo() {
             String::new()
         } else {
@@ -712,7 +572,7 @@ impl Flight {
                 MavSeverity::MAV_SEVERITY_WARNING,
                 format!("back to plan {id} from the hold; trying again in {RETRY_S:.0} s"),
             );
-            self.retry_at = self.now_v().map(|t| t + RETRY_S);
+            self.rounds.retry_at = self.now_v().map(|t| t + RETRY_S);
             self.status(out);
             return;
         }
@@ -724,7 +584,7 @@ impl Flight {
                     "mission not started".into(),
                 );
                 self.pilot.stop();
-                self.mission = Mission::Idle;
+                *self.phase.settled_mut() = Phase::Idle { paused: false };
                 self.team.leave();
                 self.update_ready();
             }
@@ -734,7 +594,7 @@ impl Flight {
                     MavSeverity::MAV_SEVERITY_WARNING,
                     format!("keeping plan {id}; trying again in {RETRY_S:.0} s"),
                 );
-                self.retry_at = self.now_v().map(|t| t + RETRY_S);
+                self.rounds.retry_at = self.now_v().map(|t| t + RETRY_S);
             }
         }
         self.status(out);
@@ -743,8 +603,10 @@ impl Flight {
     /// Flies `plan`: at once, or from its start if that is later (a splice onto the flown
     /// path), in GUIDED at the target's altitude.
     fn fly(&mut self, now: f64, plan: Plan, out: &mut Vec<Out>) {
-        let Some(w) = self.world.clone() else { return };
-        self.retry_at = None;
+        let Some(w) = self.known.world.clone() else {
+            return;
+        };
+        self.rounds.retry_at = None;
         let first = flown_plan(&self.pilot).is_none();
         self.plan_id = self.plan_id.wrapping_add(1);
         let (arrival, speed, piece, n, t0, duration) = (
@@ -793,14 +655,14 @@ impl Flight {
         }
         // GUIDED first (the autopilot refuses guided setpoints otherwise), then the altitude,
         // then the first course and speed from the latest measurement.
-        if self.tel.and_then(|t| t.mode) != Some(GUIDED) {
+        if self.fresh.tel.and_then(|t| t.mode) != Some(GUIDED) {
             self.set_guided(out);
         }
         self.saw_guided = false;
         self.target_altitude(out, &w.target);
         let kind = if first { "planned" } else { "replanned" };
-        let offset = self.tel.map_or(0.0, |t| t.clock_offset);
-        let since = self.tel.map_or(t0, |t| t.m.t) - t0;
+        let offset = self.fresh.tel.map_or(0.0, |t| t.clock_offset);
+        let since = self.fresh.tel.map_or(t0, |t| t.m.t) - t0;
         let text = format!(
             "{kind} {}: arrive in {:.1} s (boot {:.1} s), path {}/{n}, {speed:.1} m/s",
             self.plan_id,
@@ -813,9 +675,9 @@ impl Flight {
         let state = self
             .pilot
             .latest()
-            .map(|f| Resume::of(f.id, self.stores.as_deref(), &f.plan, ts_min));
+            .map(|f| Resume::of(f.id, self.known.stores.as_deref(), &f.plan, ts_min));
         out.push(Out::SaveState(Resume::to_text(state.as_ref())));
-        if let Some(tel) = self.tel {
+        if let Some(tel) = self.fresh.tel {
             out.extend(self.on_telemetry(now, tel));
         }
         self.status(out);

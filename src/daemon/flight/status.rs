@@ -15,23 +15,44 @@
 
 use super::*;
 
+/// What has been told, and when.
+#[derive(Debug, Clone)]
+pub(super) struct Reporting {
+    /// The last COOP_STATUS (vehicle s).
+    pub last_status: f64,
+    /// The last warning about a refused command (vehicle s).
+    pub last_ack_warning: f64,
+    /// Told the shell whether a mission is in progress.
+    pub said_in_mission: bool,
+}
+
+impl Reporting {
+    pub fn new() -> Reporting {
+        Reporting {
+            last_status: f64::NEG_INFINITY,
+            last_ack_warning: f64::NEG_INFINITY,
+            said_in_mission: false,
+        }
+    }
+}
+
 impl Flight {
     /// What the daemon is doing, as COOP_STATE.
     pub fn state(&self) -> CoopState {
         let flying_plan = flown_plan(&self.pilot).is_some();
-        match (self.mission, self.pilot.phase()) {
-            (_, Phase::Arrived(_)) => CoopState::COOP_STATE_ARRIVED,
-            (_, Phase::Missed { .. }) => CoopState::COOP_STATE_MISSED,
-            (Mission::Active { .. }, Phase::Flying) if flying_plan => CoopState::COOP_STATE_FLYING,
-            (Mission::Active { .. }, _) => CoopState::COOP_STATE_PLANNING,
-            (Mission::Idle, _) if self.paused => CoopState::COOP_STATE_PAUSED,
+        match (self.in_mission(), self.pilot.progress()) {
+            (_, Progress::Arrived(_)) => CoopState::COOP_STATE_ARRIVED,
+            (_, Progress::Missed { .. }) => CoopState::COOP_STATE_MISSED,
+            (true, Progress::Flying) if flying_plan => CoopState::COOP_STATE_FLYING,
+            (true, _) => CoopState::COOP_STATE_PLANNING,
+            (false, _) if self.phase.paused() => CoopState::COOP_STATE_PAUSED,
             _ => CoopState::COOP_STATE_IDLE,
         }
     }
 
     pub(super) fn status(&mut self, out: &mut Vec<Out>) {
-        let Some(tel) = self.tel else { return };
-        self.last_status = tel.m.t;
+        let Some(tel) = self.fresh.tel else { return };
+        self.reporting.last_status = tel.m.t;
         let us = |t: f64| if t > 0.0 { (t * 1e6).round() as u64 } else { 0 };
         let sp = self.pilot.last_setpoint().filter(|_| !self.pilot.holding());
         let mut m = COOP_STATUS_DATA {
@@ -39,8 +60,8 @@ impl Flight {
             state: self.state(),
             along_track_error: sp.map_or(f32::NAN, |s| s.along as f32),
             cross_track_error: sp.map_or(f32::NAN, |s| s.cross as f32),
-            arrival_error: match self.pilot.phase() {
-                Phase::Arrived(a) => a.error as f32,
+            arrival_error: match self.pilot.progress() {
+                Progress::Arrived(a) => a.error as f32,
                 _ => f32::NAN,
             },
             team_mission: self.team.mission(),

@@ -363,7 +363,7 @@ fn a_failed_re_agreement_goes_back_to_the_last_good_plan() {
         "{said:?}"
     );
     let now = f.pilot().latest().unwrap();
-    assert!(!now.hold && now.id == plan.id && f.pilot().phase() == Phase::Flying);
+    assert!(!now.hold && now.id == plan.id && f.pilot().progress() == Progress::Flying);
     assert!(f.in_mission());
 }
 

@@ -2,6 +2,7 @@
 //! the autopilot's answers checked, and falling behind beyond recovery noticed.
 
 use super::*;
+use crate::daemon::flight::phase::EndAction;
 
 impl Flight {
     /// The vehicle clock jumped by `jump` and has held at the new time: it is the clock now.
@@ -16,9 +17,9 @@ impl Flight {
         );
         // The clock's rate is measured afresh from here: across the step it would read as
         // the step over the wall time between two reports.
-        self.clock.sample = None;
+        self.fresh.restart_rate();
         self.take_report(now, tel);
-        if self.in_mission() && !matches!(self.mission, Mission::Active { arrived: true, .. }) {
+        if self.phase.underway() {
             self.hold_here(&tel.m);
             self.new_round(now, &mut out);
         }
@@ -29,8 +30,10 @@ impl Flight {
     /// boot finds the aircraft, the plan it flew is no longer where it is, so in a mission it
     /// holds and the team re-agrees from its first position report.
     pub fn on_autopilot_restart(&mut self) {
-        self.replan_on_fix =
-            self.in_mission() && !matches!(self.mission, Mission::Active { arrived: true, .. });
+        let underway = self.phase.underway();
+        if let Some(m) = self.phase.mission_mut() {
+            m.replan_on_fix = underway;
+        }
     }
 
     /// A position report as the vehicle's state now: fresh telemetry (a round plans from
@@ -38,13 +41,9 @@ impl Flight {
     /// reset handled as stale telemetry after an outage offered the round no function and
     /// ended the mission.
     fn take_report(&mut self, now: f64, tel: Telemetry) {
-        let first = self.tel.is_none() || self.tel_stale;
-        self.tel = Some(tel);
-        self.tel_wall = now;
-        self.tel_stale = false;
-        self.clock.observe(tel.m.t, now);
+        let first = self.fresh.take(now, tel);
         if tel.absolute {
-            self.team.set_clock(tel.m.t, now, self.clock.rate);
+            self.team.set_clock(tel.m.t, now, self.fresh.clock.rate);
         }
         if first {
             self.update_ready();
@@ -56,14 +55,19 @@ impl Flight {
         let mut out = Vec::new();
         self.take_report(now, tel);
         self.pilot.set_air(tel.eas_per_tas, tel.wind);
-        if std::mem::take(&mut self.replan_on_fix) {
+        let replan = self
+            .phase
+            .mission_mut()
+            .is_some_and(|m| std::mem::take(&mut m.replan_on_fix));
+        if replan {
             self.hold_here(&tel.m);
             self.new_round(now, &mut out);
         }
         let actions = self.pilot.on_measurement(&tel.m);
         if tel.mode == Some(GUIDED) {
             self.saw_guided = true;
-        } else if self.saw_guided && self.pilot.phase() == Phase::Flying && tel.mode.is_some() {
+        } else if self.saw_guided && self.pilot.progress() == Progress::Flying && tel.mode.is_some()
+        {
             // Someone else took the vehicle out of GUIDED: stand back until told again.
             self.say(
                 &mut out,
@@ -74,8 +78,7 @@ impl Flight {
                 ),
             );
             self.pilot.stop();
-            self.mission = Mission::Idle;
-            self.paused = true;
+            *self.phase.settled_mut() = Phase::Idle { paused: true };
             self.team.leave();
             self.update_ready();
             self.status(&mut out);
@@ -129,86 +132,17 @@ impl Flight {
         self.check_behind(now, &tel, &mut out);
         self.check_end(&tel, &mut out);
         self.threat_round_if_due(now, tel.m.t, &mut out);
-        if self.retry_at.is_some_and(|t| tel.m.t >= t) {
-            self.retry_at = None;
+        if self.rounds.retry_at.is_some_and(|t| tel.m.t >= t) {
+            self.rounds.retry_at = None;
             if self.in_mission() {
                 self.new_round(now, &mut out);
             }
         }
         self.try_resume(now, &mut out);
-        if tel.m.t - self.last_status >= 1.0 {
+        if tel.m.t - self.reporting.last_status >= 1.0 {
             self.status(&mut out);
         }
         out
-    }
-
-    /// The end-of-mission action (COOP_END): the mode asked for, again if refused or not seen
-    /// in the heartbeat, at most END_TRIES times.
-    fn end_action(&mut self, out: &mut Vec<Out>, retry: bool) {
-        let Some(now) = self.now_v() else { return };
-        if !retry {
-            let (mode, name) = match self.params.get(params::END) as u32 {
-                0 => (12, "LOITER"),
-                1 => (11, "RTL"),
-                _ => (10, "AUTO"),
-            };
-            self.end = Some((mode, name, 0, now));
-        }
-        let Some((mode, name, tries, _)) = self.end else {
-            return;
-        };
-        if tries >= END_TRIES {
-            self.say(
-                out,
-                MavSeverity::MAV_SEVERITY_ERROR,
-                format!("the autopilot did not take {name} after the arrival: it keeps its last setpoints"),
-            );
-            self.end = None;
-            return;
-        }
-        self.end = Some((mode, name, tries + 1, now + END_RETRY_S));
-        self.send(
-            out,
-            MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
-                param1: 1.0, // MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-                param2: mode as f32,
-                command: MavCmd::MAV_CMD_DO_SET_MODE,
-                target_system: self.cfg.system_id,
-                target_component: 1,
-                ..Default::default()
-            }),
-        );
-    }
-
-    /// The end action seen through (the mode in the heartbeat), or due again.
-    fn check_end(&mut self, tel: &Telemetry, out: &mut Vec<Out>) {
-        let Some((mode, name, _, next)) = self.end else {
-            return;
-        };
-        if tel.mode == Some(mode) {
-            self.end = None;
-            self.say(
-                out,
-                MavSeverity::MAV_SEVERITY_INFO,
-                format!("after the arrival: {name}"),
-            );
-        } else if tel.m.t >= next {
-            self.end_action(out, true);
-        }
-    }
-
-    /// The arrival is behind this member: its part of any later round is fixed.
-    pub(super) fn arrived(&mut self, out: &mut Vec<Out>) {
-        if let Mission::Active { ts_min, .. } = self.mission {
-            self.mission = Mission::Active {
-                ts_min,
-                arrived: true,
-            };
-        }
-        self.team.set_arrived(true);
-        self.end_action(out, false);
-        out.push(Out::SaveState(Resume::to_text(None)));
-        self.status(out);
     }
 
     /// Falling behind the reference by more than the speed range can make up (for a few
@@ -218,8 +152,8 @@ impl Flight {
         let Some(sp) = self.pilot.last_setpoint() else {
             return;
         };
-        if f.hold || self.pilot.phase() != Phase::Flying || !self.in_mission() {
-            self.behind_since = None;
+        if f.hold || self.pilot.progress() != Progress::Flying || !self.in_mission() {
+            self.rounds.behind_since = None;
             return;
         }
         let t = tel.m.t;
@@ -230,15 +164,15 @@ impl Flight {
         let off = (sp.along / f.plan.speed).abs();
         let cannot = need > hi + BEHIND_MARGIN || need < lo - BEHIND_MARGIN;
         if remaining < 2.0 * self.lead() + 10.0 || off < 2.0 || !cannot {
-            self.behind_since = None;
+            self.rounds.behind_since = None;
             return;
         }
-        let since = *self.behind_since.get_or_insert(t);
-        if t - since < BEHIND_FOR_S || t - self.last_behind < BEHIND_GAP_S {
+        let since = *self.rounds.behind_since.get_or_insert(t);
+        if t - since < BEHIND_FOR_S || t - self.rounds.last_behind < BEHIND_GAP_S {
             return;
         }
-        self.behind_since = None;
-        self.last_behind = t;
+        self.rounds.behind_since = None;
+        self.rounds.last_behind = t;
         self.say(
             out,
             MavSeverity::MAV_SEVERITY_WARNING,
@@ -256,7 +190,11 @@ impl Flight {
     pub(super) fn hold_here(&mut self, m: &Measured) {
         let rate = self.params.get(params::TURN_RATE).to_radians();
         if let Ok(plan) = planning::hold(m, HOLD_S, rate) {
-            let target = self.world.as_ref().map_or(V2::zeros(), |w| w.target.pos);
+            let target = self
+                .known
+                .world
+                .as_ref()
+                .map_or(V2::zeros(), |w| w.target.pos);
             self.pilot.fly(Flown {
                 id: self.plan_id,
                 plan,
@@ -273,7 +211,9 @@ impl Flight {
         if a.result == MavResult::MAV_RESULT_ACCEPTED {
             return out;
         }
-        if let (MavCmd::MAV_CMD_DO_SET_MODE, Some((_, name, _, _))) = (a.command, self.end) {
+        if let (MavCmd::MAV_CMD_DO_SET_MODE, Some(EndAction { name, .. })) =
+            (a.command, self.phase.end_action().copied())
+        {
             self.say(
                 &mut out,
                 MavSeverity::MAV_SEVERITY_WARNING,
@@ -291,8 +231,8 @@ impl Flight {
                 | MavCmd::MAV_CMD_GUIDED_CHANGE_SPEED
                 | MavCmd::MAV_CMD_GUIDED_CHANGE_ALTITUDE
         );
-        if now - self.last_ack_warning >= 5.0 {
-            self.last_ack_warning = now;
+        if now - self.reporting.last_ack_warning >= 5.0 {
+            self.reporting.last_ack_warning = now;
             self.say(
                 &mut out,
                 MavSeverity::MAV_SEVERITY_WARNING,
@@ -301,7 +241,7 @@ impl Flight {
         }
         if guided_cmd
             && a.result == MavResult::MAV_RESULT_FAILED
-            && self.pilot.phase() == Phase::Flying
+            && self.pilot.progress() == Progress::Flying
             && !self.saw_guided
         {
             self.set_guided(&mut out);

@@ -28,7 +28,7 @@ pub struct Arrival {
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Phase {
+pub enum Progress {
     Idle,
     Flying,
     Arrived(Arrival),
@@ -70,7 +70,7 @@ pub struct Pilot {
     /// A re-plan that starts later on the flown path (its t0), taken over when that time comes.
     pending: Option<Flown>,
     last_t: f64,
-    phase: Phase,
+    progress: Progress,
     last_sent: Option<(f64, Setpoint)>,
     /// When the next periodic setpoint is due (vehicle s).
     next_due: f64,
@@ -89,7 +89,7 @@ impl Pilot {
             last_plan: None,
             pending: None,
             last_t: f64::NEG_INFINITY,
-            phase: Phase::Idle,
+            progress: Progress::Idle,
             last_sent: None,
             next_due: f64::NEG_INFINITY,
             last: None,
@@ -113,8 +113,8 @@ impl Pilot {
         self.tracker.eas_per_tas()
     }
 
-    pub fn phase(&self) -> Phase {
-        self.phase
+    pub fn progress(&self) -> Progress {
+        self.progress
     }
 
     pub fn flown(&self) -> Option<&Flown> {
@@ -133,7 +133,7 @@ impl Pilot {
     /// Flies `f`: at once, or, when it starts later on the flown path (a re-plan spliced onto
     /// it), from its t0. The wind estimate is kept.
     pub fn fly(&mut self, f: Flown) {
-        if self.phase == Phase::Flying && self.flown.is_some() && f.plan.t0 > self.last_t {
+        if self.progress == Progress::Flying && self.flown.is_some() && f.plan.t0 > self.last_t {
             self.pending = Some(f);
             return;
         }
@@ -166,7 +166,7 @@ impl Pilot {
         self.pacing = (!f.hold).then(|| Pacing::new(&f.plan.path));
         self.tracker.new_path();
         self.flown = Some(f);
-        self.phase = Phase::Flying;
+        self.progress = Progress::Flying;
         self.last_sent = None;
         self.prev = None;
         self.closest = f64::INFINITY;
@@ -177,7 +177,7 @@ impl Pilot {
         self.flown = None;
         self.last_plan = None;
         self.pending = None;
-        self.phase = Phase::Idle;
+        self.progress = Progress::Idle;
     }
 
     /// A measurement: the wind estimate, arrival detection, and the setpoint if one is due.
@@ -193,7 +193,7 @@ impl Pilot {
         let Some(f) = &self.flown else {
             return out;
         };
-        if self.phase != Phase::Flying {
+        if self.progress != Progress::Flying {
             return out;
         }
         let tau = m.t - f.plan.t0;
@@ -222,14 +222,14 @@ impl Pilot {
                 let miss = (e + v * dt).norm();
                 let error = at - f.plan.arrival;
                 let a = Arrival { at, miss, error };
-                self.phase = Phase::Arrived(a);
+                self.progress = Progress::Arrived(a);
                 out.push(Action::Arrived(a));
                 return out;
             }
         }
         self.prev = Some((*m, d));
         if tau > end + 60.0 && d > f.radius {
-            self.phase = Phase::Missed {
+            self.progress = Progress::Missed {
                 closest: self.closest,
             };
             out.push(Action::Missed {
@@ -362,7 +362,7 @@ mod tests {
             sent >= min && sent < min + min / 5,
             "{sent} setpoints over {end} s"
         );
-        assert_eq!(p.phase(), Phase::Arrived(a));
+        assert_eq!(p.progress(), Progress::Arrived(a));
     }
 
     /// A re-plan that starts later on the path waits for its time.
