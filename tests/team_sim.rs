@@ -12,6 +12,7 @@ use std::time::Instant;
 
 use cotiming_core::geom::V2;
 use cotiming_core::team::Agreement;
+use cotiming_core::time::VehicleTime;
 use harness::*;
 use missions::*;
 
@@ -415,7 +416,7 @@ fn a_pop_up_too_close_to_turn_away_from_is_crossed_at_its_edge_and_said() {
         .latest()
         .expect("a plan")
         .clone();
-    let now = EPOCH_US as f64 * 1e-6 + sim.t;
+    let now = VehicleTime(EPOCH_US as f64 * 1e-6 + sim.t);
     // Where the re-plan will start (the round's lead ahead), then 230 m further on.
     let lead = cotiming::daemon::flight::REPLAN_LEAD_S;
     let from = f.plan.path.sample(now - f.plan.t0 + lead);

@@ -28,4 +28,5 @@ pub mod quadrature;
 pub mod team;
 #[cfg(any(test, feature = "test-kit"))]
 pub mod testkit;
+pub mod time;
 pub mod wpp;

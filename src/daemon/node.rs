@@ -11,6 +11,7 @@
 //! in one loop ([`Node::drain`]) in the order the asks were made, depth first, so one input's
 //! effects come out in the order its causes happened.
 
+use cotiming_core::time::WallTime;
 use std::collections::{BTreeMap, VecDeque};
 use std::net::SocketAddr;
 
@@ -86,13 +87,13 @@ pub struct Node {
     ap_seq: u8,
     team_seq: u8,
     /// The latest wall time handed in.
-    now: f64,
+    now: WallTime,
     text_id: u16,
     repeats: Repeats,
     /// Said before the autopilot link was up: STATUSTEXT once it is, and again later.
     notices: Notices,
     /// When the autopilot link was declared lost, while it is.
-    lost_at: Option<f64>,
+    lost_at: Option<WallTime>,
     bad_frames: u64,
     has_geojson: bool,
     /// MAVLink 2 signing of the team link, when a key is configured.
@@ -106,7 +107,7 @@ pub struct Node {
     ap_endpoint: String,
     /// Whether a frame of the autopilot's was ever taken, and when its silence was last said.
     heard_autopilot: bool,
-    silence_said: f64,
+    silence_said: WallTime,
 }
 
 impl Node {
@@ -147,7 +148,7 @@ impl Node {
             heard_at: BTreeMap::new(),
             ap_seq: 0,
             team_seq: 0,
-            now: 0.0,
+            now: WallTime(0.0),
             text_id: 0,
             repeats: Repeats::default(),
             notices: Notices::default(),
@@ -166,7 +167,7 @@ impl Node {
             boot: BootWatch::default(),
             ap_endpoint: cfg.autopilot.to_string(),
             heard_autopilot: false,
-            silence_said: 0.0,
+            silence_said: WallTime(0.0),
         }
     }
 
@@ -174,7 +175,7 @@ impl Node {
     /// wrong address, an autopilot not running, or a signed autopilot dropping what this one
     /// sends, which on UDP it then never answers), instead of waiting without a word. Frames
     /// heard but refused for their signature are said by the signing's report instead.
-    fn say_silence(&mut self, now: f64, fx: &mut Vec<Effect>) {
+    fn say_silence(&mut self, now: WallTime, fx: &mut Vec<Effect>) {
         let refused = self
             .ap_signing
             .as_ref()
@@ -223,7 +224,7 @@ impl Node {
         self.team_seq = self.team_seq.wrapping_add(1);
         let bytes = frame::encode(self.system_id, COMPONENT, self.team_seq, m);
         match &mut self.team_signing {
-            Some(s) => s.sign(self.now, &bytes),
+            Some(s) => s.sign(self.now.secs(), &bytes),
             None => bytes,
         }
     }
@@ -245,7 +246,7 @@ impl Node {
     /// A frame for the autopilot, signed when the link is.
     fn push_autopilot(&mut self, bytes: Vec<u8>, fx: &mut Vec<Effect>) {
         let bytes = match &mut self.ap_signing {
-            Some(s) => s.sign(self.now, &bytes),
+            Some(s) => s.sign(self.now.secs(), &bytes),
             None => bytes,
         };
         fx.push(Effect::Autopilot(bytes));
@@ -404,7 +405,7 @@ impl Node {
     }
 
     /// The notices due now (all of them when the link comes up).
-    fn say_notices(&mut self, now: f64, link_up: bool, fx: &mut Vec<Effect>) {
+    fn say_notices(&mut self, now: WallTime, link_up: bool, fx: &mut Vec<Effect>) {
         for (severity, text) in self.notices.due(now, link_up) {
             self.send_text(severity, &text, fx);
         }
@@ -416,7 +417,7 @@ impl Node {
     /// afresh (so the new boot is not a "jump"), and in a mission the team re-agrees.
     fn autopilot_restarted(
         &mut self,
-        now: f64,
+        now: WallTime,
         before_ms: u32,
         after_ms: u32,
         fx: &mut Vec<Effect>,
@@ -446,7 +447,7 @@ impl Node {
         self.flight.on_autopilot_restart();
     }
 
-    fn link_event(&mut self, now: f64, e: LinkEvent, fx: &mut Vec<Effect>) {
+    fn link_event(&mut self, now: WallTime, e: LinkEvent, fx: &mut Vec<Effect>) {
         if e == LinkEvent::Up {
             self.say_notices(now, true, fx);
         }
@@ -497,7 +498,7 @@ impl Node {
     /// autopilot's heartbeat either.
     pub fn on_autopilot(
         &mut self,
-        now: f64,
+        now: WallTime,
         from: Option<SocketAddr>,
         datagram: &[u8],
     ) -> Vec<Effect> {
@@ -507,7 +508,7 @@ impl Node {
         if let Some(s) = &mut self.ap_signing {
             // Counted, and reported by `tick`.
             frames.retain(|f| match f {
-                Ok(f) => s.check(now, &f.bytes) == Check::Good,
+                Ok(f) => s.check(now.secs(), &f.bytes) == Check::Good,
                 Err(_) => true,
             });
         }
@@ -549,7 +550,7 @@ impl Node {
     }
 
     /// One frame of the autopilot link, to each machine [`route::autopilot_link`] names.
-    fn on_frame(&mut self, now: f64, frame: &Frame, fx: &mut Vec<Effect>) {
+    fn on_frame(&mut self, now: WallTime, frame: &Frame, fx: &mut Vec<Effect>) {
         let msg = frame.parse().ok();
         let route = route::autopilot_link(self.system_id, frame, msg.as_ref());
         if route::from_autopilot(self.system_id, frame) {
@@ -614,7 +615,7 @@ impl Node {
 
     /// A telemetry message: a position report, once the clock guard takes its time, goes to
     /// the flight (and paces the stream requests).
-    fn on_telemetry(&mut self, now: f64, m: &MavMessage, fx: &mut Vec<Effect>) {
+    fn on_telemetry(&mut self, now: WallTime, m: &MavMessage, fx: &mut Vec<Effect>) {
         let Some(tel) = self.telemetry.on_message(m) else {
             return;
         };
@@ -643,14 +644,14 @@ impl Node {
 
     /// A datagram from the team link, sent from `from` (kept: the address a teammate is
     /// answered at, and, with the frame's signature bytes, what MAVLink 2 signing will check).
-    pub fn on_team(&mut self, now: f64, from: SocketAddr, datagram: &[u8]) -> Vec<Effect> {
+    pub fn on_team(&mut self, now: WallTime, from: SocketAddr, datagram: &[u8]) -> Vec<Effect> {
         self.now = now;
         let mut fx = Vec::new();
         for f in frame::frames(datagram) {
             match f {
                 Ok(frame) => {
                     if let Some(s) = &mut self.team_signing
-                        && s.check(now, &frame.bytes) != Check::Good
+                        && s.check(now.secs(), &frame.bytes) != Check::Good
                     {
                         continue; // counted, and reported by `tick`
                     }
@@ -670,7 +671,7 @@ impl Node {
     /// A planning job finished.
     pub fn on_planned(
         &mut self,
-        now: f64,
+        now: WallTime,
         id: u64,
         result: Result<Candidates, PlanningError>,
     ) -> Vec<Effect> {
@@ -682,7 +683,7 @@ impl Node {
     }
 
     /// Time passing (wall s); call at 20 Hz or faster.
-    pub fn tick(&mut self, now: f64) -> Vec<Effect> {
+    pub fn tick(&mut self, now: WallTime) -> Vec<Effect> {
         self.now = now;
         let mut fx = Vec::new();
         let (beat, ev) = self.watch.tick(now);
@@ -705,11 +706,15 @@ impl Node {
         }
         self.say_notices(now, false, &mut fx);
         self.say_silence(now, &mut fx);
-        if let Some(text) = self.team_signing.as_mut().and_then(|s| s.report(now)) {
+        if let Some(text) = self
+            .team_signing
+            .as_mut()
+            .and_then(|s| s.report(now.secs()))
+        {
             self.say(MavSeverity::MAV_SEVERITY_WARNING, &text, &mut fx);
         }
         if let Some(s) = &mut self.ap_signing
-            && let Some(mut text) = s.report(now)
+            && let Some(mut text) = s.report(now.secs())
         {
             if s.accepted == 0 {
                 text.push_str(

@@ -13,6 +13,7 @@
 //!
 //! Pure: wall time in, the messages to send out.
 
+use cotiming_core::time::WallTime;
 use std::collections::BTreeMap;
 
 use cotiming_mav::dialect::cotiming::{MavMessage, MavSeverity, STATUSTEXT_DATA};
@@ -25,7 +26,7 @@ const MAX_TRACKED: usize = 64;
 
 #[derive(Debug, Clone, Default)]
 struct Seen {
-    since: f64,
+    since: WallTime,
     held: u64,
 }
 
@@ -38,7 +39,7 @@ pub struct Repeats {
 
 impl Repeats {
     /// Whether to say `text` now (false: a copy within the window, counted).
-    pub fn admit(&mut self, now: f64, severity: MavSeverity, text: &str) -> bool {
+    pub fn admit(&mut self, now: WallTime, severity: MavSeverity, text: &str) -> bool {
         let key = (severity as u8, text.to_string());
         if let Some(s) = self.seen.get_mut(&key) {
             if now - s.since < REPEAT_WINDOW_S {
@@ -62,7 +63,7 @@ impl Repeats {
 
     /// Time passing: for each text whose window ended with copies held, what to say instead
     /// of them.
-    pub fn tick(&mut self, now: f64) -> Vec<(MavSeverity, String)> {
+    pub fn tick(&mut self, now: WallTime) -> Vec<(MavSeverity, String)> {
         let mut out = Vec::new();
         self.seen.retain(|(sev, text), s| {
             if now - s.since < REPEAT_WINDOW_S {
@@ -127,7 +128,7 @@ struct Notice {
     /// How many times it was said by STATUSTEXT.
     said: u32,
     /// When it is said again (wall s).
-    next_at: f64,
+    next_at: WallTime,
 }
 
 /// The notices still to be said again.
@@ -142,12 +143,12 @@ impl Notices {
             severity,
             text,
             said: 0,
-            next_at: f64::INFINITY,
+            next_at: WallTime::INFINITY,
         });
     }
 
     /// The notices due now (all of them when the link comes up), not logged again.
-    pub fn due(&mut self, now: f64, link_up: bool) -> Vec<(MavSeverity, String)> {
+    pub fn due(&mut self, now: WallTime, link_up: bool) -> Vec<(MavSeverity, String)> {
         let mut due = Vec::new();
         for n in &mut self.0 {
             if (link_up && n.said == 0) || now >= n.next_at {
@@ -187,30 +188,36 @@ mod tests {
     fn a_flood_of_one_text_is_said_once_then_counted() {
         let mut r = Repeats::default();
         let said = (0..5000)
-            .filter(|k| r.admit(*k as f64 * 0.001, MAV_SEVERITY_INFO, "already in progress"))
+            .filter(|k| {
+                r.admit(
+                    WallTime(*k as f64 * 0.001),
+                    MAV_SEVERITY_INFO,
+                    "already in progress",
+                )
+            })
             .count();
         assert_eq!(said, 1);
         // Another text, or the same at another severity, is not held back by it.
-        assert!(r.admit(4.9, MAV_SEVERITY_WARNING, "already in progress"));
-        assert!(r.admit(4.9, MAV_SEVERITY_INFO, "something else"));
-        assert!(r.tick(4.99).is_empty(), "window still open");
-        let summary = r.tick(5.0);
+        assert!(r.admit(WallTime(4.9), MAV_SEVERITY_WARNING, "already in progress"));
+        assert!(r.admit(WallTime(4.9), MAV_SEVERITY_INFO, "something else"));
+        assert!(r.tick(WallTime(4.99)).is_empty(), "window still open");
+        let summary = r.tick(WallTime(5.0));
         assert_eq!(summary.len(), 1);
         assert_eq!(summary[0].0, MAV_SEVERITY_INFO);
         assert_eq!(summary[0].1, "already in progress (repeated 4999x in 5 s)");
         assert_eq!(r.held_total, 4999);
         // The window over, the text is said again at once.
-        assert!(r.admit(5.1, MAV_SEVERITY_INFO, "already in progress"));
+        assert!(r.admit(WallTime(5.1), MAV_SEVERITY_INFO, "already in progress"));
     }
 
     #[test]
     fn ever_new_texts_do_not_grow_memory() {
         let mut r = Repeats::default();
         for k in 0..10_000 {
-            assert!(r.admit(0.0, MAV_SEVERITY_INFO, &format!("text {k}")));
+            assert!(r.admit(WallTime(0.0), MAV_SEVERITY_INFO, &format!("text {k}")));
         }
         assert!(r.seen.len() <= MAX_TRACKED);
-        assert!(r.tick(10.0).is_empty());
+        assert!(r.tick(WallTime(10.0)).is_empty());
         assert!(r.seen.is_empty());
     }
 

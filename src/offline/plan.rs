@@ -14,6 +14,7 @@ use cotiming_core::cm::{Assignment, CmError, Decision};
 use cotiming_core::dts::{DtsError, Path};
 use cotiming_core::geom::Rect;
 use cotiming_core::team::{self, Offer};
+use cotiming_core::time::VehicleTime;
 use cotiming_core::wpp::{self, Candidate, Planner, SearchParams, SearchStats, WppError};
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -91,7 +92,10 @@ pub fn plan_team(sc: &Scenario) -> Result<TeamPlan, TeamPlanError> {
             let pieces: Vec<Piece> = cands.iter().map(|c| c.piece).collect();
             let delta = sc.timing.delta[i] as f32;
             let tau = sc.timing.tau[i] as f32;
-            (u.id, Offer::new(&pieces, 0.0, None, delta, tau))
+            (
+                u.id,
+                Offer::new(&pieces, VehicleTime(0.0), None, delta, tau),
+            )
         })
         .collect();
     let agreement = team::agree_offline(&offers).map_err(|source| TeamPlanError::Timing {

@@ -26,6 +26,7 @@ use cotiming_core::cf::Piece;
 use cotiming_core::geom::{V2, unit};
 use cotiming_core::team::wire::{Assembly, Function};
 use cotiming_core::team::{Offer, agree_offline};
+use cotiming_core::time::VehicleTime;
 use cotiming_mav::dialect::cotiming::{COMMAND_INT_DATA, MavCmd, MavMessage};
 
 /// UAV 1 of the paper's simultaneous mission, its 33 threats with 50 m keep-outs.
@@ -50,7 +51,7 @@ fn paper() -> (World, Measured, CoopParams) {
         ignored: Vec::new(),
     };
     let m = Measured {
-        t: 1.8e9,
+        t: VehicleTime(1.8e9),
         pos: u.start,
         vel: unit(u.heading) * 25.0,
         yaw: u.heading,
@@ -146,7 +147,8 @@ fn offers() -> Vec<(u8, Offer)> {
                     }
                 })
                 .collect();
-            let offer = cotiming_core::team::Offer::new(&pieces, 1.8e9, None, 0.0, 0.0);
+            let offer =
+                cotiming_core::team::Offer::new(&pieces, VehicleTime(1.8e9), None, 0.0, 0.0);
             (id, offer)
         })
         .collect()

@@ -15,6 +15,7 @@ use std::sync::OnceLock;
 
 use cotiming::daemon::config::DaemonConfig;
 use cotiming::daemon::node::{Effect, Node};
+use cotiming_core::time::{VehicleTime, WallTime};
 use cotiming_mav::dialect::cotiming::MavMessage;
 use cotiming_mav::frame;
 use mavlink_core::Message as _;
@@ -157,7 +158,7 @@ fn execute(node: &mut Node, now: f64, fx: Vec<Effect>, budget: &mut u32) {
         {
             *budget -= 1;
             let r = job.run();
-            work.extend(node.on_planned(now, job.id, r));
+            work.extend(node.on_planned(WallTime(now), job.id, r));
         }
     }
 }
@@ -174,10 +175,10 @@ pub fn autopilot_link(data: &[u8]) {
     while b.left() > 0 {
         let (dt, bytes) = datagram(&mut b, &[], &[1, 255, 1]);
         now += dt;
-        let fx = n.tick(now);
+        let fx = n.tick(WallTime(now));
         execute(&mut n, now, fx, &mut budget);
         let from = if bytes.len() % 7 == 0 { other } else { ap };
-        let fx = n.on_autopilot(now, Some(from), &bytes);
+        let fx = n.on_autopilot(WallTime(now), Some(from), &bytes);
         execute(&mut n, now, fx, &mut budget);
     }
     let _ = n.shutdown();
@@ -194,9 +195,9 @@ pub fn team_link(data: &[u8]) {
     while b.left() > 0 {
         let (dt, bytes) = datagram(&mut b, &coop, &[2, 3, 1]);
         now += dt;
-        let fx = n.tick(now);
+        let fx = n.tick(WallTime(now));
         execute(&mut n, now, fx, &mut budget);
-        let fx = n.on_team(now, mate, &bytes);
+        let fx = n.on_team(WallTime(now), mate, &bytes);
         execute(&mut n, now, fx, &mut budget);
     }
 }
@@ -244,7 +245,7 @@ pub fn signed_links(data: &[u8]) {
         let how = b.u8();
         let (dt, bytes) = datagram(&mut b, &[], &[1, 2, 255]);
         now += dt;
-        let fx = n.tick(now);
+        let fx = n.tick(WallTime(now));
         execute(&mut n, now, fx, &mut budget);
         let bytes = match how % 5 {
             0 => bytes,
@@ -264,9 +265,9 @@ pub fn signed_links(data: &[u8]) {
             last = bytes.clone();
         }
         let fx = if how & 0x80 != 0 {
-            n.on_team(now, mate, &bytes)
+            n.on_team(WallTime(now), mate, &bytes)
         } else {
-            n.on_autopilot(now, Some(ap), &bytes)
+            n.on_autopilot(WallTime(now), Some(ap), &bytes)
         };
         execute(&mut n, now, fx, &mut budget);
     }
@@ -342,21 +343,21 @@ pub fn coordination_function(data: &[u8]) {
     use cotiming_core::team::{Event, Team};
     let mut team = Team::new(1, 0b111);
     team.set_ready(true);
-    team.set_clock(1.8e9, 0.0, 1.0);
+    team.set_clock(VehicleTime(1.8e9), WallTime(0.0), 1.0);
     let coop = coop_ids();
     let mut b = Bytes::new(data);
     let mut now = 0.0;
     let mut out: Vec<Event> = Vec::new();
     if b.u8() & 1 == 1 {
-        team.start_mission(now, &mut out);
+        team.start_mission(WallTime(now), &mut out);
     }
     while b.left() > 0 {
         let (dt, bytes) = datagram(&mut b, &coop, &[2, 3, 2]);
         now += dt;
-        team.tick(now, &mut out);
+        team.tick(WallTime(now), &mut out);
         for f in frame::frames(&bytes).into_iter().flatten() {
             if let Ok(m) = f.parse() {
-                team.receive(now, f.sysid, &m, &mut out);
+                team.receive(WallTime(now), f.sysid, &m, &mut out);
             }
         }
         for e in out.drain(..) {

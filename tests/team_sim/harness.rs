@@ -17,6 +17,7 @@ use cotiming::daemon::node::{Effect, Node};
 use cotiming::daemon::planning::{Candidates, PlanningError};
 use cotiming::offline::scenario::Scenario;
 use cotiming_core::geom::V2;
+use cotiming_core::time::WallTime;
 use cotiming_mav::dialect::cotiming::*;
 use cotiming_mav::frame::{self, Frame};
 use cotiming_mav::geodesy::{Geodetic, LocalFrame};
@@ -490,7 +491,7 @@ impl Sim {
     fn deliver_to_node(&mut self, i: usize, bytes: &[u8]) {
         let t = self.t;
         if let Some(n) = &mut self.nodes[i] {
-            let fx = n.on_autopilot(t, Some(ap_addr(i)), bytes);
+            let fx = n.on_autopilot(WallTime(t), Some(ap_addr(i)), bytes);
             self.effects(i, fx);
         }
     }
@@ -509,7 +510,7 @@ impl Sim {
         let t = self.t;
         let from = from.or(Some(ap_addr(i)));
         if let Some(n) = &mut self.nodes[i] {
-            let fx = n.on_autopilot(t, from, &bytes);
+            let fx = n.on_autopilot(WallTime(t), from, &bytes);
             self.effects(i, fx);
         }
     }
@@ -574,7 +575,7 @@ impl Sim {
     pub fn deliver_team(&mut self, to: usize, from: SocketAddr, bytes: &[u8]) {
         let t = self.t;
         if let Some(node) = &mut self.nodes[to] {
-            let fx = node.on_team(t, from, bytes);
+            let fx = node.on_team(WallTime(t), from, bytes);
             self.effects(to, fx);
         }
     }
@@ -602,7 +603,11 @@ impl Sim {
                                 if let Some(n) = &mut self.nodes[i] {
                                     let mut all = Vec::new();
                                     for r in replies {
-                                        all.extend(n.on_autopilot(t, Some(ap_addr(i)), &r));
+                                        all.extend(n.on_autopilot(
+                                            WallTime(t),
+                                            Some(ap_addr(i)),
+                                            &r,
+                                        ));
                                     }
                                     work.push((i, all));
                                 }
@@ -739,7 +744,7 @@ impl Sim {
             if let Some(n) = &mut self.nodes[i] {
                 let mut fx = Vec::new();
                 for bytes in sent {
-                    fx.extend(n.on_autopilot(t, Some(ap_addr(i)), &bytes));
+                    fx.extend(n.on_autopilot(WallTime(t), Some(ap_addr(i)), &bytes));
                 }
                 self.effects(i, fx);
             }
@@ -752,7 +757,7 @@ impl Sim {
         let due: Vec<_> = self.net.queue.drain(..n).collect();
         for (_, _, to, from, bytes) in due {
             if let Some(node) = &mut self.nodes[to] {
-                let fx = node.on_team(t, from, &bytes);
+                let fx = node.on_team(WallTime(t), from, &bytes);
                 self.effects(to, fx);
             }
         }
@@ -762,7 +767,7 @@ impl Sim {
             if self.jobs[k].0 <= t {
                 let (_, i, id, r) = self.jobs.remove(k);
                 if let Some(node) = &mut self.nodes[i] {
-                    let fx = node.on_planned(t, id, r);
+                    let fx = node.on_planned(WallTime(t), id, r);
                     self.effects(i, fx);
                 }
             } else {
@@ -785,9 +790,9 @@ impl Sim {
                     .collect();
                 replies.retain(|_| !self.ap_lost(i));
                 if let Some(node) = &mut self.nodes[i] {
-                    let mut fx = node.tick(t);
+                    let mut fx = node.tick(WallTime(t));
                     for r in replies {
-                        fx.extend(node.on_autopilot(t, Some(ap_addr(i)), &r));
+                        fx.extend(node.on_autopilot(WallTime(t), Some(ap_addr(i)), &r));
                     }
                     self.effects(i, fx);
                 }

@@ -33,6 +33,7 @@ use std::collections::{BTreeMap, BTreeSet};
 
 use crate::cf::Piece;
 use crate::cm::{Assignment, CmError, Decision};
+use crate::time::{VehicleTime, WallTime};
 use cotiming_mav::dialect::cotiming::{
     COOP_ACK_DATA, COOP_DECISION_DATA, COOP_FUNCTION_DATA, COOP_PEER_DATA, COOP_THREAT_DATA,
     CoopAckKind, CoopPeerState, MavMessage,
@@ -86,11 +87,16 @@ impl Offer {
     /// A member's contribution to a round (step 1's output as published): its pieces with
     /// their time zero `t0` (absolute s; microseconds on the wire), its window and the earliest
     /// Ts it accepts.
-    pub fn new(pieces: &[Piece], t0: f64, ts_min: Option<f64>, delta: f32, tau: f32) -> Offer {
-        let us = |t: f64| (t * 1e6).round().max(0.0) as u64;
+    pub fn new(
+        pieces: &[Piece],
+        t0: VehicleTime,
+        ts_min: Option<VehicleTime>,
+        delta: f32,
+        tau: f32,
+    ) -> Offer {
         Offer {
-            t0_us: us(t0),
-            ts_min_us: ts_min.map_or(0, |t| us(t).max(1)),
+            t0_us: t0.unix_us(),
+            ts_min_us: ts_min.map_or(0, |t| t.unix_us().max(1)),
             delta,
             tau,
             flags: 0,
@@ -166,7 +172,7 @@ pub enum Event {
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Peer {
-    last: f64,
+    last: WallTime,
     state: CoopPeerState,
     mission: u32,
     round: u32,
@@ -185,7 +191,7 @@ struct Outgoing {
     key: Key,
     msg: MavMessage,
     pending: BTreeSet<u8>,
-    next: f64,
+    next: WallTime,
 }
 
 /// The current round's collections.
@@ -195,7 +201,7 @@ struct RoundState {
     /// known, from a teammate's heartbeat).
     entered: bool,
     view: u32,
-    started: f64,
+    started: WallTime,
     published: bool,
     assemblies: BTreeMap<u8, Assembly>,
     functions: BTreeMap<u8, Function>,
@@ -220,14 +226,14 @@ pub struct Team {
     view: u32,
     agreed: Option<Agreement>,
     outbox: Vec<Outgoing>,
-    next_peer: f64,
+    next_peer: WallTime,
     report: u32,
     threats_seen: BTreeSet<(u8, u32, u8)>,
     strangers: BTreeSet<u8>,
     /// A mission started here whose first round waits for teammates until then (wall s).
-    start_by: Option<f64>,
-    /// This vehicle's clock: (vehicle s, at wall s, vehicle s per wall s).
-    clock: Option<(f64, f64, f64)>,
+    start_by: Option<WallTime>,
+    /// This vehicle's clock, as last read.
+    clock: Option<Reading>,
     /// Teammates whose clock disagreement has been said.
     skewed: BTreeSet<u8>,
     /// Per teammate, what is left of its answers' budget.
@@ -246,10 +252,19 @@ pub const WITHHELD_SAY_S: f64 = 10.0;
 #[derive(Debug, Clone, Copy)]
 struct Budget {
     tokens: f64,
-    at: f64,
+    at: WallTime,
     /// Answers withheld since it was last said, and when that was.
     withheld: u64,
-    said_at: f64,
+    said_at: WallTime,
+}
+
+/// The vehicle's clock read at a wall time, and its rate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Reading {
+    vehicle: VehicleTime,
+    wall: WallTime,
+    /// Vehicle seconds per wall second.
+    rate: f64,
 }
 
 fn ack(kind: CoopAckKind, to: u8, mission: u32, number: u32, chunk: u8) -> MavMessage {
@@ -288,7 +303,7 @@ impl Team {
             view: 0,
             agreed: None,
             outbox: Vec::new(),
-            next_peer: f64::NEG_INFINITY,
+            next_peer: WallTime::NEG_INFINITY,
             report: 0,
             threats_seen: BTreeSet::new(),
             strangers: BTreeSet::new(),
@@ -301,13 +316,18 @@ impl Team {
 
     /// The vehicle's clock (absolute s) read at wall time `wall`, running at `rate` vehicle
     /// seconds per wall second: sent in COOP_PEER so teammates can compare clocks.
-    pub fn set_clock(&mut self, vehicle: f64, wall: f64, rate: f64) {
-        self.clock = Some((vehicle, wall, rate));
+    pub fn set_clock(&mut self, vehicle: VehicleTime, wall: WallTime, rate: f64) {
+        self.clock = Some(Reading {
+            vehicle,
+            wall,
+            rate,
+        });
     }
 
-    /// The vehicle's clock now (absolute s), extrapolated from the last reading.
-    fn vehicle_now(&self, wall: f64) -> Option<f64> {
-        self.clock.map(|(v, w, r)| v + (wall - w).max(0.0) * r)
+    /// The vehicle's clock now, extrapolated from the last reading.
+    fn vehicle_now(&self, wall: WallTime) -> Option<VehicleTime> {
+        self.clock
+            .map(|c| c.vehicle + (wall - c.wall).max(0.0) * c.rate)
     }
 
     pub fn me(&self) -> u8 {
@@ -371,7 +391,7 @@ impl Team {
         }
     }
 
-    fn compute_view(&self, now: f64) -> u32 {
+    fn compute_view(&self, now: WallTime) -> u32 {
         let mut v = if self.ready { bit(self.me) } else { 0 };
         for (&id, p) in &self.peers {
             if self.expected & bit(id) != 0
@@ -386,7 +406,7 @@ impl Team {
 
     /// MISSION_START: starts a team mission, or does nothing when one is in progress (a
     /// repeated start is idempotent). `true` when a mission was started.
-    pub fn start_mission(&mut self, now: f64, out: &mut Vec<Event>) -> bool {
+    pub fn start_mission(&mut self, now: WallTime, out: &mut Vec<Event>) -> bool {
         if self.mission != 0 && !self.arrived {
             return false;
         }
@@ -403,7 +423,7 @@ impl Team {
 
     /// The first round of a mission started here begins once every teammate heard is ready,
     /// or at `start_by`.
-    fn begin_when_ready(&mut self, now: f64, out: &mut Vec<Event>) {
+    fn begin_when_ready(&mut self, now: WallTime, out: &mut Vec<Event>) {
         let Some(by) = self.start_by else { return };
         let heard = (self.alive_mask(now) & self.expected) | bit(self.me);
         let view = self.compute_view(now);
@@ -447,7 +467,7 @@ impl Team {
 
     /// Starts a new round of the mission in progress (the world, the parameters or this
     /// member's progress changed). Nothing outside a mission.
-    pub fn new_round(&mut self, now: f64, out: &mut Vec<Event>) {
+    pub fn new_round(&mut self, now: WallTime, out: &mut Vec<Event>) {
         if self.mission == 0 {
             return;
         }
@@ -456,7 +476,7 @@ impl Team {
         self.enter(now, next, out);
     }
 
-    fn enter(&mut self, now: f64, round: u32, out: &mut Vec<Event>) {
+    fn enter(&mut self, now: WallTime, round: u32, out: &mut Vec<Event>) {
         self.start_by = None;
         self.round = round;
         self.r = RoundState {
@@ -494,7 +514,7 @@ impl Team {
         out.push(Event::Joined { mission, by });
     }
 
-    fn queue(&mut self, now: f64, key: Key, msg: MavMessage, to: u32, out: &mut Vec<Event>) {
+    fn queue(&mut self, now: WallTime, key: Key, msg: MavMessage, to: u32, out: &mut Vec<Event>) {
         if self.solo() {
             return;
         }
@@ -514,7 +534,7 @@ impl Team {
     /// This member's function for `round` (ignored when the round is no longer current).
     pub fn publish(
         &mut self,
-        now: f64,
+        now: WallTime,
         mission: u32,
         round: u32,
         offer: &Offer,
@@ -551,7 +571,7 @@ impl Team {
     }
 
     /// Reports exclusion circles to the team (a pop-up threat in this member's fence).
-    pub fn report_threats(&mut self, now: f64, circles: &[Circle], out: &mut Vec<Event>) {
+    pub fn report_threats(&mut self, now: WallTime, circles: &[Circle], out: &mut Vec<Event>) {
         if circles.is_empty() {
             return;
         }
@@ -569,14 +589,14 @@ impl Team {
         }
     }
 
-    fn alive_mask(&self, now: f64) -> u32 {
+    fn alive_mask(&self, now: WallTime) -> u32 {
         self.peers
             .iter()
             .filter(|(_, p)| now - p.last < SILENCE_S)
             .fold(0, |m, (&id, _)| m | bit(id))
     }
 
-    fn try_decide(&mut self, now: f64, out: &mut Vec<Event>) {
+    fn try_decide(&mut self, now: WallTime, out: &mut Vec<Event>) {
         if self.r.own.is_some() || !self.r.published {
             return;
         }
@@ -603,7 +623,7 @@ impl Team {
         self.try_commit(now, out);
     }
 
-    fn try_commit(&mut self, now: f64, out: &mut Vec<Event>) {
+    fn try_commit(&mut self, now: WallTime, out: &mut Vec<Event>) {
         if self.r.done {
             return;
         }
@@ -653,7 +673,7 @@ impl Team {
     }
 
     /// Membership from the liveness of teammates: a change in a mission starts a new round.
-    fn check_view(&mut self, now: f64, out: &mut Vec<Event>) {
+    fn check_view(&mut self, now: WallTime, out: &mut Vec<Event>) {
         let v = self.compute_view(now);
         if v == self.view {
             return;
@@ -678,7 +698,7 @@ impl Team {
     }
 
     /// Time passing: the team heartbeat, re-sends, membership, stuck rounds.
-    pub fn tick(&mut self, now: f64, out: &mut Vec<Event>) {
+    pub fn tick(&mut self, now: WallTime, out: &mut Vec<Event>) {
         if self.solo() {
             self.view = if self.ready { bit(self.me) } else { 0 };
             return;
@@ -693,9 +713,7 @@ impl Team {
                     agreed_round: self.agreed.as_ref().map_or(0, |a| a.round),
                     view: self.view,
                     state: self.state(),
-                    time_unix_usec: self
-                        .vehicle_now(now)
-                        .map_or(0, |t| (t * 1e6).round().max(0.0) as u64),
+                    time_unix_usec: self.vehicle_now(now).map_or(0, VehicleTime::unix_us),
                 }),
             ));
         }

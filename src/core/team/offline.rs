@@ -1,6 +1,7 @@
 //! The agreement on a perfect in-memory network, for the offline `cotiming plan`.
 
 use super::*;
+use crate::time::WallTime;
 
 /// Runs the agreement of `offers` (one per member, system ids ascending or not) on a perfect
 /// in-memory network, every message through its MAVLink frame: the decision the daemons
@@ -14,7 +15,7 @@ pub fn agree_offline(offers: &[(u8, Offer)]) -> Result<Agreement, CmError> {
     let mut queue: std::collections::VecDeque<(usize, Vec<Event>)> = Default::default();
     for (i, t) in teams.iter_mut().enumerate() {
         let mut ev = Vec::new();
-        t.tick(0.0, &mut ev);
+        t.tick(WallTime(0.0), &mut ev);
         queue.push_back((i, ev));
     }
     let mut result: Vec<Option<Result<Agreement, CmError>>> = vec![None; teams.len()];
@@ -27,7 +28,7 @@ pub fn agree_offline(offers: &[(u8, Offer)]) -> Result<Agreement, CmError> {
             }
             started = true;
             let mut ev = Vec::new();
-            teams[0].start_mission(0.0, &mut ev);
+            teams[0].start_mission(WallTime(0.0), &mut ev);
             queue.push_back((0, ev));
             continue;
         };
@@ -52,7 +53,7 @@ pub fn agree_offline(offers: &[(u8, Offer)]) -> Result<Agreement, CmError> {
                         };
                         if to_j {
                             let mut ev = Vec::new();
-                            t.receive(0.0, from, &back, &mut ev);
+                            t.receive(WallTime(0.0), from, &back, &mut ev);
                             queue.push_back((j, ev));
                         }
                     }
@@ -60,7 +61,7 @@ pub fn agree_offline(offers: &[(u8, Offer)]) -> Result<Agreement, CmError> {
                 Event::NeedFunction { mission, round } => {
                     let offer = &offers[i].1;
                     let mut ev = Vec::new();
-                    teams[i].publish(0.0, mission, round, offer, &mut ev);
+                    teams[i].publish(WallTime(0.0), mission, round, offer, &mut ev);
                     queue.push_back((i, ev));
                 }
                 Event::Agreed(a) => result[i] = Some(Ok(a)),

@@ -4,7 +4,7 @@ use super::*;
 
 impl Team {
     /// A message from system `from` on the team link.
-    pub fn receive(&mut self, now: f64, from: u8, msg: &MavMessage, out: &mut Vec<Event>) {
+    pub fn receive(&mut self, now: WallTime, from: u8, msg: &MavMessage, out: &mut Vec<Event>) {
         if from == self.me {
             if self.strangers.insert(from) {
                 out.push(Event::Note(format!(
@@ -43,12 +43,12 @@ impl Team {
     /// ([`ANSWERS_PER_S`], [`ANSWER_BURST`]); answers withheld are counted and said at most
     /// every [`WITHHELD_SAY_S`]. A withheld acknowledgement only makes a real teammate send
     /// its frame again.
-    fn answer(&mut self, now: f64, from: u8, m: MavMessage, out: &mut Vec<Event>) {
+    fn answer(&mut self, now: WallTime, from: u8, m: MavMessage, out: &mut Vec<Event>) {
         let b = self.answers.entry(from).or_insert(Budget {
             tokens: ANSWER_BURST,
             at: now,
             withheld: 0,
-            said_at: f64::NEG_INFINITY,
+            said_at: WallTime::NEG_INFINITY,
         });
         b.tokens = (b.tokens + (now - b.at).max(0.0) * ANSWERS_PER_S).min(ANSWER_BURST);
         b.at = now;
@@ -74,14 +74,14 @@ impl Team {
         }
     }
 
-    fn on_peer(&mut self, now: f64, from: u8, p: &COOP_PEER_DATA, out: &mut Vec<Event>) {
+    fn on_peer(&mut self, now: WallTime, from: u8, p: &COOP_PEER_DATA, out: &mut Vec<Event>) {
         if let Some(peer) = self.peers.get_mut(&from) {
             peer.state = p.state;
             peer.mission = p.team_mission;
             peer.round = p.round;
         }
         if let (Some(mine), true) = (self.vehicle_now(now), p.time_unix_usec > 0) {
-            let skew = p.time_unix_usec as f64 * 1e-6 - mine;
+            let skew = VehicleTime::from_unix_us(p.time_unix_usec) - mine;
             if skew.abs() > CLOCK_SKEW_S {
                 if self.skewed.insert(from) {
                     out.push(Event::Note(format!(
@@ -110,7 +110,7 @@ impl Team {
     /// Moves to `(mission, round)` when it is ahead of this member. `false`: stale.
     fn catch_up(
         &mut self,
-        now: f64,
+        now: WallTime,
         from: u8,
         mission: u32,
         round: u32,
@@ -134,7 +134,13 @@ impl Team {
         true
     }
 
-    fn on_function(&mut self, now: f64, from: u8, f: &COOP_FUNCTION_DATA, out: &mut Vec<Event>) {
+    fn on_function(
+        &mut self,
+        now: WallTime,
+        from: u8,
+        f: &COOP_FUNCTION_DATA,
+        out: &mut Vec<Event>,
+    ) {
         self.answer(
             now,
             from,
@@ -167,7 +173,7 @@ impl Team {
         }
         if let Some(func) = self.r.assemblies.get(&from).and_then(|a| a.function(from)) {
             self.r.assemblies.remove(&from);
-            if let Err(e) = func.plausible(self.vehicle_now(now)) {
+            if let Err(e) = func.plausible(self.vehicle_now(now).map(VehicleTime::secs)) {
                 out.push(Event::Note(format!(
                     "team round {}: coordination function from UAV {from} refused ({e}): \
                      waiting for a valid one",
@@ -180,7 +186,13 @@ impl Team {
         }
     }
 
-    fn on_decision(&mut self, now: f64, from: u8, d: &COOP_DECISION_DATA, out: &mut Vec<Event>) {
+    fn on_decision(
+        &mut self,
+        now: WallTime,
+        from: u8,
+        d: &COOP_DECISION_DATA,
+        out: &mut Vec<Event>,
+    ) {
         self.answer(
             now,
             from,
@@ -218,7 +230,7 @@ impl Team {
         self.outbox.retain(|o| !o.pending.is_empty());
     }
 
-    fn on_threat(&mut self, now: f64, from: u8, t: &COOP_THREAT_DATA, out: &mut Vec<Event>) {
+    fn on_threat(&mut self, now: WallTime, from: u8, t: &COOP_THREAT_DATA, out: &mut Vec<Event>) {
         self.answer(
             now,
             from,

@@ -157,7 +157,7 @@ impl Sim {
                 }
                 let mut ev = Vec::new();
                 let offer = self.offers[i].clone();
-                self.teams[i].publish(t, m, r, &offer, &mut ev);
+                self.teams[i].publish(WallTime(t), m, r, &offer, &mut ev);
                 if let Some(Event::Send(_, MavMessage::COOP_FUNCTION(_))) = ev.first() {
                     let f = Function::new(
                         self.teams[i].me(),
@@ -182,7 +182,7 @@ impl Sim {
                 for f in frames(&bytes).into_iter().flatten() {
                     if let Ok(msg) = f.parse() {
                         let mut ev = Vec::new();
-                        self.teams[to].receive(t, from, &msg, &mut ev);
+                        self.teams[to].receive(WallTime(t), from, &msg, &mut ev);
                         self.handle(to, ev);
                     }
                 }
@@ -193,7 +193,7 @@ impl Sim {
                         continue;
                     }
                     let mut ev = Vec::new();
-                    self.teams[i].tick(t, &mut ev);
+                    self.teams[i].tick(WallTime(t), &mut ev);
                     self.handle(i, ev);
                 }
             }
@@ -202,7 +202,7 @@ impl Sim {
 
     fn start(&mut self, i: usize) {
         let mut ev = Vec::new();
-        self.teams[i].start_mission(self.t, &mut ev);
+        self.teams[i].start_mission(WallTime(self.t), &mut ev);
         self.handle(i, ev);
     }
 
@@ -396,14 +396,14 @@ fn a_team_of_one() {
     t.set_ready(true);
     assert!(t.solo());
     let mut ev = Vec::new();
-    assert!(t.start_mission(0.0, &mut ev));
+    assert!(t.start_mission(WallTime(0.0), &mut ev));
     assert!(ev.contains(&Event::NeedFunction {
         mission: 1,
         round: 1
     }));
     let offer = offer_of(vec![(100.0, 50.0, 0.01, 1e4)], 0.0, 0.0, 2_000_000);
     let mut ev = Vec::new();
-    t.publish(0.0, 1, 1, &offer, &mut ev);
+    t.publish(WallTime(0.0), 1, 1, &offer, &mut ev);
     let a = ev
         .iter()
         .find_map(|e| match e {
@@ -417,7 +417,7 @@ fn a_team_of_one() {
     assert_eq!(mine.theta, 150.0);
     assert_eq!(a.decision.ts, 2.0 + 150.0);
     let mut ev = Vec::new();
-    assert!(!t.start_mission(1.0, &mut ev));
+    assert!(!t.start_mission(WallTime(1.0), &mut ev));
     assert!(ev.is_empty());
 }
 
@@ -437,13 +437,18 @@ fn stale_rounds_and_catching_up() {
             time_unix_usec: 0,
         })
     };
-    a.receive(0.0, 2, &peer(0, 0, CoopPeerState::COOP_PEER_READY), &mut ev);
-    a.tick(0.0, &mut ev);
+    a.receive(
+        WallTime(0.0),
+        2,
+        &peer(0, 0, CoopPeerState::COOP_PEER_READY),
+        &mut ev,
+    );
+    a.tick(WallTime(0.0), &mut ev);
     assert_eq!(a.view(), 0b11);
     // UAV 2 is in mission 4, round 6: 1 joins it on hearing so.
     let mut ev = Vec::new();
     a.receive(
-        0.1,
+        WallTime(0.1),
         2,
         &peer(4, 6, CoopPeerState::COOP_PEER_ACTIVE),
         &mut ev,
@@ -472,20 +477,20 @@ fn stale_rounds_and_catching_up() {
         .remove(0)
     };
     let mut ev = Vec::new();
-    a.receive(0.2, 2, &MavMessage::COOP_FUNCTION(f(6)), &mut ev);
+    a.receive(WallTime(0.2), 2, &MavMessage::COOP_FUNCTION(f(6)), &mut ev);
     assert!(ev.contains(&Event::NeedFunction {
         mission: 4,
         round: 6
     }));
     let mut ev = Vec::new();
-    a.receive(0.3, 2, &MavMessage::COOP_FUNCTION(f(7)), &mut ev);
+    a.receive(WallTime(0.3), 2, &MavMessage::COOP_FUNCTION(f(7)), &mut ev);
     assert!(ev.contains(&Event::NeedFunction {
         mission: 4,
         round: 7
     }));
     // Round 6 is stale now: acknowledged, nothing else.
     let mut ev = Vec::new();
-    a.receive(0.4, 2, &MavMessage::COOP_FUNCTION(f(6)), &mut ev);
+    a.receive(WallTime(0.4), 2, &MavMessage::COOP_FUNCTION(f(6)), &mut ev);
     assert_eq!(ev.len(), 1);
     assert!(
         matches!(&ev[0], Event::Send(Dest::Member(2), MavMessage::COOP_ACK(k)) if k.number == 6)
@@ -504,14 +509,14 @@ fn resent_until_acknowledged_or_superseded() {
         ..Default::default()
     });
     let mut ev = Vec::new();
-    a.receive(0.0, 2, &peer, &mut ev);
-    a.receive(0.0, 3, &peer, &mut ev);
-    a.tick(0.0, &mut ev);
+    a.receive(WallTime(0.0), 2, &peer, &mut ev);
+    a.receive(WallTime(0.0), 3, &peer, &mut ev);
+    a.tick(WallTime(0.0), &mut ev);
     let mut ev = Vec::new();
-    a.start_mission(0.0, &mut ev);
+    a.start_mission(WallTime(0.0), &mut ev);
     let offer = offer_of(vec![(100.0, 50.0, 0.1, 100.0); 14], 0.0, 0.0, 0);
     let mut ev = Vec::new();
-    a.publish(0.0, 1, 1, &offer, &mut ev);
+    a.publish(WallTime(0.0), 1, 1, &offer, &mut ev);
     let chunks = ev
         .iter()
         .filter(|e| matches!(e, Event::Send(Dest::All, MavMessage::COOP_FUNCTION(_))))
@@ -521,15 +526,15 @@ fn resent_until_acknowledged_or_superseded() {
     for (from, chunk) in [(2, 0), (2, 1), (3, 0)] {
         let mut ev = Vec::new();
         a.receive(
-            0.05,
+            WallTime(0.05),
             from,
             &ack(CoopAckKind::COOP_ACK_FUNCTION, 1, 1, 1, chunk),
             &mut ev,
         );
-        a.receive(0.05, from, &peer, &mut ev);
+        a.receive(WallTime(0.05), from, &peer, &mut ev);
     }
     let mut ev = Vec::new();
-    a.tick(0.25, &mut ev);
+    a.tick(WallTime(0.25), &mut ev);
     let resent: Vec<(u8, u8)> = ev
         .iter()
         .filter_map(|e| match e {
@@ -540,10 +545,10 @@ fn resent_until_acknowledged_or_superseded() {
     assert_eq!(resent, vec![(3, 1)]);
     // A new round supersedes it.
     let mut ev = Vec::new();
-    a.new_round(0.3, &mut ev);
+    a.new_round(WallTime(0.3), &mut ev);
     let mut ev = Vec::new();
-    a.receive(0.4, 3, &peer, &mut ev);
-    a.tick(0.5, &mut ev);
+    a.receive(WallTime(0.4), 3, &peer, &mut ev);
+    a.tick(WallTime(0.5), &mut ev);
     assert!(!ev.iter().any(|e| matches!(
         e,
         Event::Send(Dest::Member(_), MavMessage::COOP_FUNCTION(_))
@@ -630,12 +635,22 @@ fn a_start_waits_briefly_for_teammates_not_ready_yet() {
     let mut a = Team::new(1, 0b11);
     a.set_ready(true);
     let mut ev = Vec::new();
-    a.receive(0.0, 2, &peer(CoopPeerState::COOP_PEER_NOT_READY), &mut ev);
+    a.receive(
+        WallTime(0.0),
+        2,
+        &peer(CoopPeerState::COOP_PEER_NOT_READY),
+        &mut ev,
+    );
     let mut ev = Vec::new();
-    a.start_mission(0.0, &mut ev);
+    a.start_mission(WallTime(0.0), &mut ev);
     assert!(!ev.iter().any(|e| matches!(e, Event::NeedFunction { .. })));
     let mut ev = Vec::new();
-    a.receive(0.5, 2, &peer(CoopPeerState::COOP_PEER_READY), &mut ev);
+    a.receive(
+        WallTime(0.5),
+        2,
+        &peer(CoopPeerState::COOP_PEER_READY),
+        &mut ev,
+    );
     assert!(ev.contains(&Event::Round {
         mission: 1,
         round: 1,
@@ -645,18 +660,23 @@ fn a_start_waits_briefly_for_teammates_not_ready_yet() {
     let mut b = Team::new(1, 0b11);
     b.set_ready(true);
     b.receive(
-        0.0,
+        WallTime(0.0),
         2,
         &peer(CoopPeerState::COOP_PEER_NOT_READY),
         &mut Vec::new(),
     );
-    b.start_mission(0.0, &mut Vec::new());
+    b.start_mission(WallTime(0.0), &mut Vec::new());
     let mut ev = Vec::new();
-    b.receive(1.0, 2, &peer(CoopPeerState::COOP_PEER_NOT_READY), &mut ev);
-    b.tick(1.9, &mut ev);
+    b.receive(
+        WallTime(1.0),
+        2,
+        &peer(CoopPeerState::COOP_PEER_NOT_READY),
+        &mut ev,
+    );
+    b.tick(WallTime(1.9), &mut ev);
     assert!(!ev.iter().any(|e| matches!(e, Event::Round { .. })));
     let mut ev = Vec::new();
-    b.tick(START_WAIT_S + 0.01, &mut ev);
+    b.tick(WallTime(START_WAIT_S + 0.01), &mut ev);
     assert!(ev.contains(&Event::Round {
         mission: 1,
         round: 1,
@@ -669,7 +689,7 @@ fn a_start_waits_briefly_for_teammates_not_ready_yet() {
 fn teammates_clocks_that_disagree_are_said() {
     let mut a = Team::new(1, 0b11);
     a.set_ready(true);
-    a.set_clock(1_800_000_000.0, 10.0, 20.0);
+    a.set_clock(VehicleTime(1_800_000_000.0), WallTime(10.0), 20.0);
     let peer = |t: f64| {
         MavMessage::COOP_PEER(COOP_PEER_DATA {
             state: CoopPeerState::COOP_PEER_READY,
@@ -680,12 +700,12 @@ fn teammates_clocks_that_disagree_are_said() {
     let notes = |ev: &[Event]| ev.iter().filter(|e| matches!(e, Event::Note(_))).count();
     // 0.1 s of wall later at 20x, the teammate's clock reads 2 s later: in step.
     let mut ev = Vec::new();
-    a.receive(10.1, 2, &peer(1_800_000_002.0), &mut ev);
+    a.receive(WallTime(10.1), 2, &peer(1_800_000_002.0), &mut ev);
     assert_eq!(notes(&ev), 0);
     // 31 s ahead: said, once.
     let mut ev = Vec::new();
-    a.receive(10.1, 2, &peer(1_800_000_033.0), &mut ev);
-    a.receive(10.2, 2, &peer(1_800_000_035.0), &mut ev);
+    a.receive(WallTime(10.1), 2, &peer(1_800_000_033.0), &mut ev);
+    a.receive(WallTime(10.2), 2, &peer(1_800_000_035.0), &mut ev);
     assert_eq!(notes(&ev), 1);
     assert!(
         matches!(&ev[0], Event::Note(t) if t.contains("31.0 s ahead")),
@@ -701,10 +721,10 @@ fn teammates_clocks_that_disagree_are_said() {
 fn implausible_functions_are_refused_and_the_real_one_still_counts() {
     let mut a = Team::new(1, 0b11);
     a.set_ready(true);
-    a.set_clock(1.8e9, 0.0, 1.0);
+    a.set_clock(VehicleTime(1.8e9), WallTime(0.0), 1.0);
     let mut ev = Vec::new();
     a.receive(
-        0.0,
+        WallTime(0.0),
         2,
         &MavMessage::COOP_PEER(COOP_PEER_DATA {
             view: 0b11,
@@ -713,9 +733,9 @@ fn implausible_functions_are_refused_and_the_real_one_still_counts() {
         }),
         &mut ev,
     );
-    a.tick(0.0, &mut ev);
+    a.tick(WallTime(0.0), &mut ev);
     let mut ev = Vec::new();
-    assert!(a.start_mission(0.1, &mut ev));
+    assert!(a.start_mission(WallTime(0.1), &mut ev));
     let (mission, round) = (a.mission(), a.round());
     let t0 = 1_800_000_000_000_000u64;
     let f = |t0_us: u64, delta: f32, tau: f32, theta: (f64, f64)| {
@@ -739,7 +759,7 @@ fn implausible_functions_are_refused_and_the_real_one_still_counts() {
     };
     let offer = offer_of(vec![(100.0, 300.0, 1.0, 0.0)], 0.0, 0.0, t0);
     let mut ev = Vec::new();
-    a.publish(0.2, mission, round, &offer, &mut ev);
+    a.publish(WallTime(0.2), mission, round, &offer, &mut ev);
     let mut raw = f(t0, 0.0, 0.0, (100.0, 120.0));
     raw.pieces[0][0] = f32::NAN;
     let bad = [
@@ -758,7 +778,7 @@ fn implausible_functions_are_refused_and_the_real_one_still_counts() {
     for (what, func) in bad {
         let mut ev = Vec::new();
         for c in func.chunks() {
-            a.receive(0.3, 2, &MavMessage::COOP_FUNCTION(c), &mut ev);
+            a.receive(WallTime(0.3), 2, &MavMessage::COOP_FUNCTION(c), &mut ev);
         }
         assert!(
             ev.iter()
@@ -772,7 +792,7 @@ fn implausible_functions_are_refused_and_the_real_one_still_counts() {
     let mut c = f(t0, 0.0, 0.0, (100.0, 120.0)).chunks().remove(0);
     c.count = 255;
     let mut ev = Vec::new();
-    a.receive(0.35, 2, &MavMessage::COOP_FUNCTION(c), &mut ev);
+    a.receive(WallTime(0.35), 2, &MavMessage::COOP_FUNCTION(c), &mut ev);
     assert!(
         ev.iter()
             .any(|e| matches!(e, Event::Note(n) if n.contains("refused"))),
@@ -781,7 +801,7 @@ fn implausible_functions_are_refused_and_the_real_one_still_counts() {
     // The real one.
     let mut ev = Vec::new();
     for c in f(t0, 0.0, 0.0, (100.0, 120.0)).chunks() {
-        a.receive(0.4, 2, &MavMessage::COOP_FUNCTION(c), &mut ev);
+        a.receive(WallTime(0.4), 2, &MavMessage::COOP_FUNCTION(c), &mut ev);
     }
     let own = a.r.own.as_ref().expect("decided on the real function");
     assert!(own.1.is_ok(), "{:?}", own.1);
@@ -802,7 +822,12 @@ fn a_stream_of_threat_reports_is_announced_once_each_in_bounded_memory() {
             // Each sent twice, as a lost ACK makes the sender repeat it.
             for _ in 0..2 {
                 out.clear();
-                team.receive(0.0, 2, &MavMessage::COOP_THREAT(c.clone()), &mut out);
+                team.receive(
+                    WallTime(0.0),
+                    2,
+                    &MavMessage::COOP_THREAT(c.clone()),
+                    &mut out,
+                );
                 announced += out
                     .iter()
                     .filter(|e| matches!(e, Event::Threats { .. }))
@@ -829,9 +854,9 @@ fn answers_to_one_teammate_are_rate_limited_and_the_withheld_said() {
     for k in 0..10_000 {
         let now = k as f64 * 1e-3;
         let mut out = Vec::new();
-        team.receive(now, 2, &m, &mut out);
+        team.receive(WallTime(now), 2, &m, &mut out);
         if k % 1000 == 0 {
-            team.receive(now, 3, &m, &mut out);
+            team.receive(WallTime(now), 3, &m, &mut out);
         }
         for e in out {
             match e {
@@ -856,7 +881,7 @@ fn answers_to_one_teammate_are_rate_limited_and_the_withheld_said() {
     );
     let mut out = Vec::new();
     for k in 0..=500 {
-        team.receive(10.0 + k as f64 * 1e-3, 2, &m, &mut out);
+        team.receive(WallTime(10.0 + k as f64 * 1e-3), 2, &m, &mut out);
     }
     let later: Vec<String> = out
         .into_iter()

@@ -6,6 +6,7 @@
 //!
 //! Pure: wall time is an argument.
 
+use cotiming_core::time::WallTime;
 use cotiming_mav::dialect::cotiming::{
     HEARTBEAT_DATA, MavAutopilot, MavMessage, MavModeFlag, MavState, MavType,
 };
@@ -36,9 +37,9 @@ pub fn heartbeat() -> MavMessage {
 
 #[derive(Debug, Clone, Default)]
 pub struct LinkWatch {
-    last_seen: Option<f64>,
+    last_seen: Option<WallTime>,
     up: bool,
-    next_beat: f64,
+    next_beat: WallTime,
 }
 
 impl LinkWatch {
@@ -47,7 +48,7 @@ impl LinkWatch {
     }
 
     /// A heartbeat from the autopilot.
-    pub fn heard(&mut self, now: f64) -> Option<LinkEvent> {
+    pub fn heard(&mut self, now: WallTime) -> Option<LinkEvent> {
         self.last_seen = Some(now);
         if self.up {
             return None;
@@ -57,14 +58,14 @@ impl LinkWatch {
     }
 
     /// Another frame from the autopilot: the link, once up, is alive.
-    pub fn alive(&mut self, now: f64) {
+    pub fn alive(&mut self, now: WallTime) {
         if self.up {
             self.last_seen = Some(now);
         }
     }
 
     /// Time passing: whether our heartbeat is due, and a lost link.
-    pub fn tick(&mut self, now: f64) -> (bool, Option<LinkEvent>) {
+    pub fn tick(&mut self, now: WallTime) -> (bool, Option<LinkEvent>) {
         let beat = now >= self.next_beat;
         if beat {
             self.next_beat = now + PERIOD_S;
@@ -89,13 +90,13 @@ pub const RESTART_BACK_MS: u32 = 2_000;
 pub struct BootWatch {
     last: Option<u32>,
     /// A boot time that went back, waiting for a second report to agree: (boot ms, wall s).
-    candidate: Option<(u32, f64)>,
+    candidate: Option<(u32, WallTime)>,
 }
 
 impl BootWatch {
     /// The boot time of a SYSTEM_TIME received at `now`: `Some((before_ms, after_ms))` once a
     /// restart is certain.
-    pub fn on_boot_ms(&mut self, now: f64, ms: u32) -> Option<(u32, u32)> {
+    pub fn on_boot_ms(&mut self, now: WallTime, ms: u32) -> Option<(u32, u32)> {
         let Some(last) = self.last else {
             self.last = Some(ms);
             return None;
@@ -133,9 +134,9 @@ mod tests {
             let t = f64::from(k) * 0.05;
             // The autopilot beats once a second until 3 s, is silent until 8 s, then beats.
             if !(80..160).contains(&k) && k % 20 == 0 {
-                events.extend(w.heard(t).map(|e| (t, e)));
+                events.extend(w.heard(WallTime(t)).map(|e| (t, e)));
             }
-            let (beat, ev) = w.tick(t);
+            let (beat, ev) = w.tick(WallTime(t));
             beats += usize::from(beat);
             events.extend(ev.map(|e| (t, e)));
         }
@@ -152,38 +153,38 @@ mod tests {
     #[test]
     fn other_frames_keep_the_link_up_but_do_not_bring_it_up() {
         let mut w = LinkWatch::default();
-        w.alive(0.0);
-        assert_eq!(w.tick(0.1).1, None);
+        w.alive(WallTime(0.0));
+        assert_eq!(w.tick(WallTime(0.1)).1, None);
         assert!(!w.up(), "only a heartbeat brings the link up");
-        assert_eq!(w.heard(1.0), Some(LinkEvent::Up));
+        assert_eq!(w.heard(WallTime(1.0)), Some(LinkEvent::Up));
         // Heartbeats lost for 9 s, positions still coming: the link stays up.
         for k in 0..90 {
             let t = 1.0 + f64::from(k) * 0.1;
-            w.alive(t);
-            assert_eq!(w.tick(t).1, None, "at {t}");
+            w.alive(WallTime(t));
+            assert_eq!(w.tick(WallTime(t)).1, None, "at {t}");
         }
         // Then silence: lost 3 s after the last frame.
-        assert_eq!(w.tick(11.85).1, None);
-        assert_eq!(w.tick(12.95).1, Some(LinkEvent::Lost));
+        assert_eq!(w.tick(WallTime(11.85)).1, None);
+        assert_eq!(w.tick(WallTime(12.95)).1, Some(LinkEvent::Lost));
     }
 
     #[test]
     fn a_restart_is_boot_time_going_back_and_staying_back() {
         let mut w = BootWatch::default();
-        assert_eq!(w.on_boot_ms(0.0, 300_000), None);
-        assert_eq!(w.on_boot_ms(1.0, 301_000), None);
+        assert_eq!(w.on_boot_ms(WallTime(0.0), 300_000), None);
+        assert_eq!(w.on_boot_ms(WallTime(1.0), 301_000), None);
         // Jitter, and a single frame far back (forged or damaged): nothing.
-        assert_eq!(w.on_boot_ms(2.0, 300_500), None);
-        assert_eq!(w.on_boot_ms(2.1, 1_000), None);
-        assert_eq!(w.on_boot_ms(3.0, 303_000), None);
+        assert_eq!(w.on_boot_ms(WallTime(2.0), 300_500), None);
+        assert_eq!(w.on_boot_ms(WallTime(2.1), 1_000), None);
+        assert_eq!(w.on_boot_ms(WallTime(3.0), 303_000), None);
         // Restarted: back, and the next report agrees.
-        assert_eq!(w.on_boot_ms(10.0, 500), None);
-        assert_eq!(w.on_boot_ms(11.0, 1_500), Some((303_000, 1_500)));
-        assert_eq!(w.on_boot_ms(12.0, 2_500), None);
+        assert_eq!(w.on_boot_ms(WallTime(10.0), 500), None);
+        assert_eq!(w.on_boot_ms(WallTime(11.0), 1_500), Some((303_000, 1_500)));
+        assert_eq!(w.on_boot_ms(WallTime(12.0), 2_500), None);
         // The same at 20x (a fast SITL): boot time runs ahead of the wall clock.
         let mut w = BootWatch::default();
-        w.on_boot_ms(0.0, 600_000);
-        assert_eq!(w.on_boot_ms(1.0, 100), None);
-        assert_eq!(w.on_boot_ms(1.1, 2_100), Some((600_000, 2_100)));
+        w.on_boot_ms(WallTime(0.0), 600_000);
+        assert_eq!(w.on_boot_ms(WallTime(1.0), 100), None);
+        assert_eq!(w.on_boot_ms(WallTime(1.1), 2_100), Some((600_000, 2_100)));
     }
 }

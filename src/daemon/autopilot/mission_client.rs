@@ -19,6 +19,7 @@
 //!
 //! Pure: wall time is an argument and messages go out as return values.
 
+use cotiming_core::time::WallTime;
 use cotiming_mav::dialect::cotiming::{
     MISSION_ACK_DATA, MISSION_ITEM_INT_DATA, MISSION_REQUEST_INT_DATA, MISSION_REQUEST_LIST_DATA,
     MavMessage, MavMissionResult, MavMissionType,
@@ -127,10 +128,10 @@ pub struct Downloader {
     kind: MavMissionType,
     target: (u8, u8),
     state: State,
-    deadline: f64,
+    deadline: WallTime,
     tries: u32,
     /// When the request now awaited was first sent (timed if answered at the first try).
-    sent_at: f64,
+    sent_at: WallTime,
     rtt: Rtt,
     count: u16,
     opaque_id: u32,
@@ -143,7 +144,7 @@ pub struct Downloader {
 
 impl Downloader {
     /// Starts downloading `kind` from the autopilot `target` (system, component).
-    pub fn start(kind: MavMissionType, target: (u8, u8), now: f64) -> (Downloader, Event) {
+    pub fn start(kind: MavMissionType, target: (u8, u8), now: WallTime) -> (Downloader, Event) {
         Downloader::resume(kind, target, now, None, Rtt::default())
     }
 
@@ -151,7 +152,7 @@ impl Downloader {
     pub fn resume(
         kind: MavMissionType,
         target: (u8, u8),
-        now: f64,
+        now: WallTime,
         partial: Option<Partial>,
         rtt: Rtt,
     ) -> (Downloader, Event) {
@@ -187,7 +188,7 @@ impl Downloader {
     }
 
     /// A request answered: timed if it was not repeated (Karn), and the next one goes now.
-    fn answered(&mut self, now: f64) {
+    fn answered(&mut self, now: WallTime) {
         if self.tries == 0 {
             self.rtt.sample(now - self.sent_at);
         }
@@ -249,7 +250,7 @@ impl Downloader {
     }
 
     /// A message from the autopilot (the caller filters by sender and by target = us).
-    pub fn on_message(&mut self, now: f64, msg: &MavMessage) -> Vec<Event> {
+    pub fn on_message(&mut self, now: WallTime, msg: &MavMessage) -> Vec<Event> {
         match (&self.state, msg) {
             (State::WaitCount, MavMessage::MISSION_COUNT(c)) if c.mission_type == self.kind => {
                 self.count = c.count;
@@ -313,7 +314,7 @@ impl Downloader {
 
     /// Time passing: a request is repeated after its timeout, and the download fails after
     /// `RETRIES` repeats.
-    pub fn on_tick(&mut self, now: f64) -> Vec<Event> {
+    pub fn on_tick(&mut self, now: WallTime) -> Vec<Event> {
         if self.state == State::Finished || now < self.deadline {
             return Vec::new();
         }
@@ -383,24 +384,24 @@ mod tests {
 
     #[test]
     fn downloads_in_order_retries_lost_items_and_acks() {
-        let (mut d, first) = Downloader::start(FENCE, (1, 1), 0.0);
+        let (mut d, first) = Downloader::start(FENCE, (1, 1), WallTime(0.0));
         assert!(
             matches!(first, Event::Send(m) if matches!(*m, MavMessage::MISSION_REQUEST_LIST(_)))
         );
         // The list request is lost twice: repeated after 0.25 s, then 0.5 s later, not before.
         let list = |ev: &[Event]| matches!(ev, [Event::Send(m)] if matches!(**m, MavMessage::MISSION_REQUEST_LIST(_)));
-        assert!(d.on_tick(0.24).is_empty());
-        assert!(list(&d.on_tick(0.25)));
-        assert!(d.on_tick(0.74).is_empty());
-        assert!(list(&d.on_tick(0.75)));
-        assert_eq!(requested(&d.on_message(1.6, &count(3))), Some(0));
-        assert_eq!(requested(&d.on_message(1.7, &item(0))), Some(1));
+        assert!(d.on_tick(WallTime(0.24)).is_empty());
+        assert!(list(&d.on_tick(WallTime(0.25))));
+        assert!(d.on_tick(WallTime(0.74)).is_empty());
+        assert!(list(&d.on_tick(WallTime(0.75))));
+        assert_eq!(requested(&d.on_message(WallTime(1.6), &count(3))), Some(0));
+        assert_eq!(requested(&d.on_message(WallTime(1.7), &item(0))), Some(1));
         // A duplicate or out-of-order item is ignored; item 1 is re-requested after 250 ms.
-        assert!(d.on_message(1.71, &item(0)).is_empty());
-        assert!(d.on_message(1.72, &item(2)).is_empty());
-        assert_eq!(requested(&d.on_tick(1.95)), Some(1));
-        assert_eq!(requested(&d.on_message(2.0, &item(1))), Some(2));
-        let end = d.on_message(2.1, &item(2));
+        assert!(d.on_message(WallTime(1.71), &item(0)).is_empty());
+        assert!(d.on_message(WallTime(1.72), &item(2)).is_empty());
+        assert_eq!(requested(&d.on_tick(WallTime(1.95))), Some(1));
+        assert_eq!(requested(&d.on_message(WallTime(2.0), &item(1))), Some(2));
+        let end = d.on_message(WallTime(2.1), &item(2));
         assert!(
             matches!(&end[0], Event::Send(m) if matches!(&**m, MavMessage::MISSION_ACK(a)
             if a.mavtype == MavMissionResult::MAV_MISSION_ACCEPTED))
@@ -423,14 +424,14 @@ mod tests {
 
     #[test]
     fn gives_up_after_the_retries() {
-        let (mut d, _) = Downloader::start(FENCE, (1, 1), 0.0);
-        d.on_message(0.0, &count(2));
+        let (mut d, _) = Downloader::start(FENCE, (1, 1), WallTime(0.0));
+        d.on_message(WallTime(0.0), &count(2));
         let mut sent = 0;
         let mut failed = false;
         let mut t = 0.0;
         while t < 10.0 && !failed {
             t += 0.01;
-            for e in d.on_tick(t) {
+            for e in d.on_tick(WallTime(t)) {
                 match e {
                     Event::Send(_) => sent += 1,
                     Event::Failed(_) => failed = true,
@@ -483,12 +484,12 @@ mod tests {
 
     #[test]
     fn an_empty_store_and_a_refusal() {
-        let (mut d, _) = Downloader::start(FENCE, (1, 1), 0.0);
-        let ev = d.on_message(0.1, &count(0));
+        let (mut d, _) = Downloader::start(FENCE, (1, 1), WallTime(0.0));
+        let ev = d.on_message(WallTime(0.1), &count(0));
         assert!(matches!(&ev[1], Event::Done(dl) if dl.items.is_empty()));
-        let (mut d, _) = Downloader::start(FENCE, (1, 1), 0.0);
+        let (mut d, _) = Downloader::start(FENCE, (1, 1), WallTime(0.0));
         let ev = d.on_message(
-            0.1,
+            WallTime(0.1),
             &MavMessage::MISSION_ACK(MISSION_ACK_DATA {
                 mavtype: MavMissionResult::MAV_MISSION_ERROR,
                 mission_type: FENCE,
@@ -500,13 +501,13 @@ mod tests {
 
     #[test]
     fn list_requests_back_off_to_the_spec_timeout_and_give_up() {
-        let (mut d, _) = Downloader::start(FENCE, (1, 1), 0.0);
+        let (mut d, _) = Downloader::start(FENCE, (1, 1), WallTime(0.0));
         let mut at = Vec::new();
         let (mut t, mut k) = (0.0, 0u32);
         while !d.finished() && t < 20.0 {
             k += 1;
             t = f64::from(k) * 0.01;
-            for e in d.on_tick(t) {
+            for e in d.on_tick(WallTime(t)) {
                 if let Event::Send(_) = e {
                     at.push((t * 100.0).round() / 100.0);
                 }
@@ -518,25 +519,31 @@ mod tests {
 
     #[test]
     fn a_failed_download_resumes_the_same_list_and_restarts_a_new_one() {
-        let (mut d, _) = Downloader::start(FENCE, (1, 1), 0.0);
-        d.on_message(0.0, &count(5));
-        d.on_message(0.0, &item(0));
-        d.on_message(0.0, &item(1));
+        let (mut d, _) = Downloader::start(FENCE, (1, 1), WallTime(0.0));
+        d.on_message(WallTime(0.0), &count(5));
+        d.on_message(WallTime(0.0), &item(0));
+        d.on_message(WallTime(0.0), &item(1));
         let mut t = 0.0;
         while !d.finished() {
             t += 0.05;
-            d.on_tick(t);
+            d.on_tick(WallTime(t));
         }
         let partial = d.take_partial();
         assert_eq!(partial.as_ref().map(|p| p.items.len()), Some(2));
         // The same list (count 5, id 77): on from item 2.
-        let (mut d, _) = Downloader::resume(FENCE, (1, 1), 10.0, partial.clone(), Rtt::default());
-        assert_eq!(requested(&d.on_message(10.0, &count(5))), Some(2));
+        let (mut d, _) = Downloader::resume(
+            FENCE,
+            (1, 1),
+            WallTime(10.0),
+            partial.clone(),
+            Rtt::default(),
+        );
+        assert_eq!(requested(&d.on_message(WallTime(10.0), &count(5))), Some(2));
         assert_eq!(d.resumed, 2);
         for seq in 2..4 {
-            d.on_message(10.0, &item(seq));
+            d.on_message(WallTime(10.0), &item(seq));
         }
-        let end = d.on_message(10.0, &item(4));
+        let end = d.on_message(WallTime(10.0), &item(4));
         assert!(matches!(&end[1], Event::Done(dl) if dl.items.len() == 5
             && dl.items.iter().enumerate().all(|(i, it)| it.seq == i as u16)));
         // Another list (a new id, or another count): from item 0.
@@ -550,20 +557,26 @@ mod tests {
             }),
             count(6),
         ] {
-            let (mut d, _) =
-                Downloader::resume(FENCE, (1, 1), 10.0, partial.clone(), Rtt::default());
-            assert_eq!(requested(&d.on_message(10.0, &c)), Some(0));
+            let (mut d, _) = Downloader::resume(
+                FENCE,
+                (1, 1),
+                WallTime(10.0),
+                partial.clone(),
+                Rtt::default(),
+            );
+            assert_eq!(requested(&d.on_message(WallTime(10.0), &c)), Some(0));
             assert_eq!(d.resumed, 0);
         }
         // Without ids nothing is resumed.
         let mut no_id = partial.unwrap();
         no_id.opaque_id = 0;
-        let (mut d, _) = Downloader::resume(FENCE, (1, 1), 10.0, Some(no_id), Rtt::default());
+        let (mut d, _) =
+            Downloader::resume(FENCE, (1, 1), WallTime(10.0), Some(no_id), Rtt::default());
         let zero = MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
             count: 5,
             mission_type: FENCE,
             ..Default::default()
         });
-        assert_eq!(requested(&d.on_message(10.0, &zero)), Some(0));
+        assert_eq!(requested(&d.on_message(WallTime(10.0), &zero)), Some(0));
     }
 }

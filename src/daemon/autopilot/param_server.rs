@@ -12,6 +12,7 @@
 
 use crate::daemon::COMPONENT;
 use crate::daemon::params::{self, CoopParams};
+use cotiming_core::time::WallTime;
 use cotiming_mav::dialect::cotiming::{MavMessage, MavParamType, MavSeverity, PARAM_VALUE_DATA};
 
 // Outputs live for an instant between handling and sending; boxing the message would only
@@ -52,10 +53,10 @@ pub struct ParamServer {
     params: CoopParams,
     /// A list asked for and not yet sent; when the last one went.
     list_asked: bool,
-    list_sent_at: f64,
+    list_sent_at: WallTime,
     /// The file's text waiting to be written; when it last was.
     unsaved: Option<String>,
-    saved_at: f64,
+    saved_at: WallTime,
     /// List requests merged into one already pending, for the status and tests.
     pub lists_merged: u64,
 }
@@ -66,9 +67,9 @@ impl ParamServer {
             system_id,
             params,
             list_asked: false,
-            list_sent_at: f64::NEG_INFINITY,
+            list_sent_at: WallTime::NEG_INFINITY,
             unsaved: None,
-            saved_at: f64::NEG_INFINITY,
+            saved_at: WallTime::NEG_INFINITY,
             lists_merged: 0,
         }
     }
@@ -83,7 +84,7 @@ impl ParamServer {
     }
 
     /// Time passing: a merged list or a deferred save that is due now.
-    pub fn tick(&mut self, now: f64) -> Vec<ParamOut> {
+    pub fn tick(&mut self, now: WallTime) -> Vec<ParamOut> {
         let mut out = Vec::new();
         self.due(now, &mut out);
         out
@@ -94,7 +95,7 @@ impl ParamServer {
         self.unsaved.take()
     }
 
-    fn due(&mut self, now: f64, out: &mut Vec<ParamOut>) {
+    fn due(&mut self, now: WallTime, out: &mut Vec<ParamOut>) {
         if self.list_asked && now - self.list_sent_at >= LIST_MIN_INTERVAL_S {
             self.list_asked = false;
             self.list_sent_at = now;
@@ -108,7 +109,7 @@ impl ParamServer {
         }
     }
 
-    pub fn on_message(&mut self, now: f64, msg: &MavMessage) -> Vec<ParamOut> {
+    pub fn on_message(&mut self, now: WallTime, msg: &MavMessage) -> Vec<ParamOut> {
         let mut out = Vec::new();
         match msg {
             MavMessage::PARAM_REQUEST_LIST(r)
@@ -189,7 +190,7 @@ mod tests {
     fn list_read_set_and_refusals() {
         let mut s = ParamServer::new(2, CoopParams::default());
         let list = s.on_message(
-            0.0,
+            WallTime(0.0),
             &MavMessage::PARAM_REQUEST_LIST(PARAM_REQUEST_LIST_DATA {
                 target_system: 2,
                 target_component: COMPONENT,
@@ -199,7 +200,7 @@ mod tests {
         // Another system's or the autopilot's list is not ours.
         assert!(
             s.on_message(
-                0.0,
+                WallTime(0.0),
                 &MavMessage::PARAM_REQUEST_LIST(PARAM_REQUEST_LIST_DATA {
                     target_system: 2,
                     target_component: 1,
@@ -207,7 +208,7 @@ mod tests {
             )
             .is_empty()
         );
-        let out = s.on_message(0.0, &set(COMPONENT, "COOP_DELTA", 40.0));
+        let out = s.on_message(WallTime(0.0), &set(COMPONENT, "COOP_DELTA", 40.0));
         assert!(
             matches!(&out[0], ParamOut::Send(MavMessage::PARAM_VALUE(v)) if v.param_value == 40.0)
         );
@@ -216,7 +217,7 @@ mod tests {
         );
         assert!(matches!(&out[2], ParamOut::Save(t) if t.contains("COOP_DELTA = 40.0")));
         // Component 0 with a COOP_ name is ours too; a bad value is refused with the old one.
-        let out = s.on_message(0.0, &set(0, "COOP_KAPPA", f32::NAN));
+        let out = s.on_message(WallTime(0.0), &set(0, "COOP_KAPPA", f32::NAN));
         assert!(
             matches!(&out[0], ParamOut::Send(MavMessage::PARAM_VALUE(v)) if v.param_value == 0.5)
         );
@@ -224,7 +225,7 @@ mod tests {
         assert_eq!(out.len(), 2);
         // Reading an unknown name says so.
         let out = s.on_message(
-            0.0,
+            WallTime(0.0),
             &MavMessage::PARAM_REQUEST_READ(PARAM_REQUEST_READ_DATA {
                 param_index: -1,
                 target_system: 2,
@@ -262,9 +263,9 @@ mod tests {
         let (mut replies, mut t) = (0, 0.0);
         for k in 0..5000 {
             t = k as f64 * 0.001;
-            replies += sends(&s.on_message(t, &list));
+            replies += sends(&s.on_message(WallTime(t), &list));
             if k % 50 == 0 {
-                replies += sends(&s.tick(t));
+                replies += sends(&s.tick(WallTime(t)));
             }
         }
         let lists = replies / n;
@@ -276,28 +277,28 @@ mod tests {
         );
         // Every request was merged but the first of each list (and one left pending).
         assert!((5000 - lists - 1..=5000 - lists).contains(&(s.lists_merged as usize)));
-        s.tick(t + 0.5);
+        s.tick(WallTime(t + 0.5));
         // A request after a quiet spell is answered at once, and one asked for during the
         // interval goes when it ends.
-        assert_eq!(sends(&s.on_message(t + 1.0, &list)), n);
-        assert_eq!(sends(&s.on_message(t + 1.1, &list)), 0);
-        assert_eq!(sends(&s.tick(t + 1.2)), 0);
-        assert_eq!(sends(&s.tick(t + 1.25)), n);
+        assert_eq!(sends(&s.on_message(WallTime(t + 1.0), &list)), n);
+        assert_eq!(sends(&s.on_message(WallTime(t + 1.1), &list)), 0);
+        assert_eq!(sends(&s.tick(WallTime(t + 1.2))), 0);
+        assert_eq!(sends(&s.tick(WallTime(t + 1.25))), n);
 
         // Sets: every one answered and applied, the file written at most once a second, the
         // last value always (by a later tick, or flushed at shutdown).
         let mut written = Vec::new();
         for k in 0..1000 {
             let t = 10.0 + k as f64 * 0.001;
-            let out = s.on_message(t, &set(COMPONENT, "COOP_DELTA", k as f32));
+            let out = s.on_message(WallTime(t), &set(COMPONENT, "COOP_DELTA", k as f32));
             assert_eq!(sends(&out), 1);
             written.extend(saves(&out));
         }
         assert_eq!(written.len(), 1, "one write in the first second");
-        let later = saves(&s.tick(11.0));
+        let later = saves(&s.tick(WallTime(11.0)));
         assert!(later[0].contains("COOP_DELTA = 999.0"), "{later:?}");
-        s.on_message(11.5, &set(COMPONENT, "COOP_DELTA", 7.0));
-        assert!(saves(&s.tick(11.6)).is_empty(), "deferred");
+        s.on_message(WallTime(11.5), &set(COMPONENT, "COOP_DELTA", 7.0));
+        assert!(saves(&s.tick(WallTime(11.6))).is_empty(), "deferred");
         assert!(s.flush().is_some_and(|t| t.contains("COOP_DELTA = 7.0")));
         assert!(s.flush().is_none());
     }

@@ -15,6 +15,7 @@
 //!
 //! Pure: wall time is an argument; messages to send and the stores come out.
 
+use cotiming_core::time::WallTime;
 use std::sync::Arc;
 
 use crate::daemon::autopilot::mission_client::{Downloader, Event, Partial, Rtt};
@@ -96,13 +97,13 @@ pub struct StoreSync {
     /// The download in progress: its downloader, the id reported when it began, and the
     /// refresh generation it answers.
     active: Option<(Downloader, u32, u64)>,
-    retry_at: [f64; 2],
+    retry_at: [WallTime; 2],
     /// What each store's last failed download had, resumed by the next.
     partial: [Option<Partial>; 2],
     /// The autopilot link's round trip, as the downloads time it.
     rtt: Rtt,
     /// Polling: when each store is read again, refresh requests (generation asked, answered).
-    poll_at: [f64; 2],
+    poll_at: [WallTime; 2],
     asked: [u64; 2],
     answered: [u64; 2],
     /// MISSION_CURRENT's `total` when the mission was last read.
@@ -124,10 +125,10 @@ impl StoreSync {
             have: [None, None],
             reported: [None, None],
             active: None,
-            retry_at: [0.0; 2],
+            retry_at: [WallTime(0.0); 2],
             partial: [None, None],
             rtt: Rtt::default(),
-            poll_at: [0.0; 2],
+            poll_at: [WallTime(0.0); 2],
             asked: [0; 2],
             answered: [0; 2],
             total: None,
@@ -153,7 +154,7 @@ impl StoreSync {
     /// stores held stay (they are the last known good ones, and a download in progress goes
     /// on), with ids MISSION_CURRENT says whether they are still current, and polled ones are
     /// read again before they count as in sync.
-    pub fn on_link(&mut self, now: f64, up: bool) -> Vec<StoreOut> {
+    pub fn on_link(&mut self, now: WallTime, up: bool) -> Vec<StoreOut> {
         self.link_up = up;
         if up {
             for i in 0..2 {
@@ -176,7 +177,7 @@ impl StoreSync {
     /// (the autopilot began reporting ids since the stores were published as polled, as the
     /// SITL does once a first upload gives its lists ids), which a start waiting on the
     /// refresh would otherwise wait for in vain.
-    pub fn refresh(&mut self, now: f64) -> Vec<StoreOut> {
+    pub fn refresh(&mut self, now: WallTime) -> Vec<StoreOut> {
         let mut asked = false;
         for i in 0..2 {
             if self.polled(i) {
@@ -193,7 +194,7 @@ impl StoreSync {
     }
 
     /// In a mission the fence is polled fast (a pop-up threat must be planned round promptly).
-    pub fn set_fast(&mut self, now: f64, fast: bool) {
+    pub fn set_fast(&mut self, now: WallTime, fast: bool) {
         if fast && !self.fast {
             self.poll_at[1] = self.poll_at[1].min(now + FENCE_POLL_S);
         }
@@ -201,7 +202,12 @@ impl StoreSync {
     }
 
     /// A frame from the autopilot (the caller checks the sender); `msg` is its parsed form.
-    pub fn on_frame(&mut self, now: f64, frame: &Frame, msg: Option<&MavMessage>) -> Vec<StoreOut> {
+    pub fn on_frame(
+        &mut self,
+        now: WallTime,
+        frame: &Frame,
+        msg: Option<&MavMessage>,
+    ) -> Vec<StoreOut> {
         let mut events = Vec::new();
         match msg {
             Some(MavMessage::HEARTBEAT(h)) => {
@@ -239,7 +245,7 @@ impl StoreSync {
     }
 
     /// Time passing: the download's timeouts, and the next download when one is due.
-    pub fn tick(&mut self, now: f64) -> Vec<StoreOut> {
+    pub fn tick(&mut self, now: WallTime) -> Vec<StoreOut> {
         let events = match &mut self.active {
             Some((d, _, _)) => d.on_tick(now),
             None => Vec::new(),
@@ -260,7 +266,7 @@ impl StoreSync {
         base.max(n / POLL_ITEMS_PER_S)
     }
 
-    fn apply(&mut self, now: f64, events: Vec<Event>, out: &mut Vec<StoreOut>) {
+    fn apply(&mut self, now: WallTime, events: Vec<Event>, out: &mut Vec<StoreOut>) {
         if let (Some((d, _, _)), false) = (&self.active, events.is_empty()) {
             self.rtt = d.rtt();
         }
@@ -333,7 +339,7 @@ impl StoreSync {
     }
 
     /// Whether store `i` must be read (again).
-    fn due(&self, now: f64, i: usize) -> bool {
+    fn due(&self, now: WallTime, i: usize) -> bool {
         match (&self.have[i], self.reported[i]) {
             (None, Some(_)) => true,
             (Some(_), Some(0)) => {
@@ -347,7 +353,7 @@ impl StoreSync {
     }
 
     /// Updates "in sync" and starts the next download needed.
-    fn advance(&mut self, now: f64, out: &mut Vec<StoreOut>) {
+    fn advance(&mut self, now: WallTime, out: &mut Vec<StoreOut>) {
         let current = |i: usize| match (&self.have[i], self.reported[i]) {
             (Some(_), Some(0)) => self.asked[i] <= self.answered[i],
             (Some((id, _)), Some(r)) => *id == r,
@@ -408,7 +414,7 @@ pub(super) mod tests {
     /// An autopilot that answers every request at once from its stores.
     pub fn serve(
         s: &mut StoreSync,
-        now: f64,
+        now: WallTime,
         out: Vec<StoreOut>,
         stores: &[Vec<MISSION_ITEM_INT_DATA>; 2],
         ids: [u32; 2],
@@ -464,9 +470,12 @@ pub(super) mod tests {
             vec![item(0, MISSION), item(1, MISSION)],
             vec![item(0, FENCE)],
         ];
-        assert!(s.on_link(0.0, true).is_empty(), "nothing reported yet");
-        let out = s.on_frame(0.1, &frame(&current(5, 9)), Some(&current(5, 9)));
-        let all = serve(&mut s, 0.1, out, &stores, [5, 9]);
+        assert!(
+            s.on_link(WallTime(0.0), true).is_empty(),
+            "nothing reported yet"
+        );
+        let out = s.on_frame(WallTime(0.1), &frame(&current(5, 9)), Some(&current(5, 9)));
+        let all = serve(&mut s, WallTime(0.1), out, &stores, [5, 9]);
         let published: Vec<&Arc<Stores>> = all
             .iter()
             .filter_map(|o| match o {
@@ -479,10 +488,14 @@ pub(super) mod tests {
         assert_eq!(published[0].mission.len(), 2);
         assert!(s.in_sync());
         // The fence changes on the autopilot: out of sync until downloaded again.
-        let out = s.on_frame(1.0, &frame(&current(5, 10)), Some(&current(5, 10)));
+        let out = s.on_frame(
+            WallTime(1.0),
+            &frame(&current(5, 10)),
+            Some(&current(5, 10)),
+        );
         assert!(out.contains(&StoreOut::InSync(false)));
         let stores2 = [stores[0].clone(), vec![item(0, FENCE), item(1, FENCE)]];
-        let all = serve(&mut s, 1.0, out, &stores2, [5, 10]);
+        let all = serve(&mut s, WallTime(1.0), out, &stores2, [5, 10]);
         assert!(
             all.iter()
                 .any(|o| matches!(o, StoreOut::Stores(st) if st.fence.len() == 2))
@@ -490,17 +503,25 @@ pub(super) mod tests {
         assert!(s.in_sync());
         // After a link loss the stores are kept, but not in sync until MISSION_CURRENT says
         // they are still the autopilot's: the same ids, nothing downloaded again...
-        s.on_link(2.0, false);
-        let out = s.on_link(3.0, true);
+        s.on_link(WallTime(2.0), false);
+        let out = s.on_link(WallTime(3.0), true);
         assert_eq!(out, vec![StoreOut::InSync(false)]);
-        let out = s.on_frame(3.1, &frame(&current(5, 10)), Some(&current(5, 10)));
+        let out = s.on_frame(
+            WallTime(3.1),
+            &frame(&current(5, 10)),
+            Some(&current(5, 10)),
+        );
         assert_eq!(out, vec![StoreOut::InSync(true)]);
         // ...a changed mission id: the mission only, published once.
-        s.on_link(4.0, false);
-        s.on_link(5.0, true);
+        s.on_link(WallTime(4.0), false);
+        s.on_link(WallTime(5.0), true);
         let stores3 = [vec![item(0, MISSION)], stores2[1].clone()];
-        let out = s.on_frame(5.1, &frame(&current(6, 10)), Some(&current(6, 10)));
-        let all = serve(&mut s, 5.1, out, &stores3, [6, 10]);
+        let out = s.on_frame(
+            WallTime(5.1),
+            &frame(&current(6, 10)),
+            Some(&current(6, 10)),
+        );
+        let all = serve(&mut s, WallTime(5.1), out, &stores3, [6, 10]);
         let lists: Vec<MavMissionType> = all
             .iter()
             .filter_map(|o| match o {
@@ -521,8 +542,8 @@ pub(super) mod tests {
     #[test]
     fn a_silent_autopilot_fails_the_download_and_it_is_retried() {
         let mut s = StoreSync::new(1, 191);
-        s.on_link(0.0, true);
-        let out = s.on_frame(0.0, &frame(&current(1, 1)), Some(&current(1, 1)));
+        s.on_link(WallTime(0.0), true);
+        let out = s.on_frame(WallTime(0.0), &frame(&current(1, 1)), Some(&current(1, 1)));
         assert!(matches!(
             out[0],
             StoreOut::Send(MavMessage::MISSION_REQUEST_LIST(_))
@@ -532,7 +553,7 @@ pub(super) mod tests {
         while t < 20.0 {
             t += 0.05;
             lists += s
-                .tick(t)
+                .tick(WallTime(t))
                 .iter()
                 .filter(|o| matches!(o, StoreOut::Send(MavMessage::MISSION_REQUEST_LIST(_))))
                 .count();
@@ -573,30 +594,33 @@ mod poll_tests {
             vec![item(0, MISSION), item(1, MISSION)],
             vec![item(0, FENCE)],
         ];
-        s.on_link(0.0, true);
+        s.on_link(WallTime(0.0), true);
         let cur = current_with_total(0, 0, 1);
-        let out = s.on_frame(0.0, &frame(&cur), Some(&cur));
-        let all = serve(&mut s, 0.0, out, &stores, [0, 0]);
+        let out = s.on_frame(WallTime(0.0), &frame(&cur), Some(&cur));
+        let all = serve(&mut s, WallTime(0.0), out, &stores, [0, 0]);
         let first = stores_of(&all);
         assert_eq!(first.len(), 1);
         assert!(first[0].polled && first[0].mission_id != 0 && first[0].fence_id != 0);
         assert!(s.in_sync());
         // MISSION_START asks for a fresh read: out of sync until both are in, nothing new.
-        let out = s.refresh(1.0);
+        let out = s.refresh(WallTime(1.0));
         assert!(out.contains(&StoreOut::InSync(false)));
-        let all = serve(&mut s, 1.0, out, &stores, [0, 0]);
-        let out = s.tick(1.0);
-        let all2 = serve(&mut s, 1.0, out, &stores, [0, 0]);
+        let all = serve(&mut s, WallTime(1.0), out, &stores, [0, 0]);
+        let out = s.tick(WallTime(1.0));
+        let all2 = serve(&mut s, WallTime(1.0), out, &stores, [0, 0]);
         assert_eq!(lists(&all) + lists(&all2), 2);
         assert!(stores_of(&all).is_empty() && stores_of(&all2).is_empty());
         assert!(s.in_sync());
         // In a mission the fence is read every 2 s; a circle added shows at the next read.
-        s.set_fast(1.0, true);
-        let out = s.tick(2.0);
-        assert_eq!(lists(&serve(&mut s, 2.0, out, &stores, [0, 0])), 0);
+        s.set_fast(WallTime(1.0), true);
+        let out = s.tick(WallTime(2.0));
+        assert_eq!(
+            lists(&serve(&mut s, WallTime(2.0), out, &stores, [0, 0])),
+            0
+        );
         stores[1].push(item(1, FENCE));
-        let out = s.tick(3.1);
-        let all = serve(&mut s, 3.1, out, &stores, [0, 0]);
+        let out = s.tick(WallTime(3.1));
+        let all = serve(&mut s, WallTime(3.1), out, &stores, [0, 0]);
         assert_eq!(lists(&all), 1);
         let got = stores_of(&all);
         assert_eq!(got.len(), 1);
@@ -609,8 +633,8 @@ mod poll_tests {
         // A new mission: MISSION_CURRENT's total changes, the mission is read again.
         stores[0].push(item(2, MISSION));
         let cur = current_with_total(0, 0, 2);
-        let out = s.on_frame(3.5, &frame(&cur), Some(&cur));
-        let all = serve(&mut s, 3.5, out, &stores, [0, 0]);
+        let out = s.on_frame(WallTime(3.5), &frame(&cur), Some(&cur));
+        let all = serve(&mut s, WallTime(3.5), out, &stores, [0, 0]);
         assert_eq!(stores_of(&all)[0].mission.len(), 3);
     }
 
@@ -618,21 +642,21 @@ mod poll_tests {
     fn a_refresh_with_nothing_to_read_still_answers_in_sync() {
         let mut s = StoreSync::new(1, 191);
         let stores = [vec![item(0, MISSION)], vec![item(0, FENCE)]];
-        s.on_link(0.0, true);
+        s.on_link(WallTime(0.0), true);
         // Published as polled (the autopilot reported no ids yet)...
         let cur = current_with_total(0, 0, 1);
-        let out = s.on_frame(0.1, &frame(&cur), Some(&cur));
-        let all = serve(&mut s, 0.1, out, &stores, [0, 0]);
+        let out = s.on_frame(WallTime(0.1), &frame(&cur), Some(&cur));
+        let all = serve(&mut s, WallTime(0.1), out, &stores, [0, 0]);
         assert!(
             all.iter()
                 .any(|o| matches!(o, StoreOut::Stores(st) if st.polled))
         );
         // ...then ids appear: read again (new ids), in sync, no store polled now.
         let cur = current_with_total(5, 9, 1);
-        let out = s.on_frame(0.2, &frame(&cur), Some(&cur));
-        serve(&mut s, 0.2, out, &stores, [5, 9]);
+        let out = s.on_frame(WallTime(0.2), &frame(&cur), Some(&cur));
+        serve(&mut s, WallTime(0.2), out, &stores, [5, 9]);
         assert!(s.in_sync());
         // A start's refresh: nothing to read, and the answer comes at once.
-        assert_eq!(s.refresh(0.3), vec![StoreOut::InSync(true)]);
+        assert_eq!(s.refresh(WallTime(0.3)), vec![StoreOut::InSync(true)]);
     }
 }

@@ -7,6 +7,7 @@
 //!
 //! Pure: times are arguments, commands come out.
 
+use cotiming_core::time::VehicleTime;
 use cotiming_mav::dialect::cotiming::{
     COMMAND_ACK_DATA, COMMAND_LONG_DATA, MavCmd, MavMessage, MavResult,
 };
@@ -32,9 +33,9 @@ pub const REASK_S: f64 = 10.0;
 pub struct Streams {
     system_id: u8,
     /// Vehicle time of the last requests.
-    asked: Option<f64>,
-    /// Position reports since `window_from` (vehicle s).
-    window_from: Option<f64>,
+    asked: Option<VehicleTime>,
+    /// Position reports since `window_from`.
+    window_from: Option<VehicleTime>,
     positions: u32,
     refused: Vec<u32>,
     /// Requests not answered yet, in the order sent (COMMAND_ACK does not say which message
@@ -78,7 +79,7 @@ impl Streams {
     }
 
     /// A position report at vehicle time `t`; more requests when positions are too slow.
-    pub fn on_position(&mut self, t: f64) -> Vec<MavMessage> {
+    pub fn on_position(&mut self, t: VehicleTime) -> Vec<MavMessage> {
         let from = *self.window_from.get_or_insert(t);
         self.positions += 1;
         if t - from < WINDOW_S {
@@ -144,14 +145,14 @@ mod tests {
         // 10 Hz: nothing more.
         let mut more = 0;
         for k in 0..200 {
-            more += s.on_position(100.0 + 0.1 * k as f64).len();
+            more += s.on_position(VehicleTime(100.0 + 0.1 * k as f64)).len();
         }
         assert_eq!(more, 0);
         // 1 Hz (the autopilot ignored us): asked again, not more often than REASK_S.
         let mut asks = Vec::new();
         for k in 0..60 {
             let t = 120.0 + k as f64;
-            if !s.on_position(t).is_empty() {
+            if !s.on_position(VehicleTime(t)).is_empty() {
                 asks.push(t);
             }
         }

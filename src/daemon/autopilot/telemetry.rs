@@ -16,6 +16,7 @@
 
 use crate::daemon::guidance::tracker::Measured;
 use cotiming_core::geom::V2;
+use cotiming_core::time::{VehicleTime, WallTime};
 use cotiming_mav::dialect::cotiming::MavMessage;
 use cotiming_mav::geodesy::{Geodetic, LocalFrame};
 
@@ -99,7 +100,7 @@ impl TelemetryState {
                 self.since_wind = self.since_wind.saturating_add(1);
                 return Some(Telemetry {
                     m: Measured {
-                        t: off + g.time_boot_ms as f64 * 1e-3,
+                        t: VehicleTime(off + g.time_boot_ms as f64 * 1e-3),
                         pos: V2::new(n, e),
                         vel: V2::new(g.vx as f64 * 0.01, g.vy as f64 * 0.01),
                         yaw: self.yaw,
@@ -143,7 +144,7 @@ mod tests {
         }));
         let tel = t.on_message(&pos).unwrap();
         assert!(tel.absolute);
-        assert!((tel.m.t - 1_800_000_012.0).abs() < 1e-6);
+        assert!((tel.m.t - VehicleTime(1_800_000_012.0)).abs() < 1e-6);
         assert!(tel.m.pos.norm() < 1e-6 && (tel.m.vel.x - 25.0).abs() < 1e-12);
         // Before a GPS fix ArduPilot sends 0: boot time, flagged.
         t.on_message(&MavMessage::SYSTEM_TIME(SYSTEM_TIME_DATA {
@@ -152,7 +153,7 @@ mod tests {
         }));
         let tel = t.on_message(&pos).unwrap();
         assert!(!tel.absolute);
-        assert_eq!(tel.m.t, 12.0);
+        assert_eq!(tel.m.t, VehicleTime(12.0));
     }
 }
 
@@ -176,11 +177,18 @@ pub const CLOCK_SETTLE: u32 = 5;
 /// the end of a mission. Pure: wall time is an argument.
 #[derive(Debug, Clone)]
 pub struct ClockGuard {
-    last: Option<(f64, f64)>,
+    last: Option<Reading>,
     rate: f64,
-    rate_sample: Option<(f64, f64)>,
+    rate_sample: Option<Reading>,
     /// After a jump: the first sample at the new time and how many since agree with it.
-    candidate: Option<(f64, f64, u32)>,
+    candidate: Option<(Reading, u32)>,
+}
+
+/// A vehicle time, and the wall time it was received at.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Reading {
+    t: VehicleTime,
+    wall: WallTime,
 }
 
 impl Default for ClockGuard {
@@ -195,50 +203,51 @@ impl Default for ClockGuard {
 }
 
 impl ClockGuard {
-    fn in_step(&self, from: (f64, f64), t: f64, wall: f64) -> bool {
-        let dv = t - from.0;
-        let expect = self.rate * (wall - from.1).max(0.0);
+    fn in_step(&self, from: Reading, now: Reading) -> bool {
+        let dv = now.t - from.t;
+        let expect = self.rate * (now.wall - from.wall).max(0.0);
         dv >= -0.5 && dv <= 2.0 + 3.0 * expect
     }
 
     /// The sample at vehicle time `t`, received at wall time `wall`.
-    pub fn check(&mut self, wall: f64, t: f64) -> Verdict {
+    pub fn check(&mut self, wall: WallTime, t: VehicleTime) -> Verdict {
+        let now = Reading { t, wall };
         let Some(last) = self.last else {
-            self.last = Some((t, wall));
+            self.last = Some(now);
             return Verdict::Ok;
         };
-        if self.in_step(last, t, wall) {
+        if self.in_step(last, now) {
             self.candidate = None;
-            self.last = Some((t, wall));
+            self.last = Some(now);
             match self.rate_sample {
-                Some((v, w)) if wall - w >= 0.5 => {
-                    let r = (t - v) / (wall - w);
+                Some(s) if wall - s.wall >= 0.5 => {
+                    let r = (t - s.t) / (wall - s.wall);
                     if r.is_finite() && r > 0.0 {
                         self.rate = 0.5 * self.rate + 0.5 * r;
                     }
-                    self.rate_sample = Some((t, wall));
+                    self.rate_sample = Some(now);
                 }
-                None => self.rate_sample = Some((t, wall)),
+                None => self.rate_sample = Some(now),
                 _ => {}
             }
             return Verdict::Ok;
         }
-        let jump = t - last.0;
+        let jump = t - last.t;
         match self.candidate {
-            Some((ct, cw, n)) if self.in_step((ct, cw), t, wall) && t >= ct => {
+            Some((c, n)) if self.in_step(c, now) && t >= c.t => {
                 if n + 1 >= CLOCK_SETTLE {
                     self.candidate = None;
-                    self.last = Some((t, wall));
-                    self.rate_sample = Some((t, wall));
+                    self.last = Some(now);
+                    self.rate_sample = Some(now);
                     Verdict::Reset { jump }
                 } else {
-                    self.candidate = Some((ct, cw, n + 1));
+                    self.candidate = Some((c, n + 1));
                     Verdict::Ignored { jump, first: false }
                 }
             }
             _ => {
                 let first = self.candidate.is_none();
-                self.candidate = Some((t, wall, 1));
+                self.candidate = Some((now, 1));
                 Verdict::Ignored { jump, first }
             }
         }
@@ -256,24 +265,24 @@ mod guard_tests {
         let mut wall = 0.0;
         let mut t = 1000.0;
         for _ in 0..100 {
-            assert_eq!(g.check(wall, t), Verdict::Ok);
+            assert_eq!(g.check(WallTime(wall), VehicleTime(t)), Verdict::Ok);
             wall += 0.005;
             t += 0.1;
         }
         // One forged sample far ahead: ignored; the next ordinary one is fine.
         assert!(
-            matches!(g.check(wall, t + 4.0e6), Verdict::Ignored { jump, first: true } if jump > 3.9e6)
+            matches!(g.check(WallTime(wall), VehicleTime(t + 4.0e6)), Verdict::Ignored { jump, first: true } if jump > 3.9e6)
         );
         wall += 0.005;
         t += 0.1;
-        assert_eq!(g.check(wall, t), Verdict::Ok);
+        assert_eq!(g.check(WallTime(wall), VehicleTime(t)), Verdict::Ok);
         // Backwards (a wrap of time_boot_ms, a rebooted autopilot): ignored until it lasts.
         let mut verdicts = Vec::new();
         let mut tb = 5.0;
         for _ in 0..6 {
             wall += 0.005;
             tb += 0.1;
-            verdicts.push(g.check(wall, tb));
+            verdicts.push(g.check(WallTime(wall), VehicleTime(tb)));
         }
         assert!(matches!(verdicts[0], Verdict::Ignored { first: true, .. }));
         assert!(
@@ -286,6 +295,6 @@ mod guard_tests {
         // A link gap of 2 s of wall time at 20x: 40 s of vehicle time is in step.
         wall += 2.0;
         tb += 40.0;
-        assert_eq!(g.check(wall, tb), Verdict::Ok);
+        assert_eq!(g.check(WallTime(wall), VehicleTime(tb)), Verdict::Ok);
     }
 }

@@ -4,6 +4,7 @@
 //! 1 in flight), which sizes a round's lead.
 
 use crate::daemon::autopilot::telemetry::Telemetry;
+use cotiming_core::time::{VehicleTime, WallTime};
 
 /// Telemetry older than this (wall s) is stale: the UAV cannot plan from it (it keeps its plan
 /// and time in a round) nor join a mission.
@@ -14,8 +15,8 @@ pub const TEL_STALE_S: f64 = 2.0;
 #[derive(Debug, Clone, Copy)]
 pub struct ClockRate {
     pub rate: f64,
-    /// The sample the next estimate is measured from: (vehicle s, wall s).
-    sample: Option<(f64, f64)>,
+    /// The reading the next estimate is measured from.
+    sample: Option<(VehicleTime, WallTime)>,
 }
 
 impl Default for ClockRate {
@@ -28,7 +29,7 @@ impl Default for ClockRate {
 }
 
 impl ClockRate {
-    fn observe(&mut self, vehicle: f64, wall: f64) {
+    fn observe(&mut self, vehicle: VehicleTime, wall: WallTime) {
         match self.sample {
             Some((v, w)) if wall - w >= 0.5 => {
                 let r = (vehicle - v) / (wall - w);
@@ -48,7 +49,7 @@ pub struct Freshness {
     /// The latest position report taken.
     pub tel: Option<Telemetry>,
     /// When it was taken (wall s).
-    wall: f64,
+    wall: WallTime,
     stale: bool,
     pub clock: ClockRate,
     /// "No absolute clock" was said (once per daemon).
@@ -58,13 +59,13 @@ pub struct Freshness {
 impl Freshness {
     pub fn new() -> Freshness {
         Freshness {
-            wall: f64::NEG_INFINITY,
+            wall: WallTime::NEG_INFINITY,
             ..Freshness::default()
         }
     }
 
     /// The vehicle's time now (s, absolute), from the latest telemetry.
-    pub fn now_v(&self) -> Option<f64> {
+    pub fn now_v(&self) -> Option<VehicleTime> {
         self.tel.map(|t| t.m.t)
     }
 
@@ -74,7 +75,7 @@ impl Freshness {
 
     /// A position report taken as the vehicle's state now (wall `now`): `true` when it is the
     /// first, or the first after the telemetry went stale.
-    pub fn take(&mut self, now: f64, tel: Telemetry) -> bool {
+    pub fn take(&mut self, now: WallTime, tel: Telemetry) -> bool {
         let first = self.tel.is_none() || self.stale;
         self.tel = Some(tel);
         self.wall = now;
@@ -90,7 +91,7 @@ impl Freshness {
     }
 
     /// Time passing: `true` when the telemetry just went stale or fresh.
-    pub fn tick(&mut self, now: f64) -> bool {
+    pub fn tick(&mut self, now: WallTime) -> bool {
         let stale = self.tel.is_some() && now - self.wall > TEL_STALE_S;
         let changed = stale != self.stale;
         self.stale = stale;

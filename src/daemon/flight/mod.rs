@@ -21,6 +21,7 @@ mod status;
 mod surroundings;
 mod tracking;
 
+use cotiming_core::time::{VehicleTime, WallTime};
 use std::sync::Arc;
 
 pub use ending::{END_RETRY_S, END_TRIES};
@@ -201,7 +202,7 @@ impl Flight {
     }
 
     /// The vehicle's time now (s, absolute), from the latest telemetry.
-    fn now_v(&self) -> Option<f64> {
+    fn now_v(&self) -> Option<VehicleTime> {
         self.fresh.now_v()
     }
 
@@ -309,7 +310,7 @@ impl Flight {
 
     /// New parameters (one changed): COOP_TEAM changes the team; in a mission every other
     /// change but COOP_TIMING (documentation) starts a new round.
-    pub fn on_params(&mut self, now: f64, p: CoopParams, changed: usize) -> Vec<Out> {
+    pub fn on_params(&mut self, now: WallTime, p: CoopParams, changed: usize) -> Vec<Out> {
         let mut out = Vec::new();
         self.params = p;
         self.team.set_members(p.get(params::TEAM) as u32);
@@ -328,7 +329,12 @@ impl Flight {
 
     /// A command addressed to this daemon: MISSION_START starts (or joins) the team mission;
     /// anything else is UNSUPPORTED.
-    pub fn on_command(&mut self, now: f64, frame: &Frame, msg: Option<&MavMessage>) -> Vec<Out> {
+    pub fn on_command(
+        &mut self,
+        now: WallTime,
+        frame: &Frame,
+        msg: Option<&MavMessage>,
+    ) -> Vec<Out> {
         let mut out = Vec::new();
         let Some((cmd, _, _)) = frame.raw_command() else {
             return out;
@@ -355,7 +361,7 @@ impl Flight {
 
     /// Time passing (wall): a start that waited too long for the stores, the team's
     /// heartbeat, re-sends and membership.
-    pub fn tick(&mut self, now: f64) -> Vec<Out> {
+    pub fn tick(&mut self, now: WallTime) -> Vec<Out> {
         let mut out = Vec::new();
         self.start_timeout(now, &mut out);
         if self.in_mission() != self.reporting.said_in_mission {
@@ -372,7 +378,7 @@ impl Flight {
     }
 
     /// A message from the team link (from system `from`).
-    pub fn on_team(&mut self, now: f64, from: u8, msg: &MavMessage) -> Vec<Out> {
+    pub fn on_team(&mut self, now: WallTime, from: u8, msg: &MavMessage) -> Vec<Out> {
         let mut out = Vec::new();
         let mut ev = Vec::new();
         self.team.receive(now, from, msg, &mut ev);

@@ -28,12 +28,13 @@
 //! not repeated here.
 
 use crate::daemon::flight::resume::Resume;
+use cotiming_core::time::{VehicleTime, WallTime};
 
 /// The mission as this member flies it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Mission {
     /// Ts no earlier than this (vehicle s): COOP_TS_MIN after the start.
-    pub ts_min: Option<f64>,
+    pub ts_min: Option<VehicleTime>,
     /// The autopilot restarted: hold and re-agree from the first position report of the new
     /// boot.
     pub replan_on_fix: bool,
@@ -45,7 +46,7 @@ pub struct StartCommand {
     /// Who asked (system, component): the final answer goes there.
     pub asked_by: (u8, u8),
     /// When (wall s).
-    pub since: f64,
+    pub since: WallTime,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -66,7 +67,7 @@ pub struct EndAction {
     /// Times asked.
     pub tries: u32,
     /// Asked again then (vehicle s).
-    pub next_at: f64,
+    pub next_at: VehicleTime,
 }
 
 #[derive(Debug, Clone, PartialEq)]

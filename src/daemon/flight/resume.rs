@@ -5,6 +5,7 @@
 use crate::daemon::autopilot::stores::Stores;
 use crate::daemon::planning::Plan;
 use cotiming_core::geom::V2;
+use cotiming_core::time::VehicleTime;
 
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Resume {
@@ -18,8 +19,8 @@ pub struct Resume {
     pub round: u32,
     #[serde(default)]
     pub members: u32,
-    pub t0: f64,
-    pub ts: f64,
+    pub t0: VehicleTime,
+    pub ts: VehicleTime,
     pub speed: f64,
     pub turn_rate: f64,
     pub length: f64,
@@ -27,14 +28,19 @@ pub struct Resume {
     pub piece: usize,
     /// Earliest Ts the mission allows (absolute s), if any.
     #[serde(default)]
-    pub ts_min: Option<f64>,
+    pub ts_min: Option<VehicleTime>,
     /// Path primitives: start north, start east, heading, length, curvature.
     pub prims: Vec<[f64; 5]>,
     pub waypoints: Vec<[f64; 2]>,
 }
 
 impl Resume {
-    pub fn of(plan_id: u16, stores: Option<&Stores>, p: &Plan, ts_min: Option<f64>) -> Resume {
+    pub fn of(
+        plan_id: u16,
+        stores: Option<&Stores>,
+        p: &Plan,
+        ts_min: Option<VehicleTime>,
+    ) -> Resume {
         Resume {
             plan_id,
             mission_id: stores.map_or(0, |s| s.mission_id),
@@ -123,7 +129,7 @@ mod tests {
     fn a_plan() -> Plan {
         let w = crate::daemon::planning::world::tests::world();
         let m = Measured {
-            t: 1.8e9,
+            t: VehicleTime(1.8e9),
             pos: V2::zeros(),
             vel: V2::new(25.0, 0.0),
             yaw: 0.0,
@@ -140,7 +146,7 @@ mod tests {
     #[test]
     fn the_resume_state_round_trips_and_refuses_damage() {
         let p = a_plan();
-        let r = Resume::of(3, None, &p, Some(1.8e9 + 5.0));
+        let r = Resume::of(3, None, &p, Some(VehicleTime(1.8e9 + 5.0)));
         let back = Resume::from_text(&Resume::to_text(Some(&r))).unwrap();
         assert_eq!(back, r);
         let q = back.plan().unwrap();

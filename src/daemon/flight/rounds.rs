@@ -15,16 +15,12 @@ use cotiming_core::team::{Agreement, Event, Offer, list};
 /// through four more rounds before it flew a plan from where it was).
 pub const OFF_PLAN_S: f64 = 4.0;
 
-fn us(t: f64) -> u64 {
-    (t * 1e6).round().max(0.0) as u64
-}
-
 /// A planning job running for a round.
 #[derive(Debug, Clone, Copy)]
 pub(super) struct Job {
     pub id: u64,
     /// When it was asked for (wall s).
-    pub asked: f64,
+    pub asked: WallTime,
 }
 
 /// This member's work on the current round.
@@ -33,7 +29,7 @@ pub(super) struct RoundWork {
     pub mission: u32,
     pub round: u32,
     /// Wall time the round began here.
-    pub started: f64,
+    pub started: WallTime,
     pub job: Option<Job>,
     pub candidates: Option<Candidates>,
     /// Published a fixed arrival (arrived, or too close to change).
@@ -53,15 +49,15 @@ pub(super) struct Rounds {
     /// Grows when agreements come too late for their start.
     pub lead_boost: f64,
     /// A round again then (vehicle s): after one that failed, or a plan entering a keep-out.
-    pub retry_at: Option<f64>,
+    pub retry_at: Option<VehicleTime>,
     /// Rounds for teammates' threat reports: when the last began, and the one waiting for
     /// [`THREAT_ROUND_GAP_S`] to pass (vehicle s).
-    pub threat_round_at: f64,
-    pub threat_round_due: Option<f64>,
+    pub threat_round_at: VehicleTime,
+    pub threat_round_due: Option<VehicleTime>,
     /// Falling behind the plan beyond recovery since then, and when it last made the team
     /// re-agree (vehicle s).
-    pub behind_since: Option<f64>,
-    pub last_behind: f64,
+    pub behind_since: Option<VehicleTime>,
+    pub last_behind: VehicleTime,
     /// The world changed while the stores were downloading: a round is due once they are in.
     pub when_synced: bool,
 }
@@ -75,10 +71,10 @@ impl Rounds {
             agree_wall: 0.05,
             lead_boost: 1.0,
             retry_at: None,
-            threat_round_at: f64::NEG_INFINITY,
+            threat_round_at: VehicleTime::NEG_INFINITY,
             threat_round_due: None,
             behind_since: None,
-            last_behind: f64::NEG_INFINITY,
+            last_behind: VehicleTime::NEG_INFINITY,
             when_synced: false,
         }
     }
@@ -86,7 +82,7 @@ impl Rounds {
 
 impl Flight {
     /// What the team machine said.
-    pub(super) fn handle(&mut self, now: f64, events: Vec<Event>, out: &mut Vec<Out>) {
+    pub(super) fn handle(&mut self, now: WallTime, events: Vec<Event>, out: &mut Vec<Out>) {
         for e in events {
             match e {
                 Event::Send(d, m) => out.push(Out::Team(d, m)),
@@ -169,7 +165,7 @@ impl Flight {
         }
     }
 
-    pub(super) fn new_round(&mut self, now: f64, out: &mut Vec<Out>) {
+    pub(super) fn new_round(&mut self, now: WallTime, out: &mut Vec<Out>) {
         // Any round plans in the world as it is now: threats waiting for theirs are in it.
         self.rounds.threat_round_due = None;
         let mut ev = Vec::new();
@@ -177,7 +173,7 @@ impl Flight {
         self.handle(now, ev, out);
     }
 
-    fn need_function(&mut self, now: f64, mission: u32, round: u32, out: &mut Vec<Out>) {
+    fn need_function(&mut self, now: WallTime, mission: u32, round: u32, out: &mut Vec<Out>) {
         if let Phase::Flying(m) = *self.phase.settled() {
             *self.phase.settled_mut() = Phase::Agreeing(m);
         }
@@ -213,7 +209,7 @@ impl Flight {
 
     /// Plans this member's function for the current round, from where the aircraft will be
     /// `lead` seconds from now on the plan it flies (a straight held if it flies none).
-    fn start_job(&mut self, now: f64, out: &mut Vec<Out>) {
+    fn start_job(&mut self, now: WallTime, out: &mut Vec<Out>) {
         let (Some(w), Some(tel)) = (self.known.world.clone(), self.fresh.tel) else {
             return;
         };
@@ -304,12 +300,12 @@ impl Flight {
     }
 
     fn ts_min_us(&self) -> u64 {
-        self.ts_min().map_or(0, |t| us(t).max(1))
+        self.ts_min().map_or(0, |t| t.unix_us().max(1))
     }
 
     /// Publishes a function fixed at `arrival` (arrived, or no time to change): the team's Ts
     /// must fit it. Without an arrival, a function with no pieces (no path).
-    fn publish_fixed(&mut self, now: f64, arrival: Option<f64>, out: &mut Vec<Out>) {
+    fn publish_fixed(&mut self, now: WallTime, arrival: Option<VehicleTime>, out: &mut Vec<Out>) {
         let Some(work) = &mut self.rounds.work else {
             return;
         };
@@ -317,7 +313,7 @@ impl Flight {
         let (mission, round) = (work.mission, work.round);
         let offer = match arrival {
             Some(t) => Offer {
-                t0_us: us(t - 1.0),
+                t0_us: (t - 1.0).unix_us(),
                 ts_min_us: self.ts_min_us(),
                 delta: self.params.values[params::DELTA],
                 tau: self.params.values[params::TAU],
@@ -330,7 +326,7 @@ impl Flight {
                 }],
             },
             None => Offer {
-                t0_us: self.now_v().map_or(0, us),
+                t0_us: self.now_v().map_or(0, VehicleTime::unix_us),
                 ts_min_us: self.ts_min_us(),
                 delta: self.params.values[params::DELTA],
                 tau: self.params.values[params::TAU],
@@ -346,7 +342,7 @@ impl Flight {
     /// A planning job finished.
     pub fn on_planned(
         &mut self,
-        now: f64,
+        now: WallTime,
         id: u64,
         result: Result<Candidates, PlanningError>,
     ) -> Vec<Out> {
@@ -446,11 +442,11 @@ impl Flight {
         self.rounds.retry_at = Some(now_v + RETRY_FAST_S);
     }
 
-    fn ts_min(&self) -> Option<f64> {
+    fn ts_min(&self) -> Option<VehicleTime> {
         self.phase.mission().and_then(|m| m.ts_min)
     }
 
-    fn on_agreed(&mut self, now: f64, a: Agreement, out: &mut Vec<Out>) {
+    fn on_agreed(&mut self, now: WallTime, a: Agreement, out: &mut Vec<Out>) {
         let me = self.cfg.system_id;
         let ours = self
             .rounds
@@ -506,8 +502,8 @@ impl Flight {
             &c,
             mine.piece,
             mine.theta,
-            f.t0(),
-            a.decision.ts,
+            VehicleTime(f.t0()),
+            VehicleTime(a.decision.ts),
             mine.cost,
             &w.keep_out,
             (a.mission, a.round, a.members),
@@ -602,7 +598,7 @@ impl Flight {
 
     /// Flies `plan`: at once, or from its start if that is later (a splice onto the flown
     /// path), in GUIDED at the target's altitude.
-    fn fly(&mut self, now: f64, plan: Plan, out: &mut Vec<Out>) {
+    fn fly(&mut self, now: WallTime, plan: Plan, out: &mut Vec<Out>) {
         let Some(w) = self.known.world.clone() else {
             return;
         };

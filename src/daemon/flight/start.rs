@@ -9,7 +9,7 @@ impl Flight {
     /// MISSION_START: refused with the reason while the daemon cannot take part; otherwise
     /// accepted, and the team mission is started (or, when one is in progress, it is kept:
     /// a repeated start changes nothing).
-    pub(super) fn mission_start(&mut self, now: f64, from: (u8, u8), out: &mut Vec<Out>) {
+    pub(super) fn mission_start(&mut self, now: WallTime, from: (u8, u8), out: &mut Vec<Out>) {
         let command = MavCmd::MAV_CMD_MISSION_START;
         let polled = self.known.stores.as_ref().is_some_and(|s| s.polled);
         let why = if self.fresh.tel.is_none() {
@@ -77,7 +77,7 @@ impl Flight {
 
     /// The start itself, with the stores known to be the autopilot's: refused (DENIED, with the
     /// reason) without a usable target or, in a team, an absolute clock.
-    pub(super) fn mission_start_now(&mut self, now: f64, from: (u8, u8), out: &mut Vec<Out>) {
+    pub(super) fn mission_start_now(&mut self, now: WallTime, from: (u8, u8), out: &mut Vec<Out>) {
         let command = MavCmd::MAV_CMD_MISSION_START;
         let why = match self.fresh.tel {
             _ if self.known.world.is_none() => {
@@ -161,7 +161,7 @@ impl Flight {
 
     /// A MISSION_START that waited [`START_REFRESH_S`] for the stores fails: FAILED, said, and
     /// the flight goes on in the phase it had.
-    pub(super) fn start_timeout(&mut self, now: f64, out: &mut Vec<Out>) {
+    pub(super) fn start_timeout(&mut self, now: WallTime, out: &mut Vec<Out>) {
         let due = self
             .phase
             .starting()
@@ -189,7 +189,7 @@ impl Flight {
     /// After a restart with a mission in flight: once world and telemetry are back, fly the
     /// stored plan on and take part in the team again (a new round if the mission or fence
     /// changed meanwhile, or the plan cannot be read back).
-    pub(super) fn try_resume(&mut self, now: f64, out: &mut Vec<Out>) {
+    pub(super) fn try_resume(&mut self, now: WallTime, out: &mut Vec<Out>) {
         if self.phase.starting().is_none_or(|s| s.resume.is_none()) {
             return;
         }

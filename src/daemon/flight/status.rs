@@ -19,9 +19,9 @@ use super::*;
 #[derive(Debug, Clone)]
 pub(super) struct Reporting {
     /// The last COOP_STATUS (vehicle s).
-    pub last_status: f64,
+    pub last_status: VehicleTime,
     /// The last warning about a refused command (vehicle s).
-    pub last_ack_warning: f64,
+    pub last_ack_warning: VehicleTime,
     /// Told the shell whether a mission is in progress.
     pub said_in_mission: bool,
 }
@@ -29,8 +29,8 @@ pub(super) struct Reporting {
 impl Reporting {
     pub fn new() -> Reporting {
         Reporting {
-            last_status: f64::NEG_INFINITY,
-            last_ack_warning: f64::NEG_INFINITY,
+            last_status: VehicleTime::NEG_INFINITY,
+            last_ack_warning: VehicleTime::NEG_INFINITY,
             said_in_mission: false,
         }
     }
@@ -53,7 +53,6 @@ impl Flight {
     pub(super) fn status(&mut self, out: &mut Vec<Out>) {
         let Some(tel) = self.fresh.tel else { return };
         self.reporting.last_status = tel.m.t;
-        let us = |t: f64| if t > 0.0 { (t * 1e6).round() as u64 } else { 0 };
         let sp = self.pilot.last_setpoint().filter(|_| !self.pilot.holding());
         let mut m = COOP_STATUS_DATA {
             time_boot_ms: tel.boot_ms,
@@ -71,10 +70,12 @@ impl Flight {
         };
         if let Some(f) = self.pilot.latest().filter(|f| !f.hold) {
             let p = &f.plan;
-            m.t0_unix_usec = us(p.t0);
-            m.arrival_unix_usec = us(p.arrival);
-            m.ts_unix_usec = us(p.ts);
-            m.arrival_boot_ms = ((p.arrival - tel.clock_offset) * 1e3).round().max(0.0) as u32;
+            m.t0_unix_usec = p.t0.unix_us();
+            m.arrival_unix_usec = p.arrival.unix_us();
+            m.ts_unix_usec = p.ts.unix_us();
+            m.arrival_boot_ms = ((p.arrival - tel.clock_offset).secs() * 1e3)
+                .round()
+                .max(0.0) as u32;
             m.speed = p.speed as f32;
             m.length = p.length as f32;
             m.cost = p.cost as f32;

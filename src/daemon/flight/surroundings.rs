@@ -84,7 +84,7 @@ impl Flight {
 
     /// New stores from the autopilot. In a mission, new exclusion circles are reported to the
     /// team, and a changed world starts a new round.
-    pub fn on_stores(&mut self, now: f64, stores: Arc<Stores>) -> Vec<Out> {
+    pub fn on_stores(&mut self, now: WallTime, stores: Arc<Stores>) -> Vec<Out> {
         let mut out = Vec::new();
         let before: Vec<(V2, f64)> = self
             .known
@@ -157,7 +157,7 @@ impl Flight {
         v
     }
 
-    pub fn on_in_sync(&mut self, now: f64, in_sync: bool) -> Vec<Out> {
+    pub fn on_in_sync(&mut self, now: WallTime, in_sync: bool) -> Vec<Out> {
         self.known.in_sync = in_sync;
         self.update_ready();
         let mut out = Vec::new();
@@ -176,7 +176,7 @@ impl Flight {
     /// A teammate's pop-up threats: planned around from now on; in a mission, a new round.
     pub(super) fn on_threats(
         &mut self,
-        now: f64,
+        now: WallTime,
         from: u8,
         circles: &[Circle],
         out: &mut Vec<Out>,
@@ -242,7 +242,7 @@ impl Flight {
                     format!("UAV {from} reports {added} pop-up threat(s): re-agreeing"),
                 );
                 self.new_round(now, out);
-                self.rounds.threat_round_at = self.now_v().unwrap_or(f64::NEG_INFINITY);
+                self.rounds.threat_round_at = self.now_v().unwrap_or(VehicleTime::NEG_INFINITY);
                 return;
             };
             if self.rounds.threat_round_due.is_none() {
@@ -261,7 +261,12 @@ impl Flight {
     }
 
     /// A round for threats reported since the last one, once [`THREAT_ROUND_GAP_S`] has passed.
-    pub(super) fn threat_round_if_due(&mut self, now: f64, t: f64, out: &mut Vec<Out>) {
+    pub(super) fn threat_round_if_due(
+        &mut self,
+        now: WallTime,
+        t: VehicleTime,
+        out: &mut Vec<Out>,
+    ) {
         if self
             .rounds
             .threat_round_due

@@ -7,7 +7,7 @@ use cotiming_core::geom::unit;
 use cotiming_mav::frame::{encode, frames};
 use cotiming_mav::geodesy::Geodetic;
 
-const T0: f64 = 1_800_000_000.0;
+const T0: VehicleTime = VehicleTime(1_800_000_000.0);
 
 fn frame() -> LocalFrame {
     LocalFrame::new(Geodetic::new(40.2338, -111.6585, 1387.0).unwrap())
@@ -70,7 +70,7 @@ fn stores() -> Arc<Stores> {
     })
 }
 
-fn tel(t: f64, pos: V2, heading: f64, absolute: bool) -> Telemetry {
+fn tel(t: VehicleTime, pos: V2, heading: f64, absolute: bool) -> Telemetry {
     Telemetry {
         m: Measured {
             t,
@@ -80,7 +80,7 @@ fn tel(t: f64, pos: V2, heading: f64, absolute: bool) -> Telemetry {
             airspeed: 25.0,
         },
         boot_ms: ((t - T0) * 1e3) as u32,
-        clock_offset: if absolute { T0 } else { 0.0 },
+        clock_offset: if absolute { T0.secs() } else { 0.0 },
         absolute,
         mode: Some(GUIDED),
         eas_per_tas: 1.0,
@@ -98,7 +98,7 @@ fn start_frame() -> Frame {
     frames(&encode(255, 190, 0, &m)).remove(0).unwrap()
 }
 
-fn start(f: &mut Flight, now: f64) -> Vec<Out> {
+fn start(f: &mut Flight, now: WallTime) -> Vec<Out> {
     let fr = start_frame();
     let msg = fr.parse().ok();
     f.on_command(now, &fr, msg.as_ref())
@@ -134,7 +134,7 @@ fn jobs(out: &[Out]) -> Vec<PlanJob> {
 }
 
 /// Runs every planning job at once (results back at `now`), until none is left.
-fn settle(f: &mut Flight, now: f64, mut out: Vec<Out>) -> Vec<Out> {
+fn settle(f: &mut Flight, now: WallTime, mut out: Vec<Out>) -> Vec<Out> {
     let mut all = Vec::new();
     loop {
         let js = jobs(&out);
@@ -149,30 +149,30 @@ fn settle(f: &mut Flight, now: f64, mut out: Vec<Out>) -> Vec<Out> {
     }
 }
 
-fn ready(f: &mut Flight, t: f64, absolute: bool) {
-    f.on_telemetry(0.0, tel(t, V2::zeros(), 0.0, absolute));
-    f.on_stores(0.0, stores());
-    f.on_in_sync(0.0, true);
+fn ready(f: &mut Flight, t: VehicleTime, absolute: bool) {
+    f.on_telemetry(WallTime(0.0), tel(t, V2::zeros(), 0.0, absolute));
+    f.on_stores(WallTime(0.0), stores());
+    f.on_in_sync(WallTime(0.0), true);
 }
 
 #[test]
 fn mission_start_is_refused_until_ready_and_a_repeat_changes_nothing() {
     let mut f = flight(&[("COOP_TEAM", 3.0)]);
     assert_eq!(
-        ack_of(&start(&mut f, 0.0)),
+        ack_of(&start(&mut f, WallTime(0.0))),
         Some(MavResult::MAV_RESULT_TEMPORARILY_REJECTED)
     );
-    f.on_telemetry(0.0, tel(T0, V2::zeros(), 0.0, false));
-    let out = start(&mut f, 0.0);
+    f.on_telemetry(WallTime(0.0), tel(T0, V2::zeros(), 0.0, false));
+    let out = start(&mut f, WallTime(0.0));
     assert_eq!(
         ack_of(&out),
         Some(MavResult::MAV_RESULT_TEMPORARILY_REJECTED)
     );
     assert!(texts(&out)[0].contains("downloading"));
-    f.on_stores(0.0, stores());
-    f.on_in_sync(0.0, true);
+    f.on_stores(WallTime(0.0), stores());
+    f.on_in_sync(WallTime(0.0), true);
     // A team needs an absolute clock: SYSTEM_TIME without unix time is refused, and said.
-    let out = start(&mut f, 0.0);
+    let out = start(&mut f, WallTime(0.0));
     assert_eq!(ack_of(&out), Some(MavResult::MAV_RESULT_DENIED));
     assert!(
         texts(&out)[0].contains("no absolute clock"),
@@ -180,12 +180,12 @@ fn mission_start_is_refused_until_ready_and_a_repeat_changes_nothing() {
         texts(&out)
     );
     assert!(jobs(&out).is_empty());
-    f.on_telemetry(0.1, tel(T0 + 0.1, V2::zeros(), 0.0, true));
-    let out = start(&mut f, 0.1);
+    f.on_telemetry(WallTime(0.1), tel(T0 + 0.1, V2::zeros(), 0.0, true));
+    let out = start(&mut f, WallTime(0.1));
     assert_eq!(ack_of(&out), Some(MavResult::MAV_RESULT_ACCEPTED));
     assert_eq!(jobs(&out).len(), 1, "planning starts");
     // Again (a ground station repeating a lost ACK): accepted, nothing re-planned.
-    let again = start(&mut f, 0.2);
+    let again = start(&mut f, WallTime(0.2));
     assert_eq!(ack_of(&again), Some(MavResult::MAV_RESULT_ACCEPTED));
     assert!(jobs(&again).is_empty());
     assert!(texts(&again)[0].contains("already in progress"));
@@ -195,8 +195,8 @@ fn mission_start_is_refused_until_ready_and_a_repeat_changes_nothing() {
 fn a_solo_mission_plans_agrees_and_flies_from_the_lead_point() {
     let mut f = flight(&[]);
     ready(&mut f, T0, true);
-    let first_out = start(&mut f, 0.0);
-    let out = settle(&mut f, 0.0, first_out);
+    let first_out = start(&mut f, WallTime(0.0));
+    let out = settle(&mut f, WallTime(0.0), first_out);
     assert_eq!(ack_of(&out), Some(MavResult::MAV_RESULT_ACCEPTED));
     let t = texts(&out);
     assert!(t.iter().any(|x| x.starts_with("planned 1:")), "{t:?}");
@@ -229,8 +229,8 @@ fn a_solo_mission_plans_agrees_and_flies_from_the_lead_point() {
 fn ts_min_bounds_ts_and_delta_opens_the_window_later() {
     let mut f = flight(&[("COOP_TS_MIN", 270.0), ("COOP_DELTA", 40.0)]);
     ready(&mut f, T0, true);
-    let first_out = start(&mut f, 0.0);
-    settle(&mut f, 0.0, first_out);
+    let first_out = start(&mut f, WallTime(0.0));
+    settle(&mut f, WallTime(0.0), first_out);
     let plan = f.pilot().latest().unwrap().plan.clone();
     assert!(
         plan.ts >= T0 + 270.0 - 1e-6,
@@ -247,11 +247,11 @@ fn ts_min_bounds_ts_and_delta_opens_the_window_later() {
 fn an_agreement_too_late_for_its_start_is_not_flown() {
     let mut f = flight(&[]);
     ready(&mut f, T0, true);
-    let out = start(&mut f, 0.0);
+    let out = start(&mut f, WallTime(0.0));
     let j = jobs(&out).remove(0);
     // The vehicle's clock runs on 5 s before the result is in.
-    f.on_telemetry(0.0, tel(T0 + 5.0, V2::new(125.0, 0.0), 0.0, true));
-    let out = f.on_planned(0.0, j.id, j.run());
+    f.on_telemetry(WallTime(0.0), tel(T0 + 5.0, V2::new(125.0, 0.0), 0.0, true));
+    let out = f.on_planned(WallTime(0.0), j.id, j.run());
     let t = texts(&out);
     assert!(
         t.iter().any(|x| x.contains("re-agreeing with more lead")),
@@ -264,13 +264,13 @@ fn an_agreement_too_late_for_its_start_is_not_flown() {
         "lead {}",
         j2.start.t - T0 - 5.0
     );
-    let first_out = f.on_planned(0.0, j2.id, j2.run());
-    let out = settle(&mut f, 0.0, first_out);
+    let first_out = f.on_planned(WallTime(0.0), j2.id, j2.run());
+    let out = settle(&mut f, WallTime(0.0), first_out);
     assert!(texts(&out).iter().any(|x| x.starts_with("planned 1:")));
 }
 
 /// Telemetry along the reference, lagging by `lag` seconds.
-fn along(f: &Flight, t: f64, lag: f64) -> Telemetry {
+fn along(f: &Flight, t: VehicleTime, lag: f64) -> Telemetry {
     let p = &f.pilot().latest().unwrap().plan;
     let r = p
         .path
@@ -282,14 +282,14 @@ fn along(f: &Flight, t: f64, lag: f64) -> Telemetry {
 fn falling_behind_beyond_the_speed_range_makes_the_team_re_agree() {
     let mut f = flight(&[]);
     ready(&mut f, T0, true);
-    let first_out = start(&mut f, 0.0);
-    settle(&mut f, 0.0, first_out);
+    let first_out = start(&mut f, WallTime(0.0));
+    settle(&mut f, WallTime(0.0), first_out);
     let plan = f.pilot().latest().unwrap().plan.clone();
     let t_start = plan.t0;
     // On time for 20 s: nothing happens.
     let mut t = t_start;
     while t < t_start + 20.0 {
-        let out = f.on_telemetry(0.0, along(&f, t, 0.0));
+        let out = f.on_telemetry(WallTime(0.0), along(&f, t, 0.0));
         assert!(jobs(&out).is_empty());
         t += 0.1;
     }
@@ -302,7 +302,7 @@ fn falling_behind_beyond_the_speed_range_makes_the_team_re_agree() {
     while t < t_start + 300.0 && new_job.is_none() {
         let mut m = stuck;
         m.m.t = t;
-        let out = f.on_telemetry(0.0, m);
+        let out = f.on_telemetry(WallTime(0.0), m);
         if let Some(j) = jobs(&out).pop() {
             assert!(
                 texts(&out).iter().any(|x| x.contains("behind the plan")),
@@ -316,7 +316,7 @@ fn falling_behind_beyond_the_speed_range_makes_the_team_re_agree() {
     let (when, j) = new_job.expect("re-agreed");
     // Not before it was really out of reach: the speed the rest would need was above
     // COOP_V_MAX (28) + 0.5 for BEHIND_FOR_S.
-    let need = |t: f64| plan.speed + plan.speed * (t - t_stuck) / (plan.arrival - t);
+    let need = |t: VehicleTime| plan.speed + plan.speed * (t - t_stuck) / (plan.arrival - t);
     assert!(
         need(when - BEHIND_FOR_S + 0.2) > 28.5,
         "{}",
@@ -335,8 +335,8 @@ fn falling_behind_beyond_the_speed_range_makes_the_team_re_agree() {
 fn a_failed_re_agreement_goes_back_to_the_last_good_plan() {
     let mut f = flight(&[]);
     ready(&mut f, T0, true);
-    let first_out = start(&mut f, 0.0);
-    settle(&mut f, 0.0, first_out);
+    let first_out = start(&mut f, WallTime(0.0));
+    settle(&mut f, WallTime(0.0), first_out);
     let plan = f.pilot().latest().unwrap().clone();
     assert!(!plan.hold);
     let mut t = plan.plan.t0;
@@ -345,13 +345,13 @@ fn a_failed_re_agreement_goes_back_to_the_last_good_plan() {
     while t < plan.plan.t0 + 300.0 && job.is_none() {
         let mut m = stuck;
         m.m.t = t + 20.0;
-        job = jobs(&f.on_telemetry(0.0, m)).pop();
+        job = jobs(&f.on_telemetry(WallTime(0.0), m)).pop();
         t += 0.1;
     }
     let j = job.expect("re-agreed");
     assert!(f.pilot().latest().unwrap().hold, "held for the round");
     let why = cotiming_core::wpp::WppError::BadParams("no walk can be flown (a test)");
-    let out = f.on_planned(0.0, j.id, Err(PlanningError::Wpp(why)));
+    let out = f.on_planned(WallTime(0.0), j.id, Err(PlanningError::Wpp(why)));
     let said = texts(&out);
     assert!(
         said.iter()
@@ -374,11 +374,11 @@ fn a_truncated_path_search_is_said() {
     for truncated in [false, true] {
         let mut f = flight(&[]);
         ready(&mut f, T0, true);
-        let out = start(&mut f, 0.0);
+        let out = start(&mut f, WallTime(0.0));
         let j = jobs(&out).pop().expect("a planning job");
         let mut c = j.run().expect("paths");
         c.truncated = truncated;
-        let said = texts(&f.on_planned(0.0, j.id, Ok(c)));
+        let said = texts(&f.on_planned(WallTime(0.0), j.id, Ok(c)));
         let warned = said.iter().any(|x| x.contains("stopped at its cap"));
         assert_eq!(warned, truncated, "{said:?}");
     }
@@ -388,21 +388,21 @@ fn a_truncated_path_search_is_said() {
 fn someone_else_changing_the_mode_pauses_the_mission_and_leaves_the_team() {
     let mut f = flight(&[]);
     ready(&mut f, T0, true);
-    let first_out = start(&mut f, 0.0);
-    settle(&mut f, 0.0, first_out);
+    let first_out = start(&mut f, WallTime(0.0));
+    settle(&mut f, WallTime(0.0), first_out);
     let t0 = f.pilot().latest().unwrap().plan.t0;
     for k in 0..20 {
-        f.on_telemetry(0.0, along(&f, t0 + 0.1 * k as f64, 0.0));
+        f.on_telemetry(WallTime(0.0), along(&f, t0 + 0.1 * k as f64, 0.0));
     }
     let mut m = along(&f, t0 + 2.0, 0.0);
     m.mode = Some(10); // AUTO
-    let out = f.on_telemetry(0.0, m);
+    let out = f.on_telemetry(WallTime(0.0), m);
     assert!(texts(&out).iter().any(|x| x.contains("mission paused")));
     assert_eq!(f.state(), CoopState::COOP_STATE_PAUSED);
     assert_eq!(f.team().mission(), 0);
     // Told again, it starts anew.
-    let first_out = start(&mut f, 0.0);
-    let out = settle(&mut f, 0.0, first_out);
+    let first_out = start(&mut f, WallTime(0.0));
+    let out = settle(&mut f, WallTime(0.0), first_out);
     assert_eq!(ack_of(&out), Some(MavResult::MAV_RESULT_ACCEPTED));
     assert!(
         texts(&out)
@@ -427,24 +427,24 @@ fn the_mode_reported_before_guided_took_effect_does_not_pause_the_mission() {
     ready(&mut f, T0, true);
     let mut loiter = tel(T0 + 0.1, V2::zeros(), 0.0, true);
     loiter.mode = Some(12);
-    f.on_telemetry(0.0, loiter);
+    f.on_telemetry(WallTime(0.0), loiter);
     // Holding while the plan is made, then flying it: LOITER still reported both times.
-    let first_out = start(&mut f, 0.0);
+    let first_out = start(&mut f, WallTime(0.0));
     let mut late = tel(T0 + 0.2, V2::zeros(), 0.0, true);
     late.mode = Some(12);
-    let out = f.on_telemetry(0.0, late);
+    let out = f.on_telemetry(WallTime(0.0), late);
     not_paused(&out);
-    settle(&mut f, 0.0, first_out);
+    settle(&mut f, WallTime(0.0), first_out);
     let t0 = f.pilot().latest().unwrap().plan.t0;
     let mut late = along(&f, t0, 0.0);
     late.mode = Some(12);
-    let out = f.on_telemetry(0.0, late);
+    let out = f.on_telemetry(WallTime(0.0), late);
     not_paused(&out);
     assert_eq!(f.state(), CoopState::COOP_STATE_FLYING);
-    f.on_telemetry(0.0, along(&f, t0 + 0.1, 0.0));
+    f.on_telemetry(WallTime(0.0), along(&f, t0 + 0.1, 0.0));
     let mut m = along(&f, t0 + 0.2, 0.0);
     m.mode = Some(12);
-    let out = f.on_telemetry(0.0, m);
+    let out = f.on_telemetry(WallTime(0.0), m);
     assert!(texts(&out).iter().any(|x| x.contains("mission paused")));
 }
 
@@ -453,12 +453,12 @@ fn the_mode_reported_before_guided_took_effect_does_not_pause_the_mission() {
 fn a_new_fence_circle_in_flight_starts_a_round_around_it() {
     let mut f = flight(&[]);
     ready(&mut f, T0, true);
-    let first_out = start(&mut f, 0.0);
-    settle(&mut f, 0.0, first_out);
+    let first_out = start(&mut f, WallTime(0.0));
+    settle(&mut f, WallTime(0.0), first_out);
     let plan = f.pilot().latest().unwrap().plan.clone();
     let mid = plan.path.sample(0.5 * plan.path.duration()).pos;
     for k in 0..50 {
-        f.on_telemetry(0.0, along(&f, plan.t0 + 0.1 * k as f64, 0.0));
+        f.on_telemetry(WallTime(0.0), along(&f, plan.t0 + 0.1 * k as f64, 0.0));
     }
     let mut s = (*stores()).clone();
     s.fence.push(item(
@@ -469,11 +469,11 @@ fn a_new_fence_circle_in_flight_starts_a_round_around_it() {
         0.0,
     ));
     s.fence_id = 2;
-    f.on_in_sync(0.0, false);
-    let out = f.on_stores(0.0, Arc::new(s));
+    f.on_in_sync(WallTime(0.0), false);
+    let out = f.on_stores(WallTime(0.0), Arc::new(s));
     assert!(jobs(&out).is_empty(), "waits for the stores to be in step");
-    let first_out = f.on_in_sync(0.0, true);
-    let out = settle(&mut f, 0.0, first_out);
+    let first_out = f.on_in_sync(WallTime(0.0), true);
+    let out = settle(&mut f, WallTime(0.0), first_out);
     assert!(
         texts(&out).iter().any(|x| x.starts_with("replanned 2")),
         "{:?}",
@@ -493,12 +493,12 @@ fn a_round_far_from_the_plan_plans_from_where_the_aircraft_is() {
     for off_plan in [false, true] {
         let mut f = flight(&[]);
         ready(&mut f, T0, true);
-        let first_out = start(&mut f, 0.0);
-        settle(&mut f, 0.0, first_out);
+        let first_out = start(&mut f, WallTime(0.0));
+        settle(&mut f, WallTime(0.0), first_out);
         let plan = f.pilot().latest().unwrap().plan.clone();
         let t = plan.t0 + 30.0;
         for k in 0..50 {
-            f.on_telemetry(0.0, along(&f, t - 5.0 + 0.1 * k as f64, 0.0));
+            f.on_telemetry(WallTime(0.0), along(&f, t - 5.0 + 0.1 * k as f64, 0.0));
         }
         let mut m = along(&f, t, 0.0);
         if off_plan {
@@ -506,7 +506,7 @@ fn a_round_far_from_the_plan_plans_from_where_the_aircraft_is() {
             let side = V2::new(-m.m.vel.y, m.m.vel.x).normalize() * -400.0;
             m.m.pos += side;
         }
-        f.on_telemetry(0.0, m);
+        f.on_telemetry(WallTime(0.0), m);
         let mut s = (*stores()).clone();
         let far = V2::new(-3000.0, -3000.0);
         s.fence.push(item(
@@ -517,9 +517,9 @@ fn a_round_far_from_the_plan_plans_from_where_the_aircraft_is() {
             0.0,
         ));
         s.fence_id = 2;
-        f.on_in_sync(0.0, false);
-        f.on_stores(0.0, Arc::new(s));
-        let out = f.on_in_sync(0.0, true);
+        f.on_in_sync(WallTime(0.0), false);
+        f.on_stores(WallTime(0.0), Arc::new(s));
+        let out = f.on_in_sync(WallTime(0.0), true);
         let said = texts(&out);
         let j = jobs(&out).pop().expect("a round");
         let from_here = said
@@ -554,16 +554,16 @@ fn a_round_far_from_the_plan_plans_from_where_the_aircraft_is() {
 fn a_clock_reset_after_an_outage_plans_from_the_fresh_report() {
     let mut f = flight(&[]);
     ready(&mut f, T0, true);
-    let first_out = start(&mut f, 0.0);
-    settle(&mut f, 0.0, first_out);
+    let first_out = start(&mut f, WallTime(0.0));
+    settle(&mut f, WallTime(0.0), first_out);
     let plan = f.pilot().latest().unwrap().plan.clone();
     for k in 0..50 {
-        f.on_telemetry(0.0, along(&f, plan.t0 + 0.1 * k as f64, 0.0));
+        f.on_telemetry(WallTime(0.0), along(&f, plan.t0 + 0.1 * k as f64, 0.0));
     }
     // The link is lost: no report for longer than TEL_STALE_S (wall).
-    f.tick(TEL_STALE_S + 1.0);
+    f.tick(WallTime(TEL_STALE_S + 1.0));
     let back = tel(plan.t0 - 20.0, V2::new(100.0, 100.0), 0.0, true);
-    let out = f.on_clock_reset(TEL_STALE_S + 1.5, back, -25.0);
+    let out = f.on_clock_reset(WallTime(TEL_STALE_S + 1.5), back, -25.0);
     let said = texts(&out);
     assert!(
         !said.iter().any(|x| x.contains("no fresh telemetry")),
@@ -573,7 +573,11 @@ fn a_clock_reset_after_an_outage_plans_from_the_fresh_report() {
         .pop()
         .expect("a planning job from the fresh report");
     assert!((j.start.pos - back.m.pos).norm() < 25.0 * (j.start.t - back.m.t) + 1.0);
-    let out = settle(&mut f, TEL_STALE_S + 1.5, vec![Out::Plan(Box::new(j))]);
+    let out = settle(
+        &mut f,
+        WallTime(TEL_STALE_S + 1.5),
+        vec![Out::Plan(Box::new(j))],
+    );
     let said = texts(&out);
     assert!(
         !said.iter().any(|x| x.contains("mission not started")),
@@ -588,13 +592,13 @@ fn a_clock_reset_after_an_outage_plans_from_the_fresh_report() {
 fn a_round_without_fresh_telemetry_keeps_the_plan_and_its_time() {
     let mut f = flight(&[]);
     ready(&mut f, T0, true);
-    let first = start(&mut f, 0.0);
-    settle(&mut f, 0.0, first);
+    let first = start(&mut f, WallTime(0.0));
+    settle(&mut f, WallTime(0.0), first);
     let plan = f.pilot().latest().unwrap().plan.clone();
-    f.tick(5.0);
+    f.tick(WallTime(5.0));
     let mut p = CoopParams::default();
     p.set("COOP_KAPPA", 0.6).unwrap();
-    let out = f.on_params(5.0, p, params::KAPPA);
+    let out = f.on_params(WallTime(5.0), p, params::KAPPA);
     assert!(jobs(&out).is_empty());
     assert!(
         texts(&out).iter().any(|t| t.contains("no fresh telemetry")),
@@ -603,9 +607,9 @@ fn a_round_without_fresh_telemetry_keeps_the_plan_and_its_time() {
     );
     assert_eq!(f.pilot().latest().unwrap().plan.arrival, plan.arrival);
     // Telemetry again: the next round plans.
-    f.on_telemetry(5.1, along(&f, plan.t0 + 1.0, 0.0));
+    f.on_telemetry(WallTime(5.1), along(&f, plan.t0 + 1.0, 0.0));
     p.set("COOP_KAPPA", 0.7).unwrap();
-    let out = f.on_params(5.2, p, params::KAPPA);
+    let out = f.on_params(WallTime(5.2), p, params::KAPPA);
     assert_eq!(jobs(&out).len(), 1);
 }
 

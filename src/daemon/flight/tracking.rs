@@ -8,7 +8,7 @@ impl Flight {
     /// The vehicle clock jumped by `jump` and has held at the new time: it is the clock now.
     /// The plan's times no longer mean what they did, so in a mission the aircraft holds its
     /// course and the team re-agrees from here.
-    pub fn on_clock_reset(&mut self, now: f64, tel: Telemetry, jump: f64) -> Vec<Out> {
+    pub fn on_clock_reset(&mut self, now: WallTime, tel: Telemetry, jump: f64) -> Vec<Out> {
         let mut out = Vec::new();
         self.say(
             &mut out,
@@ -40,7 +40,7 @@ impl Flight {
     /// it), the clock's rate, the team's clock. Both a report and a clock reset come here: a
     /// reset handled as stale telemetry after an outage offered the round no function and
     /// ended the mission.
-    fn take_report(&mut self, now: f64, tel: Telemetry) {
+    fn take_report(&mut self, now: WallTime, tel: Telemetry) {
         let first = self.fresh.take(now, tel);
         if tel.absolute {
             self.team.set_clock(tel.m.t, now, self.fresh.clock.rate);
@@ -51,7 +51,7 @@ impl Flight {
     }
 
     /// A measurement: tracking, arrival, the clock rate, falling behind, retries.
-    pub fn on_telemetry(&mut self, now: f64, tel: Telemetry) -> Vec<Out> {
+    pub fn on_telemetry(&mut self, now: WallTime, tel: Telemetry) -> Vec<Out> {
         let mut out = Vec::new();
         self.take_report(now, tel);
         self.pilot.set_air(tel.eas_per_tas, tel.wind);
@@ -147,7 +147,7 @@ impl Flight {
 
     /// Falling behind the reference by more than the speed range can make up (for a few
     /// seconds, not just after a turn) makes the team re-agree from where this UAV really is.
-    pub(super) fn check_behind(&mut self, now: f64, tel: &Telemetry, out: &mut Vec<Out>) {
+    pub(super) fn check_behind(&mut self, now: WallTime, tel: &Telemetry, out: &mut Vec<Out>) {
         let Some(f) = self.pilot.flown() else { return };
         let Some(sp) = self.pilot.last_setpoint() else {
             return;
@@ -206,7 +206,7 @@ impl Flight {
     }
 
     /// A COMMAND_ACK from the autopilot for one of ours.
-    pub fn on_ack(&mut self, _now: f64, a: &COMMAND_ACK_DATA) -> Vec<Out> {
+    pub fn on_ack(&mut self, _now: WallTime, a: &COMMAND_ACK_DATA) -> Vec<Out> {
         let mut out = Vec::new();
         if a.result == MavResult::MAV_RESULT_ACCEPTED {
             return out;
@@ -224,7 +224,7 @@ impl Flight {
             );
             return out;
         }
-        let now = self.now_v().unwrap_or(0.0);
+        let now = self.now_v().unwrap_or(VehicleTime(0.0));
         let guided_cmd = matches!(
             a.command,
             MavCmd::MAV_CMD_GUIDED_CHANGE_HEADING

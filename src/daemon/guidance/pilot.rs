@@ -8,6 +8,7 @@ use crate::daemon::guidance::pacing::Pacing;
 use crate::daemon::guidance::tracker::{Measured, Setpoint, Tracker, TrackerConfig};
 use crate::daemon::planning::Plan;
 use cotiming_core::geom::{V2, wrap_pi};
+use cotiming_core::time::VehicleTime;
 
 /// Setpoints go out at least this often (vehicle time, s): a little more than 5 Hz, so that
 /// 5 Hz holds over any window, its ends included...
@@ -19,8 +20,8 @@ pub const SETPOINT_SLACK: f64 = 0.03;
 /// The measured arrival.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Arrival {
-    /// Time of the closest approach (vehicle clock, s).
-    pub at: f64,
+    /// Time of the closest approach.
+    pub at: VehicleTime,
     /// Distance from the target then (m).
     pub miss: f64,
     /// Measured minus planned arrival (s).
@@ -69,11 +70,11 @@ pub struct Pilot {
     last_plan: Option<Flown>,
     /// A re-plan that starts later on the flown path (its t0), taken over when that time comes.
     pending: Option<Flown>,
-    last_t: f64,
+    last_t: VehicleTime,
     progress: Progress,
-    last_sent: Option<(f64, Setpoint)>,
-    /// When the next periodic setpoint is due (vehicle s).
-    next_due: f64,
+    last_sent: Option<(VehicleTime, Setpoint)>,
+    /// When the next periodic setpoint is due.
+    next_due: VehicleTime,
     last: Option<Setpoint>,
     /// Previous measurement and its distance to the target, for the closest approach.
     prev: Option<(Measured, f64)>,
@@ -88,10 +89,10 @@ impl Pilot {
             pacing: None,
             last_plan: None,
             pending: None,
-            last_t: f64::NEG_INFINITY,
+            last_t: VehicleTime::NEG_INFINITY,
             progress: Progress::Idle,
             last_sent: None,
-            next_due: f64::NEG_INFINITY,
+            next_due: VehicleTime::NEG_INFINITY,
             last: None,
             prev: None,
             closest: f64::INFINITY,
@@ -260,7 +261,7 @@ impl Pilot {
     }
 
     /// `sp` goes out when due: at least every SETPOINT_PERIOD, at once on a large change.
-    fn send(&mut self, t: f64, sp: Setpoint, mut out: Vec<Action>) -> Vec<Action> {
+    fn send(&mut self, t: VehicleTime, sp: Setpoint, mut out: Vec<Action>) -> Vec<Action> {
         self.last = Some(sp);
         let periodic = t >= self.next_due - SETPOINT_SLACK;
         let due = match self.last_sent {
@@ -297,7 +298,7 @@ mod tests {
     use cotiming_core::geom::unit;
 
     /// The aircraft exactly on `f`'s path at vehicle time `t`, at the plan's speed.
-    fn on_plan(f: &Flown, t: f64) -> Measured {
+    fn on_plan(f: &Flown, t: VehicleTime) -> Measured {
         let r = f.plan.path.sample(t - f.plan.t0);
         Measured {
             t,
@@ -312,7 +313,7 @@ mod tests {
         let w = crate::daemon::planning::world::tests::world();
         let p = crate::daemon::params::CoopParams::default();
         let m = Measured {
-            t: 100.0,
+            t: VehicleTime(100.0),
             pos: V2::zeros(),
             vel: V2::new(25.0, 0.0),
             yaw: 0.0,
@@ -396,11 +397,11 @@ mod tests {
         let f = flown();
         let mut p = Pilot::new(TrackerConfig::default());
         p.fly(f.clone());
-        let m = |t: f64| on_plan(&f, t);
+        let m = |t: f64| on_plan(&f, VehicleTime(t));
         p.on_measurement(&m(110.0));
         let mut later = f.clone();
         later.id = 2;
-        later.plan.t0 = 115.0;
+        later.plan.t0 = VehicleTime(115.0);
         p.fly(later);
         assert_eq!(p.flown().unwrap().id, 1);
         assert_eq!(p.latest().unwrap().id, 2);

@@ -15,6 +15,7 @@
 use crate::daemon::guidance::pacing::{Pacing, ground_speed};
 use cotiming_core::dts::Reference;
 use cotiming_core::geom::{V2, unit, wrap_pi};
+use cotiming_core::time::VehicleTime;
 
 /// The nearest point is looked for this far behind the last one (m)...
 const PROGRESS_BACK_M: f64 = 150.0;
@@ -59,8 +60,8 @@ impl Default for TrackerConfig {
 /// What the vehicle reports.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Measured {
-    /// Vehicle time (s).
-    pub t: f64,
+    /// Vehicle time.
+    pub t: VehicleTime,
     /// North, east (m).
     pub pos: V2,
     /// Ground velocity north, east (m/s).
@@ -99,7 +100,7 @@ pub struct Setpoint {
 pub struct Tracker {
     cfg: TrackerConfig,
     wind: Option<V2>,
-    last_t: f64,
+    last_t: VehicleTime,
     /// EAS per unit of TAS now, and the autopilot's wind estimate if it sends one.
     eas_per_tas: f64,
     autopilot_wind: Option<V2>,
@@ -132,7 +133,7 @@ pub struct CourseLag {
     s_er: f64,
     s_rr: f64,
     /// The measurement the next rate is taken from: (t, course).
-    anchor: Option<(f64, f64)>,
+    anchor: Option<(VehicleTime, f64)>,
     /// The course commanded last (rad).
     commanded: Option<f64>,
 }
@@ -146,7 +147,7 @@ impl CourseLag {
     }
 
     /// A measured course over ground at time `t`.
-    pub fn observe(&mut self, t: f64, course: f64) {
+    pub fn observe(&mut self, t: VehicleTime, course: f64) {
         if !(t.is_finite() && course.is_finite()) {
             return;
         }
@@ -192,7 +193,7 @@ impl Tracker {
         Tracker {
             cfg,
             wind: None,
-            last_t: f64::NAN,
+            last_t: VehicleTime(f64::NAN),
             eas_per_tas: 1.0,
             autopilot_wind: None,
             lag: CourseLag::default(),
@@ -369,7 +370,7 @@ mod tests {
                 let vel = u * gs;
                 let air = vel - wind;
                 let m = Measured {
-                    t,
+                    t: VehicleTime(t),
                     pos,
                     vel,
                     yaw: air.y.atan2(air.x),
@@ -437,7 +438,7 @@ mod tests {
                 // 10 Hz measurements and setpoints.
                 next += 0.1;
                 let m = Measured {
-                    t,
+                    t: VehicleTime(t),
                     pos,
                     vel,
                     yaw,
@@ -518,12 +519,12 @@ mod tests {
         lag.commanded(1.0);
         for i in 0..200 {
             // Straight: no turning, nothing learned however far the command is.
-            lag.observe(i as f64 * 0.1, 0.2);
+            lag.observe(VehicleTime(i as f64 * 0.1), 0.2);
         }
         assert_eq!(lag.lag(), None);
         // Turning away from the command is not a lag.
         for i in 0..200 {
-            lag.observe(20.0 + i as f64 * 0.1, 0.2 - 0.01 * i as f64);
+            lag.observe(VehicleTime(20.0 + i as f64 * 0.1), 0.2 - 0.01 * i as f64);
         }
         assert_eq!(lag.lag(), None);
         // A steady turn 1.5 s behind its command.
@@ -532,12 +533,12 @@ mod tests {
             let t = i as f64 * 0.1;
             let course = 0.15 * t;
             lag.commanded(course + 0.15 * 1.5);
-            lag.observe(t, course);
+            lag.observe(VehicleTime(t), course);
         }
         let l = lag.lag().unwrap();
         assert!((l - 1.5).abs() < 0.05, "{l}");
         // Non-finite input is passed over.
-        lag.observe(f64::NAN, 0.0);
+        lag.observe(VehicleTime(f64::NAN), 0.0);
         lag.commanded(f64::INFINITY);
         assert!((lag.lag().unwrap() - l).abs() < 1e-12);
     }

@@ -21,6 +21,7 @@ use cotiming_core::cm::CmError;
 use cotiming_core::dts::{DtsError, Path};
 use cotiming_core::geom::{Rect, V2};
 use cotiming_core::team::{self, Offer};
+use cotiming_core::time::VehicleTime;
 use cotiming_core::wpp::{self, Candidate, Planner, SearchParams, Uav, WppError};
 
 /// Step 1's result: the candidate paths from one start state.
@@ -68,10 +69,10 @@ impl Candidates {
 #[derive(Debug, Clone)]
 pub struct Plan {
     /// Time zero of the path (absolute, s): it starts at `path.sample(0)` then.
-    pub t0: f64,
-    pub arrival: f64,
+    pub t0: VehicleTime,
+    pub arrival: VehicleTime,
     /// The team's coordination variable (first window opening) the plan was agreed with.
-    pub ts: f64,
+    pub ts: VehicleTime,
     pub speed: f64,
     pub length: f64,
     pub cost: f64,
@@ -264,7 +265,7 @@ fn kept(keep_out: &[(V2, f64)], waived: &[Waived]) -> Vec<(V2, f64)> {
 
 /// What this member publishes for a round from its candidates: `t0_us` is the start state's
 /// time rounded to the wire's microseconds.
-pub fn offer(c: &Candidates, p: &CoopParams, ts_min: Option<f64>) -> Offer {
+pub fn offer(c: &Candidates, p: &CoopParams, ts_min: Option<VehicleTime>) -> Offer {
     Offer::new(
         &c.pieces(),
         c.start.t,
@@ -281,8 +282,8 @@ pub fn smooth(
     c: &Candidates,
     piece: usize,
     theta: f64,
-    t0: f64,
-    ts: f64,
+    t0: VehicleTime,
+    ts: VehicleTime,
     cost: f64,
     keep_out: &[(V2, f64)],
     agreed: (u32, u32, u32),
@@ -322,7 +323,7 @@ pub fn plan_alone(
     p: &CoopParams,
     sysid: u8,
     at: &Measured,
-    ts_min: Option<f64>,
+    ts_min: Option<VehicleTime>,
 ) -> Result<Plan, PlanningError> {
     let c = candidates(world, p, at)?;
     let a = team::agree_offline(&[(sysid, offer(&c, p, ts_min))])?;
@@ -330,13 +331,13 @@ pub fn plan_alone(
         .assignment(sysid)
         .copied()
         .ok_or(PlanningError::Cm(CmError::Empty))?;
-    let t0 = a.function(sysid).map_or(c.start.t, |f| f.t0());
+    let t0 = a.function(sysid).map_or(c.start.t, |f| VehicleTime(f.t0()));
     smooth(
         &c,
         mine.piece,
         mine.theta,
         t0,
-        a.decision.ts,
+        VehicleTime(a.decision.ts),
         mine.cost,
         &world.keep_out,
         (a.mission, a.round, a.members),
@@ -359,7 +360,7 @@ pub fn hold(at: &Measured, seconds: f64, turn_rate: f64) -> Result<Plan, DtsErro
     Ok(Plan {
         t0: at.t,
         arrival: at.t + path.duration(),
-        ts: 0.0,
+        ts: VehicleTime(0.0),
         speed,
         length: path.length(),
         cost: 0.0,
@@ -380,7 +381,7 @@ pub fn hold(at: &Measured, seconds: f64, turn_rate: f64) -> Result<Plan, DtsErro
 /// `min_straight` metres is left, or the flown path up to the splice enters a keep-out disc.
 pub fn splice(
     plan: &Plan,
-    t_from: f64,
+    t_from: VehicleTime,
     min_straight: f64,
     keep_out: &[(V2, f64)],
 ) -> Option<Measured> {
@@ -422,7 +423,7 @@ pub fn splice(
 
 /// The state on `plan` at `t` (absolute), wherever that is (inside a turn too); `None` past
 /// its end.
-pub fn state_at(plan: &Plan, t: f64) -> Option<Measured> {
+pub fn state_at(plan: &Plan, t: VehicleTime) -> Option<Measured> {
     let tau = t - plan.t0;
     if !(0.0..=plan.path.duration()).contains(&tau) {
         return None;
@@ -522,7 +523,7 @@ mod tests {
 
     fn at(pos: V2, heading: f64, t: f64) -> Measured {
         Measured {
-            t,
+            t: VehicleTime(t),
             pos,
             vel: cotiming_core::geom::unit(heading) * 25.0,
             yaw: heading,
@@ -540,7 +541,7 @@ mod tests {
         assert!(first_entered(&first.path, &w.keep_out).is_none());
         assert!((first.path.sample(0.0).pos - start.pos).norm() < 1e-9);
         // The plan's time zero is the start's, to the wire's microsecond.
-        assert!((first.t0 - 1000.0).abs() < 1e-6);
+        assert!((first.t0 - VehicleTime(1000.0)).abs() < 1e-6);
         assert_eq!(first.ts, first.arrival);
         eprintln!(
             "field plan: {:.0} m at {:.1} m/s, {:.1} s, route {:?}",
@@ -577,7 +578,10 @@ mod tests {
         assert!((again.path.sample(0.0).pos - from.pos).norm() < 1e-9);
         // Same inputs, same bits: every UAV re-evaluating this one gets the same answer.
         let twice = plan_alone(&w, &p, 1, &from, None).unwrap();
-        assert_eq!(twice.arrival.to_bits(), again.arrival.to_bits());
+        assert_eq!(
+            twice.arrival.secs().to_bits(),
+            again.arrival.secs().to_bits()
+        );
         assert_eq!(twice.speed.to_bits(), again.speed.to_bits());
         assert_eq!(twice.path.prims(), again.path.prims());
         // A pop-up keep-out on the path ahead: the re-plan avoids it.
@@ -618,7 +622,17 @@ mod tests {
         // Step 3 refuses a piece that is not a candidate.
         let c = candidates(&w, &p, &start).unwrap();
         assert_eq!(
-            smooth(&c, 99, 100.0, 0.0, 0.0, 0.0, &[], (0, 0, 0)).unwrap_err(),
+            smooth(
+                &c,
+                99,
+                100.0,
+                VehicleTime(0.0),
+                VehicleTime(0.0),
+                0.0,
+                &[],
+                (0, 0, 0)
+            )
+            .unwrap_err(),
             PlanningError::NoSuchPiece(99)
         );
     }

@@ -20,6 +20,7 @@ use crate::daemon::node::{Effect, FileKind, Node};
 use crate::daemon::params::{self, CoopParams};
 use crate::daemon::planning::{Candidates, PlanningError};
 use crate::daemon::shell::aplink::{ApLink, Incoming};
+use cotiming_core::time::WallTime;
 use link::TlogTx;
 
 /// How often the node's timers are looked at (wall).
@@ -129,7 +130,7 @@ pub async fn run(cfg: DaemonConfig) -> Result<(), DaemonError> {
     let (plan_tx, mut plan_rx) = mpsc::channel::<Planned>(64);
     let started = Instant::now();
     node.set_unix_epoch(link::wall_us() as f64 * 1e-6);
-    let now = || started.elapsed().as_secs_f64();
+    let now = || WallTime(started.elapsed().as_secs_f64());
     let mut tick = tokio::time::interval(TICK);
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     let mut ap_buf = vec![0u8; 65_536];
