@@ -1,4 +1,4 @@
-//! The project's MAVLink dialect, generated at build time from `src/mav/dialect/cotiming.xml`
+//! The project's MAVLink dialect, generated at build time from `cotiming.xml` beside this file
 //! (common.xml plus the team messages, ids 45000-45099) with MAVLink 2 message extensions,
 //! so mission messages keep their `mission_type`.
 //!
