@@ -54,6 +54,12 @@ enum Command {
         /// configuration's state_dir; default the current directory. Created if missing.
         #[arg(long, value_name = "DIR")]
         state_dir: Option<PathBuf>,
+        /// The team link's socket, already bound, at this descriptor (Unix): for a supervisor
+        /// (or the demo) that binds the port itself, so no other program can take it between
+        /// choosing it and the daemon starting. The configuration's `[team] bind` is then not
+        /// bound; its peers and signing apply as ever.
+        #[arg(long, value_name = "FD")]
+        team_socket_fd: Option<i32>,
     },
     /// Fly the paper's missions with the whole system and write a report.
     ///
@@ -172,7 +178,11 @@ fn main() -> ExitCode {
                 Err(e) => fail(&e.to_string()),
             }
         }
-        Command::Daemon { config, state_dir } => daemon(&config, state_dir.as_deref()),
+        Command::Daemon {
+            config,
+            state_dir,
+            team_socket_fd,
+        } => daemon(&config, state_dir.as_deref(), team_socket_fd),
         Command::Demo {
             offline: true,
             json,
@@ -188,10 +198,19 @@ fn main() -> ExitCode {
     }
 }
 
-fn daemon(config: &std::path::Path, state_dir: Option<&std::path::Path>) -> ExitCode {
+fn daemon(
+    config: &std::path::Path,
+    state_dir: Option<&std::path::Path>,
+    team_socket_fd: Option<i32>,
+) -> ExitCode {
     let cfg = match cotiming::daemon::config::DaemonConfig::load(config, state_dir) {
         Ok(c) => c,
         Err(e) => return fail(&e.to_string()),
+    };
+    let team_socket = match team_socket_fd.map(cotiming::daemon::shell::inherit::udp_socket) {
+        None => None,
+        Some(Ok(s)) => Some(s),
+        Some(Err(e)) => return fail(&format!("--team-socket-fd: {e}")),
     };
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .or_else(|_| tracing_subscriber::EnvFilter::try_new(&cfg.log_level));
@@ -230,7 +249,7 @@ fn daemon(config: &std::path::Path, state_dir: Option<&std::path::Path>) -> Exit
             return ExitCode::FAILURE;
         }
     };
-    match rt.block_on(cotiming::daemon::run(cfg)) {
+    match rt.block_on(cotiming::daemon::run(cfg, team_socket)) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e @ cotiming::daemon::DaemonError::Params(_)) => fail(&e.to_string()),
         Err(e) => {

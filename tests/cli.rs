@@ -326,3 +326,57 @@ fn plan_figures_draws_the_three_figures() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("/proc/no/such"));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A run that cannot start is not a result about the team: a simulator that stops at once (it
+/// could not bind, its configuration is bad) makes the demo say why and exit 2, not fly on to
+/// "not every UAV arrived".
+#[test]
+fn a_demo_whose_simulator_cannot_start_exits_2_saying_why() {
+    let dir = std::env::temp_dir().join(format!("cotiming-demo-nostart-{}", std::process::id()));
+    let fake = dir.join("fake-sitl");
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(
+        &fake,
+        "#!/bin/sh\necho 'error: cannot open the UDP endpoints: udp 127.0.0.1:0: Address already in use' >&2\nexit 2\n",
+    )
+    .unwrap();
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(&fake, std::fs::Permissions::from_mode(0o755)).unwrap();
+    let out = bin()
+        .args(["demo", "--mission", "tight", "--out"])
+        .arg(dir.join("out"))
+        .env("COTIMING_SITL", &fake)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("could not start: cotiming-sitl exited"),
+        "{err}"
+    );
+    assert!(err.contains("Address already in use"), "{err}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// `--team-socket-fd` takes only an open, bound UDP socket; anything else stops the daemon
+/// at start (exit 2) with the reason.
+#[test]
+fn a_bad_team_socket_fd_stops_the_daemon_with_the_reason() {
+    let cfg = root().join("configs/team/uav1.toml");
+    for (fd, why) in [
+        ("1", "standard input, output or error"),
+        ("250", "not open"),
+    ] {
+        let out = bin()
+            .args(["daemon", "--config"])
+            .arg(&cfg)
+            .arg("--state-dir")
+            .arg(std::env::temp_dir())
+            .args(["--team-socket-fd", fd])
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{err}");
+        assert!(err.contains(why), "fd {fd}: {err}");
+    }
+}

@@ -6,6 +6,7 @@ pymavlink's mavgen, so Rust and Python agree on every message.
 """
 
 import atexit
+import json
 import os
 import random
 import shutil
@@ -80,15 +81,20 @@ def terminate(proc):
 
 
 class Sitl:
-    """A running cotiming-sitl; use as a context manager."""
+    """A running cotiming-sitl; use as a context manager. Without `base_port` every vehicle
+    binds a port of the system's choosing (`--base-port 0`), read from its `--ports-file`, so
+    no port is chosen and released for another program to take first."""
 
     def __init__(self, vehicles=1, speedup="1", extra=(), base_port=None, prefix=(), host="127.0.0.1"):
         """`prefix`: what to run it under (`ip netns exec NS`); `host`: the address it binds."""
         if not os.path.exists(SITL):
             raise RuntimeError(SITL + " is missing: run `cargo build --release` first")
-        self.base = base_port or free_base_port(vehicles)
         self.vehicles = vehicles
         self.host = host
+        self.ports = {}
+        self.ports_dir = tempfile.mkdtemp(prefix="cotiming-sitl-ports-")
+        self.ports_file = os.path.join(self.ports_dir, "ports.json")
+        self.given = base_port
         self.args = list(prefix) + [
             SITL,
             "--bind",
@@ -96,7 +102,9 @@ class Sitl:
             "--vehicles",
             str(vehicles),
             "--base-port",
-            str(self.base),
+            str(base_port or 0),
+            "--ports-file",
+            self.ports_file,
             "--speedup",
             str(speedup),
             "--log",
@@ -105,23 +113,34 @@ class Sitl:
         self.proc = None
         self.log = None
 
+    @property
+    def base(self):
+        """Vehicle 1's port (what a restarted simulator is given to bind the same one)."""
+        return self.port(1)
+
     def port(self, sysid=1):
-        return self.base + 10 * (sysid - 1)
+        return self.ports[sysid]
 
     def __enter__(self):
         # Output to a file, not a pipe nobody reads (a full pipe would stall the simulator).
         self.log = tempfile.TemporaryFile()
         self.proc = subprocess.Popen(self.args, stdout=self.log, stderr=subprocess.STDOUT)
-        time.sleep(0.2)
-        if self.proc.poll() is not None:
-            self.log.seek(0)
-            raise RuntimeError("cotiming-sitl exited: " + self.log.read().decode(errors="replace"))
+        deadline = time.time() + 20
+        while not os.path.exists(self.ports_file):
+            if self.proc.poll() is not None or time.time() > deadline:
+                self.log.seek(0)
+                terminate(self.proc)
+                raise RuntimeError("cotiming-sitl did not start: " + self.log.read().decode(errors="replace"))
+            time.sleep(0.02)
+        with open(self.ports_file) as f:
+            self.ports = {v["system_id"]: int(v["udp"].rsplit(":", 1)[1]) for v in json.load(f)["vehicles"]}
         return self
 
     def __exit__(self, *exc):
         terminate(self.proc)
         if self.log:
             self.log.close()
+        shutil.rmtree(self.ports_dir, True)
         return False
 
 

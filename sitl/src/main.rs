@@ -31,9 +31,15 @@ struct Cli {
     /// Number of vehicles (default 1, or as many as the config file lists).
     #[arg(long)]
     vehicles: Option<usize>,
-    /// UDP port of vehicle 1; vehicle i listens 10 (i - 1) above.
+    /// UDP port of vehicle 1; vehicle i listens 10 (i - 1) above. 0: every vehicle on a port
+    /// the system chooses, reported in the log and in --ports-file.
     #[arg(long, default_value_t = 14560)]
     base_port: u16,
+    /// Once every endpoint is bound, write their addresses to this file (JSON:
+    /// {"vehicles": [{"system_id": 1, "udp": "127.0.0.1:PORT"}, ...]}), replacing it whole:
+    /// how a script that started the simulator with --base-port 0 finds the vehicles.
+    #[arg(long, value_name = "FILE")]
+    ports_file: Option<PathBuf>,
     /// Address to listen on.
     #[arg(long, default_value = "127.0.0.1")]
     bind: IpAddr,
@@ -78,6 +84,24 @@ struct Cli {
     /// Log filter (error, warn, info, debug, trace, or tracing directives).
     #[arg(long, default_value = "info")]
     log: String,
+}
+
+/// The vehicles' bound addresses as JSON, written beside and renamed into place so a reader
+/// never sees half a file.
+fn write_ports(path: &std::path::Path, server: &Server) -> std::io::Result<()> {
+    let vehicles: Vec<String> = (0..server.vehicles())
+        .map(|i| {
+            let sysid = server.sysid(i);
+            let udp = server
+                .local_addr(i)
+                .map_or_else(String::new, |a| a.to_string());
+            format!("{{\"system_id\": {sysid}, \"udp\": \"{udp}\"}}")
+        })
+        .collect();
+    let text = format!("{{\"vehicles\": [{}]}}\n", vehicles.join(", "));
+    let tmp = path.with_extension("tmp");
+    std::fs::write(&tmp, text)?;
+    std::fs::rename(&tmp, path)
 }
 
 fn fail(msg: &str) -> ExitCode {
@@ -209,5 +233,13 @@ fn main() -> ExitCode {
         Ok(s) => s,
         Err(e) => return fail(&format!("cannot open the UDP endpoints: {e}")),
     };
+    if let Some(path) = &cli.ports_file
+        && let Err(e) = write_ports(path, &server)
+    {
+        return fail(&format!(
+            "cannot write the ports file {}: {e}",
+            path.display()
+        ));
+    }
     server.run()
 }

@@ -137,7 +137,8 @@ pub struct Server {
 }
 
 impl Server {
-    /// Binds vehicle i's endpoint at `bind:(base_port + 10 (i - 1))`.
+    /// Binds vehicle i's endpoint at `bind:(base_port + 10 (i - 1))`, or every one at a port
+    /// of the system's choosing when `base_port` is 0 (see [`Server::local_addr`]).
     pub fn new(
         vehicles: Vec<Vehicle>,
         bind: IpAddr,
@@ -146,12 +147,19 @@ impl Server {
     ) -> std::io::Result<Server> {
         let mut links = Vec::with_capacity(vehicles.len());
         for (i, v) in vehicles.iter().enumerate() {
-            let port = base_port as u32 + 10 * i as u32;
-            let port = u16::try_from(port)
-                .map_err(|_| std::io::Error::other(format!("port {port} out of range")))?;
-            let socket = UdpSocket::bind((bind, port))?;
+            let port = match base_port {
+                0 => 0,
+                b => {
+                    let port = b as u32 + 10 * i as u32;
+                    u16::try_from(port)
+                        .map_err(|_| std::io::Error::other(format!("port {port} out of range")))?
+                }
+            };
+            let socket = UdpSocket::bind((bind, port))
+                .map_err(|e| std::io::Error::new(e.kind(), format!("udp {bind}:{port}: {e}")))?;
             socket.set_nonblocking(true)?;
-            tracing::info!(sysid = v.sysid, "vehicle on udp {bind}:{port}");
+            let at = socket.local_addr()?;
+            tracing::info!(sysid = v.sysid, "vehicle {} on udp {at}", v.sysid);
             links.push(Link {
                 socket,
                 peers: Vec::new(),
@@ -165,6 +173,16 @@ impl Server {
             started: Instant::now(),
             behind_warned: None,
         })
+    }
+
+    /// How many vehicles it serves.
+    pub fn vehicles(&self) -> usize {
+        self.vehicles.len()
+    }
+
+    /// Vehicle `i`'s system id.
+    pub fn sysid(&self, i: usize) -> u8 {
+        self.vehicles[i].sysid
     }
 
     /// The local address of vehicle `i`'s endpoint.

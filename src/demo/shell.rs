@@ -46,12 +46,51 @@ fn setup<E: std::fmt::Display>(what: String) -> impl FnOnce(E) -> DemoError {
     move |e| DemoError::Setup(format!("{what}: {e}"))
 }
 
+/// The descriptor a daemon finds its team socket at (`--team-socket-fd`).
+const TEAM_SOCKET_FD: i32 = 3;
+
 /// The processes of one run; stopped (SIGTERM, then SIGKILL after 3 s) when dropped.
 struct Procs {
     children: Vec<(String, Child)>,
+    /// Each one's log, for what it said when it stopped early.
+    logs: Vec<PathBuf>,
 }
 
 impl Procs {
+    /// Starts `cmd` with `sock` (bound by the demo, held open until the child has it) as its
+    /// descriptor [`TEAM_SOCKET_FD`]: the port is the demo's from binding to the daemon's
+    /// first datagram, so no other program can take it in between.
+    fn spawn_with_socket(
+        &mut self,
+        name: &str,
+        cmd: &mut Command,
+        log: &Path,
+        sock: &std::net::UdpSocket,
+    ) -> Result<(), DemoError> {
+        use std::os::fd::AsRawFd;
+        let fd = sock.as_raw_fd();
+        cmd.arg("--team-socket-fd").arg(TEAM_SOCKET_FD.to_string());
+        // SAFETY: between fork and exec only dup2 and fcntl run, both async-signal-safe. The
+        // copy at TEAM_SOCKET_FD has no close-on-exec flag (dup2 clears it; fcntl when the
+        // socket already sits there), so it is the one descriptor the daemon inherits
+        // besides stdio.
+        unsafe {
+            cmd.pre_exec(move || {
+                let ok = if fd == TEAM_SOCKET_FD {
+                    libc::fcntl(fd, libc::F_SETFD, 0) >= 0
+                } else {
+                    libc::dup2(fd, TEAM_SOCKET_FD) >= 0
+                };
+                if ok {
+                    Ok(())
+                } else {
+                    Err(std::io::Error::last_os_error())
+                }
+            });
+        }
+        self.spawn(name, cmd, log)
+    }
+
     fn spawn(&mut self, name: &str, cmd: &mut Command, log: &Path) -> Result<(), DemoError> {
         let file =
             std::fs::File::create(log).map_err(setup(format!("creating {}", log.display())))?;
@@ -64,7 +103,26 @@ impl Procs {
             .spawn()
             .map_err(setup(format!("starting {name} ({:?})", cmd.get_program())))?;
         self.children.push((name.to_string(), child));
+        self.logs.push(log.to_path_buf());
         Ok(())
+    }
+
+    /// The first process that has exited on its own, with its status and the last lines of
+    /// its log (why it stopped, as it said).
+    fn exited_saying(&mut self) -> Option<String> {
+        let k = self
+            .children
+            .iter_mut()
+            .position(|(_, c)| c.try_wait().ok().flatten().is_some())?;
+        let status = self.exited()?;
+        let text = std::fs::read_to_string(&self.logs[k]).unwrap_or_default();
+        let lines: Vec<&str> = text.lines().rev().take(3).collect();
+        let tail: Vec<&str> = lines.into_iter().rev().collect();
+        Some(if tail.is_empty() {
+            status
+        } else {
+            format!("{status}: {}", tail.join(" / "))
+        })
     }
 
     /// The first process that has exited on its own, with its status.
@@ -172,34 +230,62 @@ fn find_sitl() -> Result<PathBuf, DemoError> {
     }
 }
 
-/// A base port with `n` free UDP ports 10 apart (vehicle i at base + 10 (i - 1)).
-fn free_base_port(n: u16) -> Result<u16, DemoError> {
-    let seed = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.subsec_nanos())
-        ^ std::process::id().wrapping_mul(2_654_435_761);
-    for k in 0..500u32 {
-        let base = 20_000 + (seed.wrapping_add(k.wrapping_mul(7919)) % 3_000) as u16 * 10;
-        let free = (0..n).all(|i| std::net::UdpSocket::bind(("127.0.0.1", base + 10 * i)).is_ok());
-        if free {
-            return Ok(base);
-        }
-    }
-    Err(DemoError::Setup("no free UDP ports on 127.0.0.1".into()))
-}
+/// How long the simulator may take to bind its endpoints and say where they are.
+const SITL_START: Duration = Duration::from_secs(20);
 
-/// `n` free UDP ports (bound and released: another program could take one in between, which
-/// the daemon then reports as it starts).
-fn free_ports(n: usize) -> Result<Vec<u16>, DemoError> {
-    let socks: Vec<std::net::UdpSocket> = (0..n)
+/// `n` team sockets on loopback, bound here at ports the system chooses and held: each is
+/// handed to its daemon, so no port is chosen and released for another program to take.
+fn team_sockets(n: usize) -> Result<Vec<std::net::UdpSocket>, DemoError> {
+    (0..n)
         .map(|_| std::net::UdpSocket::bind("127.0.0.1:0"))
         .collect::<Result<_, _>>()
-        .map_err(setup("finding free UDP ports".into()))?;
-    socks
-        .iter()
-        .map(|s| s.local_addr().map(|a| a.port()))
-        .collect::<Result<_, _>>()
-        .map_err(setup("finding free UDP ports".into()))
+        .map_err(setup("binding the team sockets".into()))
+}
+
+/// The simulator's vehicle ports from its `--ports-file`, once it has written it: each
+/// vehicle bound a port of the system's choosing (`--base-port 0`). The simulator exiting
+/// first, or not answering in [`SITL_START`], means the run cannot start.
+fn sitl_ports(path: &Path, n: usize, procs: &mut Procs) -> Result<Vec<u16>, DemoError> {
+    #[derive(serde::Deserialize)]
+    struct Ports {
+        vehicles: Vec<Vehicle>,
+    }
+    #[derive(serde::Deserialize)]
+    struct Vehicle {
+        system_id: u8,
+        udp: std::net::SocketAddr,
+    }
+    let until = Instant::now() + SITL_START;
+    loop {
+        if let Some(w) = procs.exited_saying() {
+            return Err(DemoError::Setup(format!("could not start: {w}")));
+        }
+        if let Ok(text) = std::fs::read_to_string(path) {
+            let ports: Ports = serde_json::from_str(&text).map_err(setup(format!(
+                "cotiming-sitl's ports file {}",
+                path.display()
+            )))?;
+            return (1..=n)
+                .map(|i| {
+                    ports
+                        .vehicles
+                        .iter()
+                        .find(|v| usize::from(v.system_id) == i)
+                        .map(|v| v.udp.port())
+                        .ok_or_else(|| {
+                            DemoError::Setup(format!("cotiming-sitl has no vehicle {i}"))
+                        })
+                })
+                .collect();
+        }
+        if Instant::now() > until {
+            return Err(DemoError::Setup(format!(
+                "could not start: cotiming-sitl did not bind its endpoints in {} s",
+                SITL_START.as_secs()
+            )));
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
 }
 
 /// A tlog of the demo's own (without a size limit: a demo is minutes long), its writer kept
@@ -270,8 +356,12 @@ async fn fly(
     }
     std::fs::create_dir_all(&dir).map_err(setup(format!("creating {}", dir.display())))?;
     let n = p.setups.len();
-    let base = free_base_port(n as u16)?;
-    let team_ports = free_ports(n)?;
+    let team = team_sockets(n)?;
+    let team_ports: Vec<u16> = team
+        .iter()
+        .map(|s| s.local_addr().map(|a| a.port()))
+        .collect::<Result<_, _>>()
+        .map_err(setup("the team sockets".into()))?;
     let monitor = UdpSocket::bind("127.0.0.1:0")
         .await
         .map_err(setup("binding the team monitor".into()))?;
@@ -282,27 +372,27 @@ async fn fly(
 
     let mut procs = Procs {
         children: Vec::new(),
+        logs: Vec::new(),
     };
     let sitl_cfg = dir.join("sitl.toml");
     write(&sitl_cfg, super::SITL_TOML)?;
+    let ports_file = dir.join("sitl-ports.json");
     let mut cmd = Command::new(sitl);
     cmd.arg("--config")
         .arg(&sitl_cfg)
-        .args([
-            "--base-port",
-            &base.to_string(),
-            "--speedup",
-            &opts.speedup.to_string(),
-        ])
+        .args(["--base-port", "0", "--ports-file"])
+        .arg(&ports_file)
+        .args(["--speedup", &opts.speedup.to_string()])
         .args(opts.wind.sitl_args());
     procs.spawn("cotiming-sitl", &mut cmd, &dir.join("sitl.log"))?;
-    for s in &p.setups {
+    let vehicle_ports = sitl_ports(&ports_file, n, &mut procs)?;
+    for (s, sock) in p.setups.iter().zip(&team) {
         let i = s.sysid;
         let state = dir.join(format!("uav{i}"));
         std::fs::create_dir_all(&state).map_err(setup(format!("creating {}", state.display())))?;
-        let cfg =
-            super::daemon_config(i, base + 10 * (u16::from(i) - 1), &team_ports, monitor_port)
-                .map_err(|e| DemoError::Setup(e.to_string()))?;
+        let ap_port = vehicle_ports[usize::from(i) - 1];
+        let cfg = super::daemon_config(i, ap_port, &team_ports, monitor_port)
+            .map_err(|e| DemoError::Setup(e.to_string()))?;
         let cfg_file = state.join(format!("uav{i}.toml"));
         write(&cfg_file, &cfg)?;
         let mut cmd = Command::new(exe);
@@ -311,23 +401,28 @@ async fn fly(
             .arg(&cfg_file)
             .arg("--state-dir")
             .arg(&state);
-        procs.spawn(
+        procs.spawn_with_socket(
             &format!("daemon {i}"),
             &mut cmd,
             &state.join(format!("uav{i}.log")),
+            sock,
         )?;
     }
+    // The daemons hold their copies: the demo's go.
+    drop(team);
+    let base = vehicle_ports[0];
     eprintln!(
         "\n== {}: cotiming-sitl (vehicles on udp 127.0.0.1:{}), 3 daemons; files in {}",
         p.name,
-        (0..n)
-            .map(|k| (base + 10 * k as u16).to_string())
+        vehicle_ports
+            .iter()
+            .map(u16::to_string)
             .collect::<Vec<_>>()
             .join(", "),
         dir.display()
     );
     eprintln!(
-        "   watch live: mavproxy.py --master=udpout:127.0.0.1:{base} --source-system=250 (UAV 1: system 1, autopilot component 1, daemon 191; UAV i at {base} + 10 (i - 1)); QGroundControl: a UDP comm link to server 127.0.0.1:{base}. At speedup {} a mission lasts seconds: --speedup 1 flies it in real time.",
+        "   watch live: mavproxy.py --master=udpout:127.0.0.1:{base} --source-system=250 (UAV 1: system 1, autopilot component 1, daemon 191; UAV i at the i-th port above); QGroundControl: a UDP comm link to server 127.0.0.1:{base}. At speedup {} a mission lasts seconds: --speedup 1 flies it in real time.",
         opts.speedup
     );
 
@@ -336,11 +431,11 @@ async fn fly(
     let mut socks = Vec::new();
     let mut tlogs = Vec::new();
     let mut writers = Vec::new();
-    for k in 0..n {
+    for (k, &port) in vehicle_ports.iter().enumerate() {
         let s = UdpSocket::bind("127.0.0.1:0")
             .await
             .map_err(setup("binding a GCS socket".into()))?;
-        s.connect(("127.0.0.1", base + 10 * k as u16))
+        s.connect(("127.0.0.1", port))
             .await
             .map_err(setup("connecting a GCS socket".into()))?;
         let s = Arc::new(s);
@@ -393,6 +488,7 @@ async fn fly(
     tokio::pin!(ctrl_c);
     let mut failure: Option<String> = None;
     let mut interrupted = false;
+    let mut not_started = None;
     loop {
         let now = t_start.elapsed().as_secs_f64();
         let effects = tokio::select! {
@@ -417,7 +513,13 @@ async fn fly(
             _ = tick.tick() => {
                 bars.show(&ground, now);
                 let mut out = ground.on_tick(now);
-                if let Some(w) = procs.exited() {
+                if let Some(w) = procs.exited_saying() {
+                    if ground.phase == Phase::Preparing {
+                        // Before the mission: the run could not start (a port taken, a bad
+                        // configuration), which is not a result about the team.
+                        not_started = Some(w);
+                        break;
+                    }
                     out.push(Effect::Failed(w));
                 } else if now > wall_cap {
                     out.push(Effect::Failed(format!("not done after {wall_cap:.0} s of wall time")));
@@ -463,6 +565,13 @@ async fn fly(
     let _ = tokio::time::timeout(Duration::from_secs(5), written).await;
     if interrupted {
         return Err(DemoError::Interrupted);
+    }
+    if let Some(w) = not_started {
+        return Err(DemoError::Setup(format!(
+            "{}: could not start: {w} (the processes' logs are in {})",
+            p.name,
+            dir.display()
+        )));
     }
     if !problems.is_empty() {
         let w = problems.join("; ");

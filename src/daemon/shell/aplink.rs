@@ -49,6 +49,14 @@ pub struct ApLink {
 }
 
 impl ApLink {
+    /// The local address of a UDP link (as bound: port 0 becomes the system's choice).
+    pub fn local_addr(&self) -> Option<SocketAddr> {
+        match &self.kind {
+            Kind::Udp { sock, .. } => sock.local_addr().ok(),
+            Kind::Stream { .. } => None,
+        }
+    }
+
     /// Opens the endpoint: binds the UDP socket (udpout binds `bind`); streams connect on the
     /// first receive, and again whenever they drop.
     pub async fn open(ep: &Endpoint, bind: SocketAddr) -> std::io::Result<ApLink> {

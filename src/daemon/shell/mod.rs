@@ -4,6 +4,7 @@
 //! lives here: everything decided is decided in the node, where it is tested.
 
 pub mod aplink;
+pub mod inherit;
 pub mod link;
 pub mod rotation;
 
@@ -46,12 +47,22 @@ pub enum DaemonError {
     Params(#[from] params::ParamError),
     #[error("cannot create the state directory {dir}: {source}")]
     StateDir { dir: String, source: std::io::Error },
+    #[error(
+        "a team socket was handed over (--team-socket-fd), but the configuration has no [team]"
+    )]
+    NoTeam,
 }
 
 type Planned = (u64, Result<Candidates, PlanningError>);
 
 /// Runs the daemon until SIGINT/SIGTERM.
-pub async fn run(cfg: DaemonConfig) -> Result<(), DaemonError> {
+/// Runs the daemon of `cfg` until SIGTERM or Ctrl-C. `team_socket`: the team link's socket,
+/// already bound by whoever started the daemon (`--team-socket-fd`), instead of binding the
+/// configuration's `[team] bind`.
+pub async fn run(
+    cfg: DaemonConfig,
+    team_socket: Option<std::net::UdpSocket>,
+) -> Result<(), DaemonError> {
     tokio::fs::create_dir_all(&cfg.state_dir)
         .await
         .map_err(|source| DaemonError::StateDir {
@@ -104,10 +115,24 @@ pub async fn run(cfg: DaemonConfig) -> Result<(), DaemonError> {
             endpoint: cfg.autopilot.to_string(),
             source,
         })?;
-    let team = match &cfg.team {
-        Some(t) => Some(bind("team link", t.bind).await?),
-        None => None,
+    let team = match (&cfg.team, team_socket) {
+        (Some(_), Some(s)) => Some(UdpSocket::from_std(s).map_err(|source| DaemonError::Bind {
+            what: "inherited team link",
+            addr: ([0, 0, 0, 0], 0).into(),
+            source,
+        })?),
+        (Some(t), None) => Some(bind("team link", t.bind).await?),
+        (None, Some(_)) => return Err(DaemonError::NoTeam),
+        (None, None) => None,
     };
+    // What was bound, as bound: an address given with port 0 gets one of the system's
+    // choosing, which whoever started the daemon can read here.
+    if let Some(a) = ap.local_addr() {
+        tracing::info!("autopilot link on udp {a}");
+    }
+    if let Some(a) = team.as_ref().and_then(|s| s.local_addr().ok()) {
+        tracing::info!("team link on udp {a}");
+    }
     let mut node = Node::new(&cfg, params, resume);
     for n in notices {
         node.notice(
