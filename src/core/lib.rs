@@ -13,7 +13,7 @@
 //! - [`team`]: the agreement protocol that brings every member the same functions and so
 //!   the same decision, as a state machine over an unreliable network.
 //!
-//! With the `test-kit` feature, [`testkit`] holds the oracles the tests compare against and a
+//! With the `test-kit` feature, `testkit` holds the oracles the tests compare against and a
 //! field-study harness; nothing here uses it outside tests.
 
 #[doc = include_str!("DESIGN.md")]

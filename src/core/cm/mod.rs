@@ -7,7 +7,7 @@
 //! The paper minimises by checking left ends of pieces, which is right only when every piece
 //! increases in `theta`; with a fuel term pieces are convex with an interior minimum and the
 //! optimum can sit anywhere. Here `g_i` is written exactly as the minimum of three kinds of
-//! terms, each convex on an interval of `Ts` (see [`terms`]):
+//! terms, each convex on an interval of `Ts` (see `terms`):
 //!
 //! * `L`: the window's left end on an increasing branch of a piece, `phi_p(Ts + s_i)`;
 //! * `R`: the window's right end on a decreasing branch, `phi_p(Ts + s_i + tau_i)`;

@@ -17,7 +17,7 @@ use crate::geom::{V2, cross, turn_angle};
 /// Cross products below this (of unit vectors) count as parallel legs.
 const PARALLEL: f64 = 1e-9;
 
-/// The waypoints `pts` (start, [entry], vertices..., target) with short legs merged away for
+/// The waypoints `pts` (start, the entry point if any, vertices..., target) with short legs merged away for
 /// flight up to `v_goal` at turn rate `c`. Waypoints before `first_free` (the start and an entry
 /// point, whose corner has the fixed radius `fixed_radius`) and the last one (the target) are
 /// kept, and the last leg must also hold `end_straight` metres of straight flight before the
