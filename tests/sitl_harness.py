@@ -119,6 +119,10 @@ class Sitl:
         return self.port(1)
 
     def port(self, sysid=1):
+        if sysid not in self.ports and self.given:
+            return self.given + 10 * (sysid - 1)
+        if sysid not in self.ports:
+            raise RuntimeError("the simulator has not started: its ports are the system's choice (give base_port to know them before)")
         return self.ports[sysid]
 
     def __enter__(self):

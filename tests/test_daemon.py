@@ -474,7 +474,7 @@ class CorruptState(unittest.TestCase):
 
 class Link(unittest.TestCase):
     def test_waits_quietly_for_the_autopilot_and_notices_it_go_and_come_back(self):
-        sitl = Sitl(speedup="10")  # ports chosen, not started yet
+        sitl = Sitl(speedup="10", base_port=free_base_port(1))  # a port given: not started yet
         d = Daemon(sitl, params=dict(PARAMS, COOP_KAPPA=0.9)).start()
         try:
             # Nobody at the autopilot's port: no busy loop while waiting.
@@ -611,7 +611,7 @@ class TeamSigning(unittest.TestCase):
     def test_a_key_others_can_read_or_no_key_stops_the_daemon_at_start(self):
         import subprocess
         import tempfile
-        sitl = Sitl()  # only its ports
+        sitl = Sitl(base_port=free_base_port(1))  # only its port
         for mode, key, says in [(0o644, os.urandom(32), "chmod 600"), (0o600, None, "cannot read the signing key")]:
             workdir = tempfile.mkdtemp(prefix="cotiming-signing-")
             _, d = self._config(workdir, sitl, key_mode=mode, key=key)

@@ -68,6 +68,28 @@ enum Work {
     Params(ParamOut),
 }
 
+impl From<Out> for Work {
+    fn from(o: Out) -> Work {
+        Work::Flight(o)
+    }
+}
+
+impl From<StoreOut> for Work {
+    fn from(o: StoreOut) -> Work {
+        Work::Stores(o)
+    }
+}
+
+impl From<ParamOut> for Work {
+    fn from(o: ParamOut) -> Work {
+        Work::Params(o)
+    }
+}
+
+fn work<W: Into<Work>>(outs: Vec<W>) -> Vec<Work> {
+    outs.into_iter().map(Into::into).collect()
+}
+
 pub struct Node {
     system_id: u8,
     /// Which datagrams on the autopilot link are the autopilot's.
@@ -281,16 +303,9 @@ impl Node {
         fx
     }
 
-    fn flight_out(&mut self, outs: Vec<Out>, fx: &mut Vec<Effect>) {
-        self.drain(outs.into_iter().map(Work::Flight).collect(), fx);
-    }
-
-    fn sync_out(&mut self, outs: Vec<StoreOut>, fx: &mut Vec<Effect>) {
-        self.drain(outs.into_iter().map(Work::Stores).collect(), fx);
-    }
-
-    fn param_out(&mut self, outs: Vec<ParamOut>, fx: &mut Vec<Effect>) {
-        self.drain(outs.into_iter().map(Work::Params).collect(), fx);
+    /// Carries out one machine's outputs (see [`Node::drain`]).
+    fn carry<W: Into<Work>>(&mut self, outs: Vec<W>, fx: &mut Vec<Effect>) {
+        self.drain(work(outs), fx);
     }
 
     /// Carries out the machines' outputs, in one loop: what one asks of another machine is
@@ -334,32 +349,17 @@ impl Node {
                     }
                 }
                 Out::RefreshStores => {
-                    return self
-                        .sync
-                        .refresh(now)
-                        .into_iter()
-                        .map(Work::Stores)
-                        .collect();
+                    return work(self.sync.refresh(now));
                 }
                 Out::InMission(b) => self.sync.set_fast(now, b),
             },
             Work::Stores(o) => match o {
                 StoreOut::Send(m) => self.send_autopilot(&m, fx),
                 StoreOut::Stores(s) => {
-                    return self
-                        .flight
-                        .on_stores(now, s)
-                        .into_iter()
-                        .map(Work::Flight)
-                        .collect();
+                    return work(self.flight.on_stores(now, s));
                 }
                 StoreOut::InSync(b) => {
-                    return self
-                        .flight
-                        .on_in_sync(now, b)
-                        .into_iter()
-                        .map(Work::Flight)
-                        .collect();
+                    return work(self.flight.on_in_sync(now, b));
                 }
             },
             Work::Params(o) => match o {
@@ -367,12 +367,7 @@ impl Node {
                 ParamOut::Say(s, t) => self.say(s, &t, fx),
                 ParamOut::Save(text) => fx.push(Effect::Write(FileKind::Params, text)),
                 ParamOut::Changed(p, i) => {
-                    return self
-                        .flight
-                        .on_params(now, p, i)
-                        .into_iter()
-                        .map(Work::Flight)
-                        .collect();
+                    return work(self.flight.on_params(now, p, i));
                 }
             },
         }
@@ -442,7 +437,7 @@ impl Node {
         }
         for up in [false, true] {
             let out = self.sync.on_link(now, up);
-            self.sync_out(out, fx);
+            self.carry(out, fx);
         }
         self.flight.on_autopilot_restart();
     }
@@ -483,7 +478,7 @@ impl Node {
             }
         }
         let out = self.sync.on_link(now, e == LinkEvent::Up);
-        self.sync_out(out, fx);
+        self.carry(out, fx);
     }
 
     /// Where to answer the autopilot on a UDP link (the udpin peer once linked).
@@ -584,7 +579,7 @@ impl Node {
                 }
                 Machine::Stores => {
                     let out = self.sync.on_frame(now, frame, msg.as_ref());
-                    self.sync_out(out, fx);
+                    self.carry(out, fx);
                 }
                 Machine::Streams => {
                     if let Some(MavMessage::COMMAND_ACK(a)) = &msg
@@ -596,18 +591,18 @@ impl Node {
                 Machine::FlightAck => {
                     if let Some(MavMessage::COMMAND_ACK(a)) = &msg {
                         let out = self.flight.on_ack(now, a);
-                        self.flight_out(out, fx);
+                        self.carry(out, fx);
                     }
                 }
                 Machine::Params => {
                     if let Some(m) = &msg {
                         let out = self.params.on_message(now, m);
-                        self.param_out(out, fx);
+                        self.carry(out, fx);
                     }
                 }
                 Machine::Command => {
                     let out = self.flight.on_command(now, frame, msg.as_ref());
-                    self.flight_out(out, fx);
+                    self.carry(out, fx);
                 }
             }
         }
@@ -625,7 +620,7 @@ impl Node {
                     self.send_autopilot(&r, fx);
                 }
                 let out = self.flight.on_telemetry(now, tel);
-                self.flight_out(out, fx);
+                self.carry(out, fx);
             }
             Verdict::Ignored { jump, first } => {
                 if first {
@@ -637,7 +632,7 @@ impl Node {
             }
             Verdict::Reset { jump } => {
                 let out = self.flight.on_clock_reset(now, tel, jump);
-                self.flight_out(out, fx);
+                self.carry(out, fx);
             }
         }
     }
@@ -660,7 +655,7 @@ impl Node {
                         self.heard_at.insert(frame.sysid, from);
                     }
                     let out = self.flight.on_team(now, frame.sysid, &msg);
-                    self.flight_out(out, &mut fx);
+                    self.carry(out, &mut fx);
                 }
                 Err(e) => self.bad_frame(&e),
             }
@@ -678,7 +673,7 @@ impl Node {
         self.now = now;
         let mut fx = Vec::new();
         let out = self.flight.on_planned(now, id, result);
-        self.flight_out(out, &mut fx);
+        self.carry(out, &mut fx);
         fx
     }
 
@@ -698,9 +693,9 @@ impl Node {
             self.link_event(now, e, &mut fx);
         }
         let out = self.sync.tick(now);
-        self.sync_out(out, &mut fx);
+        self.carry(out, &mut fx);
         let out = self.params.tick(now);
-        self.param_out(out, &mut fx);
+        self.carry(out, &mut fx);
         for (severity, text) in self.repeats.tick(now) {
             self.say_now(severity, &text, &mut fx);
         }
@@ -724,7 +719,7 @@ impl Node {
             self.say(MavSeverity::MAV_SEVERITY_WARNING, &text, &mut fx);
         }
         let out = self.flight.tick(now);
-        self.flight_out(out, &mut fx);
+        self.carry(out, &mut fx);
         fx
     }
 }

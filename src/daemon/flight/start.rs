@@ -135,28 +135,33 @@ impl Flight {
     /// The MISSION_START waiting for the stores, taken to be answered now: the flight leaves
     /// Starting unless a state file's mission still waits too.
     pub(super) fn take_start_command(&mut self) -> Option<StartCommand> {
-        let Phase::Starting(s) = &mut self.phase else {
-            return None;
-        };
-        let c = s.command.take()?;
-        if s.resume.is_none() {
-            let before = std::mem::replace(&mut s.before, Phase::Idle { paused: false });
-            self.phase = before;
-        }
+        let c = self.starting_mut()?.command.take()?;
+        self.leave_starting_when_done();
         Some(c)
     }
 
     /// The state file's mission, taken to be resumed now (as [`Self::take_start_command`]).
     fn take_resume(&mut self) -> Option<Resume> {
-        let Phase::Starting(s) = &mut self.phase else {
-            return None;
-        };
-        let r = s.resume.take()?;
-        if s.command.is_none() {
-            let before = std::mem::replace(&mut s.before, Phase::Idle { paused: false });
-            self.phase = before;
-        }
+        let r = self.starting_mut()?.resume.take()?;
+        self.leave_starting_when_done();
         Some(r)
+    }
+
+    fn starting_mut(&mut self) -> Option<&mut Starting> {
+        match &mut self.phase {
+            Phase::Starting(s) => Some(s),
+            _ => None,
+        }
+    }
+
+    /// A start with nothing left to wait for becomes the phase it was over.
+    fn leave_starting_when_done(&mut self) {
+        if let Phase::Starting(s) = &mut self.phase
+            && s.resume.is_none()
+            && s.command.is_none()
+        {
+            self.phase = std::mem::replace(&mut s.before, Phase::Idle { paused: false });
+        }
     }
 
     /// A MISSION_START that waited [`START_REFRESH_S`] for the stores fails: FAILED, said, and
