@@ -2,31 +2,46 @@
 //! (the paper's figure 2), as a pure state machine. Time (the wall clock, seconds) and
 //! deliveries are passed in; messages to send and what happened come out as [`Event`]s.
 //!
-//! **Rounds.** A team mission is a number shared by its members (the first member to start
-//! it picks one above any it has seen; the others join when they hear of it). Agreement
-//! happens in rounds, numbered upwards within the mission; a new round starts when the mission
-//! starts and whenever any member's world, parameters or membership change. On entering a
-//! round a member fixes its *view* (the members it hears, ready, in its `COOP_TEAM`), plans from
-//! where it will be, and publishes its coordination function with that view. A member
-//! *decides* when it holds a function from every member of its view, all published with the
-//! same view: it runs the CM on those functions as decoded from the wire and announces the
-//! decision with a digest of them. It *commits* (flies the decision) when every member of the
-//! view has announced the same digest. Rounds below the current one are stale and ignored; a
-//! message from a higher round pulls a member up to it. Until a round commits, every member
-//! keeps flying the last agreed plan.
+//! Built for a radio network, not a full mesh: links are one-way for seconds, some pairs
+//! never hear each other, frames are lost in bursts and strangers transmit. Every message is a
+//! broadcast; nothing is acknowledged per receiver. What travels is state, and members
+//! forward what others lack, so a team whose "who hears whom" graph is connected agrees.
 //!
-//! **Membership.** Teammates send COOP_PEER four times a second; one silent for
-//! [`SILENCE_S`] is dropped and, in a mission, the rest re-agree without it. One that comes
-//! back (or becomes ready) is counted again, which starts the next round with it.
+//! **Rounds.** A team mission is a number shared by its members (the first to start it picks
+//! one after any it has seen; the others join when they hear of it). Agreement happens in
+//! rounds, numbered upwards within the mission; a new round starts when the mission starts
+//! and whenever any member's world, parameters or view change. Counters compare in RFC 1982
+//! serial order and are followed only from a member in good standing (counted in the view),
+//! at most [`MAX_STEP`] ahead, so one forged frame cannot wrap them. On entering a round a
+//! member fixes its *view* and publishes its coordination function with it (or an
+//! abstention: not ready, or its own function fails the checks it applies to a teammate's).
+//! A member *votes* when it holds a function from every member of its view, all with the same
+//! view: it runs the CM on those functions as decoded from the wire and puts the digest, Ts
+//! and cost in its heartbeat with the set of members known to have voted the same (merged
+//! from every equal vote heard). It *commits* when that set covers its view. A member that
+//! hears a teammate fly a later agreement it missed commits it when it voted the same, or
+//! asks for its functions (COOP_WANT) and checks them against the digest.
 //!
-//! **Delivery.** Functions, decisions and threat reports are re-sent every [`RESEND_S`] to each
-//! member that has not acknowledged them (COOP_ACK), until acknowledged or superseded by a
-//! newer round; duplicates are acknowledged and otherwise ignored.
+//! **Membership.** The view is the roster's members alive by any path (COOP_REACH relays
+//! heartbeat counts: one whose count has not moved for [`SILENCE_S`] is dropped by every
+//! member alike), less those left out (no function counting this member for
+//! [`FUNCTION_WAIT_S`]: a ghost, or a member that hears nobody) and those sharing one system id
+//! between two daemons (found by their incarnations alternating, and said by every member).
+//!
+//! **Delivery.** A member's heartbeat says which functions of the round it holds; whoever it
+//! hears and holds what it lacks sends it: the function's own sender, or when the lacking
+//! member does not hear the sender, the [`FORWARDERS`] lowest ids among the holders it hears,
+//! and anyone after [`FALLBACK_S`]; each function at most every [`RESEND_S`].
 
+mod gossip;
+mod liveness;
+mod members;
 mod offline;
 mod receive;
+mod round;
 pub mod wire;
 
+pub use members::{MAX_ID, Members, MembersError, after, ahead, next};
 pub use offline::agree_offline;
 
 use std::collections::{BTreeMap, BTreeSet};
@@ -34,39 +49,49 @@ use std::collections::{BTreeMap, BTreeSet};
 use crate::cf::Piece;
 use crate::cm::{Assignment, CmError, Decision};
 use crate::time::{VehicleTime, WallTime};
-use cotiming_mav::dialect::cotiming::{
-    COOP_ACK_DATA, COOP_DECISION_DATA, COOP_FUNCTION_DATA, COOP_PEER_DATA, COOP_THREAT_DATA,
-    CoopAckKind, CoopPeerState, MavMessage,
-};
-use wire::{Assembly, Circle, DecisionMsg, Function, bit, ids};
+use cotiming_mav::dialect::cotiming::{CoopPeerState, MavMessage};
+use wire::{Assembly, Circle, Function, Vote};
 
-/// A member not heard for this long (wall s) is dropped from the team: one silent for 3 s
-/// always is, and the rest have re-agreed without it by then (ten heartbeats missed in a row,
-/// about 6e-6 at 30% loss).
+/// A member whose heartbeat count has moved for this long (wall s), first or second hand,
+/// is dropped from the team by every member alike.
 pub const SILENCE_S: f64 = 2.5;
-/// Unacknowledged messages are re-sent this often (wall s).
+/// A member in the view from which no function counting this member comes for this long
+/// (wall s, over rounds) is left out until one comes (twice this when its function counts
+/// this member but with another view).
+pub const FUNCTION_WAIT_S: f64 = 2.5;
+/// A function is sent again at most this often (wall s), while a member that hears it lacks it.
 pub const RESEND_S: f64 = 0.2;
-/// COOP_PEER, the team heartbeat, goes out this often (wall s).
+/// COOP_PEER and COOP_REACH, the team heartbeat, go out this often (wall s) ...
 pub const PEER_PERIOD_S: f64 = 0.25;
+/// ... and this often while the member lacks functions of its round.
+pub const LACKING_PERIOD_S: f64 = 0.1;
+/// Holders of a function that a member lacks and that it cannot hear the sender of forward it:
+/// the lowest ids among those it hears, at once ...
+pub const FORWARDERS: usize = 2;
+/// ... and any holder it hears once it has lacked the function this long (wall s).
+pub const FALLBACK_S: f64 = 0.5;
 /// A round that has not decided after this long (wall s) is reported as stuck, once.
 pub const STUCK_S: f64 = 5.0;
 /// Teammates whose vehicle clocks differ by more than this (s) are warned about: the team's
 /// times would not mean the same to them.
 pub const CLOCK_SKEW_S: f64 = 2.0;
 /// A mission's first round waits this long at most (wall s) for teammates that are heard but
-/// not ready yet (still downloading their mission, say), so they plan in it from the start.
+/// not ready yet (still downloading their mission, say), so they plan in it from the start;
+/// a member resuming after a restart listens this long for the team's round.
 pub const START_WAIT_S: f64 = 2.0;
-/// Threat report chunks remembered to answer repeats without re-announcing them: (sender,
-/// report, chunk). Bounded, so that a stream of reports cannot grow the team's memory.
+/// Threat report chunks remembered to forward each once: bounded, so that a stream of
+/// reports cannot grow the team's memory.
 pub const MAX_THREAT_CHUNKS_SEEN: usize = 1024;
+/// A sender sends each chunk of its threat report this many times, [`RESEND_S`] apart.
+pub const THREAT_REPEATS: u32 = 3;
+/// A mission or round number is followed at most this far ahead (serial order).
+pub const MAX_STEP: u32 = 1024;
 
 /// Where a team message goes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Dest {
-    /// Every teammate (and every configured peer address).
+    /// Every teammate: the team link's broadcast, multicast or configured peers.
     All,
-    /// One teammate.
-    Member(u8),
 }
 
 /// A member's own contribution to a round, exact (it is quantised for the wire here).
@@ -110,7 +135,7 @@ impl Offer {
 pub struct Agreement {
     pub mission: u32,
     pub round: u32,
-    pub members: u32,
+    pub members: Members,
     pub digest: [u8; 16],
     pub decision: Decision,
     /// The functions it was computed from, as decoded, ascending sender.
@@ -146,20 +171,20 @@ pub enum Event {
     Round {
         mission: u32,
         round: u32,
-        view: u32,
+        view: Members,
     },
-    /// Every member of the round announced the same decision: fly it.
+    /// Every member of the round voted the same decision: fly it.
     Agreed(Agreement),
     /// The round's functions admit no timing (the same verdict at every member).
     Failed {
         mission: u32,
         round: u32,
-        members: u32,
+        members: Members,
         error: CmError,
     },
-    /// A member was dropped (silent, or no longer ready).
+    /// A member was dropped (unreachable, left out, or its system id shared).
     Lost(u8),
-    /// A member is heard (again), ready.
+    /// A member is counted (again).
     Back(u8),
     /// Exclusion circles a teammate reports (a pop-up threat in its fence).
     Threats {
@@ -170,92 +195,126 @@ pub enum Event {
     Note(String),
 }
 
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// What a teammate said of itself in its last heartbeat, heard first hand.
+#[derive(Debug, Clone, PartialEq)]
 struct Peer {
+    /// Its last frame heard first hand (wall s).
     last: WallTime,
     state: CoopPeerState,
     mission: u32,
     round: u32,
+    agreed_round: u32,
+    agreed_digest: [u8; 16],
+    view: Members,
+    have: Members,
+    direct: Members,
+    voted: Members,
+    vote: Option<Vote>,
+    incarnation: u32,
+    /// The incarnation before the last change, and when it changed: the old one again soon
+    /// after is two daemons with one system id.
+    before: Option<(u32, WallTime)>,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
-struct Key {
-    kind: u8,
-    mission: u32,
-    number: u32,
-    chunk: u8,
+/// A member's heartbeat count as last known, first or second hand, and when it last moved.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Beat {
+    count: u8,
+    moved: WallTime,
 }
 
-#[derive(Debug, Clone)]
-struct Outgoing {
-    key: Key,
-    msg: MavMessage,
-    pending: BTreeSet<u8>,
-    next: WallTime,
-}
-
-/// The current round's collections.
+/// One round as this member takes part in it.
 #[derive(Debug, Clone, Default)]
 struct RoundState {
+    mission: u32,
+    round: u32,
     /// Entered: the view is fixed and this member takes part (otherwise the number is only
     /// known, from a teammate's heartbeat).
     entered: bool,
-    view: u32,
+    view: Members,
     started: WallTime,
     published: bool,
     assemblies: BTreeMap<u8, Assembly>,
     functions: BTreeMap<u8, Function>,
-    own: Option<(DecisionMsg, Result<Decision, CmError>)>,
-    decisions: BTreeMap<u8, DecisionMsg>,
+    own: Option<(Vote, Result<Decision, CmError>)>,
+    /// Members known to have voted as this member did.
+    voted: Members,
     stuck_said: bool,
     done: bool,
+    /// When each function was last sent by this member (wall s).
+    sent: BTreeMap<u8, WallTime>,
+    /// Since when (lacking member, function's sender) has been lacking, as heard.
+    lacking: BTreeMap<(u8, u8), WallTime>,
+}
+
+/// A catch-up on an agreement a teammate flies and this member missed.
+#[derive(Debug, Clone)]
+struct Wanted {
+    mission: u32,
+    round: u32,
+    digest: [u8; 16],
+    asked: WallTime,
+    assemblies: BTreeMap<u8, Assembly>,
+    functions: BTreeMap<u8, Function>,
+}
+
+/// A threat report chunk this member sends again.
+#[derive(Debug, Clone)]
+struct Repeat {
+    msg: MavMessage,
+    left: u32,
+    next: WallTime,
 }
 
 /// One member's side of the agreement.
 #[derive(Debug, Clone)]
 pub struct Team {
     me: u8,
-    expected: u32,
+    incarnation: u32,
+    roster: Members,
     ready: bool,
     arrived: bool,
+    /// In the mission as a member that plans (told the flight with `Joined` or started it).
+    joined: bool,
     mission: u32,
     round: u32,
     highest_mission: u32,
     r: RoundState,
+    /// The round before, decided and not committed: a teammate's commit of it still counts.
+    prev: Option<RoundState>,
     peers: BTreeMap<u8, Peer>,
-    view: u32,
+    beats: BTreeMap<u8, Beat>,
+    my_beat: u8,
+    view: Members,
     agreed: Option<Agreement>,
-    outbox: Vec<Outgoing>,
+    wanted: Option<Wanted>,
+    /// Agreements re-sent on request, and when (wall s).
+    resent: BTreeMap<(u32, u32), WallTime>,
     next_peer: WallTime,
     report: u32,
-    threats_seen: BTreeSet<(u8, u32, u8)>,
+    repeats: Vec<Repeat>,
+    threats_seen: BTreeSet<(u8, u32, u32, u8)>,
     strangers: BTreeSet<u8>,
+    /// Since when each member of the view has been awaited without a function counting this
+    /// member (wall s).
+    waiting: BTreeMap<u8, WallTime>,
+    /// Members left out, and whether for a view that differs (rather than no function).
+    left_out: BTreeMap<u8, bool>,
+    /// Members found sharing a system id, first hand (until then, wall s) ...
+    dup_seen: BTreeMap<u8, WallTime>,
+    /// ... and as teammates report it.
+    dup_reported: BTreeMap<u8, WallTime>,
+    dup_said: BTreeSet<u8>,
     /// A mission started here whose first round waits for teammates until then (wall s).
     start_by: Option<WallTime>,
+    /// Resumed after a restart: listening for the team's round until then (wall s).
+    resume_by: Option<WallTime>,
     /// This vehicle's clock, as last read.
     clock: Option<Reading>,
     /// Teammates whose clock disagreement has been said.
     skewed: BTreeSet<u8>,
-    /// Per teammate, what is left of its answers' budget.
-    answers: BTreeMap<u8, Budget>,
-}
-
-/// Acknowledgements a teammate's frames earn, a second, and in a burst: a member's round is
-/// a few chunks resent every [`RESEND_S`], far below this; a flood of forged frames (on an
-/// unsigned team) or a teammate gone wrong would otherwise get one answer per frame.
-pub const ANSWERS_PER_S: f64 = 50.0;
-pub const ANSWER_BURST: f64 = 100.0;
-/// How often answers withheld are said, at most (wall s).
-pub const WITHHELD_SAY_S: f64 = 10.0;
-
-/// A token bucket of answers to one teammate.
-#[derive(Debug, Clone, Copy)]
-struct Budget {
-    tokens: f64,
-    at: WallTime,
-    /// Answers withheld since it was last said, and when that was.
-    withheld: u64,
-    said_at: WallTime,
+    /// When a teammate on another agreement was last said (wall s).
+    other_said: WallTime,
 }
 
 /// The vehicle's clock read at a wall time, and its rate.
@@ -267,50 +326,46 @@ struct Reading {
     rate: f64,
 }
 
-fn ack(kind: CoopAckKind, to: u8, mission: u32, number: u32, chunk: u8) -> MavMessage {
-    MavMessage::COOP_ACK(COOP_ACK_DATA {
-        team_mission: mission,
-        number,
-        target_system: to,
-        kind,
-        chunk,
-    })
-}
-
-/// Member ids in `mask`, for messages.
-pub fn list(mask: u32) -> String {
-    let v: Vec<String> = ids(mask).map(|i| i.to_string()).collect();
-    if v.is_empty() {
-        "none".into()
-    } else {
-        v.join(",")
-    }
-}
-
 impl Team {
-    /// Member `me` of the team `members` (bit i-1 for system id i; `me` is always a member).
-    pub fn new(me: u8, members: u32) -> Team {
+    /// Member `me` of the team `roster` (`me` is always a member), this run of its daemon
+    /// being `incarnation` (random: it tells two daemons with one system id apart).
+    pub fn new(me: u8, roster: Members, incarnation: u32) -> Team {
+        let mut roster = roster;
+        roster.insert(me);
         Team {
             me,
-            expected: members | bit(me),
+            incarnation,
+            roster,
             ready: false,
             arrived: false,
+            joined: false,
             mission: 0,
             round: 0,
             highest_mission: 0,
             r: RoundState::default(),
+            prev: None,
             peers: BTreeMap::new(),
-            view: 0,
+            beats: BTreeMap::new(),
+            my_beat: 0,
+            view: Members::EMPTY,
             agreed: None,
-            outbox: Vec::new(),
+            wanted: None,
+            resent: BTreeMap::new(),
             next_peer: WallTime::NEG_INFINITY,
             report: 0,
+            repeats: Vec::new(),
             threats_seen: BTreeSet::new(),
             strangers: BTreeSet::new(),
+            waiting: BTreeMap::new(),
+            left_out: BTreeMap::new(),
+            dup_seen: BTreeMap::new(),
+            dup_reported: BTreeMap::new(),
+            dup_said: BTreeSet::new(),
             start_by: None,
+            resume_by: None,
             clock: None,
             skewed: BTreeSet::new(),
-            answers: BTreeMap::new(),
+            other_said: WallTime::NEG_INFINITY,
         }
     }
 
@@ -334,6 +389,10 @@ impl Team {
         self.me
     }
 
+    pub fn incarnation(&self) -> u32 {
+        self.incarnation
+    }
+
     /// The team mission (0: none) and the current round.
     pub fn mission(&self) -> u32 {
         self.mission
@@ -343,18 +402,19 @@ impl Team {
         self.round
     }
 
-    /// The members counted now (alive, ready, in COOP_TEAM).
-    pub fn view(&self) -> u32 {
+    /// The members counted now (reachable, in the roster, not left out, this one included).
+    pub fn view(&self) -> Members {
         self.view
     }
 
-    pub fn expected(&self) -> u32 {
-        self.expected
+    /// The configured team.
+    pub fn roster(&self) -> Members {
+        self.roster
     }
 
     /// A team of one needs no link.
     pub fn solo(&self) -> bool {
-        self.expected == bit(self.me)
+        self.roster == Members::one(self.me)
     }
 
     /// The last committed round.
@@ -367,12 +427,14 @@ impl Team {
         self.r.done
     }
 
-    /// Changes the membership (COOP_TEAM); takes effect at the next view check.
-    pub fn set_members(&mut self, members: u32) {
-        self.expected = members | bit(self.me);
+    /// Changes the roster; takes effect at the next view check.
+    pub fn set_roster(&mut self, roster: Members) {
+        self.roster = roster;
+        self.roster.insert(self.me);
     }
 
-    /// Whether this member can take part (telemetry, mission, fence, clock).
+    /// Whether this member can take part (telemetry, mission, fence, clock). Not ready, it
+    /// abstains in the rounds of its mission; once ready it joins them (a new round).
     pub fn set_ready(&mut self, ready: bool) {
         self.ready = ready;
     }
@@ -391,78 +453,73 @@ impl Team {
         }
     }
 
-    fn compute_view(&self, now: WallTime) -> u32 {
-        let mut v = if self.ready { bit(self.me) } else { 0 };
-        for (&id, p) in &self.peers {
-            if self.expected & bit(id) != 0
-                && now - p.last < SILENCE_S
-                && p.state != CoopPeerState::COOP_PEER_NOT_READY
-            {
-                v |= bit(id);
-            }
-        }
-        v
-    }
-
     /// MISSION_START: starts a team mission, or does nothing when one is in progress (a
     /// repeated start is idempotent). `true` when a mission was started.
     pub fn start_mission(&mut self, now: WallTime, out: &mut Vec<Event>) -> bool {
         if self.mission != 0 && !self.arrived {
             return false;
         }
-        self.mission = self.highest_mission.max(self.mission) + 1;
-        self.highest_mission = self.mission;
-        self.round = 0;
-        self.r = RoundState::default();
-        self.agreed = None;
-        self.arrived = false;
+        let m = next(if self.mission != 0 && after(self.mission, self.highest_mission) {
+            self.mission
+        } else {
+            self.highest_mission
+        });
+        self.set_mission(m);
+        self.joined = true;
         self.start_by = Some(now + START_WAIT_S);
         self.begin_when_ready(now, out);
         true
     }
 
-    /// The first round of a mission started here begins once every teammate heard is ready,
-    /// or at `start_by`.
+    fn set_mission(&mut self, mission: u32) {
+        self.mission = mission;
+        if self.highest_mission == 0 || after(mission, self.highest_mission) {
+            self.highest_mission = mission;
+        }
+        self.round = 0;
+        self.r = RoundState::default();
+        self.prev = None;
+        self.agreed = None;
+        self.wanted = None;
+        self.arrived = false;
+        self.start_by = None;
+        self.resume_by = None;
+    }
+
+    /// The first round of a mission started here begins once every teammate heard first
+    /// hand is ready, or at `start_by`.
     fn begin_when_ready(&mut self, now: WallTime, out: &mut Vec<Event>) {
         let Some(by) = self.start_by else { return };
-        let heard = (self.alive_mask(now) & self.expected) | bit(self.me);
-        let view = self.compute_view(now);
-        if view == heard || now >= by {
+        let waiting = self.peers.iter().any(|(&id, p)| {
+            self.roster.contains(id)
+                && now - p.last < SILENCE_S
+                && p.state == CoopPeerState::COOP_PEER_NOT_READY
+        });
+        if !waiting || now >= by {
             self.start_by = None;
-            self.view = view;
             self.enter(now, 1, out);
         }
     }
 
     /// After a restart with a mission in flight: back in mission `mission` (a new number when
-    /// the state file has none), at round `round`, without entering a round; teammates count
-    /// this member again and the next round includes it.
-    pub fn resume(&mut self, mission: u32, round: u32) {
+    /// the state file has none), at round `round`. It listens [`START_WAIT_S`] for the team's
+    /// round and joins it (or, hearing none, starts the next one itself).
+    pub fn resume(&mut self, now: WallTime, mission: u32, round: u32) {
         let mission = if mission == 0 {
-            self.highest_mission + 1
+            next(self.highest_mission)
         } else {
             mission
         };
-        if mission < self.mission {
-            return;
-        }
-        self.mission = mission;
-        self.highest_mission = self.highest_mission.max(mission);
+        self.set_mission(mission);
         self.round = round;
-        self.r = RoundState::default();
-        self.arrived = false;
+        self.joined = true;
+        self.resume_by = Some(now + START_WAIT_S);
     }
 
     /// Leaves the team mission (stopped by the operator): no more rounds until the next.
     pub fn leave(&mut self) {
-        self.start_by = None;
-        self.mission = 0;
-        self.round = 0;
-        self.r = RoundState::default();
-        self.agreed = None;
-        self.arrived = false;
-        self.outbox
-            .retain(|o| o.key.kind == CoopAckKind::COOP_ACK_THREAT as u8);
+        self.set_mission(0);
+        self.joined = false;
     }
 
     /// Starts a new round of the mission in progress (the world, the parameters or this
@@ -471,262 +528,31 @@ impl Team {
         if self.mission == 0 {
             return;
         }
-        let next = self.round + 1;
-        self.view = self.compute_view(now);
-        self.enter(now, next, out);
-    }
-
-    fn enter(&mut self, now: WallTime, round: u32, out: &mut Vec<Event>) {
         self.start_by = None;
-        self.round = round;
-        self.r = RoundState {
-            entered: true,
-            view: self.view,
-            started: now,
-            ..RoundState::default()
-        };
-        // Older functions and decisions are superseded.
-        let (m, r) = (self.mission, round);
-        self.outbox.retain(|o| {
-            o.key.kind == CoopAckKind::COOP_ACK_THREAT as u8
-                || (o.key.mission, o.key.number) >= (m, r)
-        });
-        out.push(Event::Round {
-            mission: m,
-            round: r,
-            view: self.view,
-        });
-        if self.view & bit(self.me) != 0 {
-            out.push(Event::NeedFunction {
-                mission: m,
-                round: r,
-            });
-        }
+        self.resume_by = None;
+        let r = next(self.round);
+        self.enter(now, r, out);
     }
 
-    fn join(&mut self, mission: u32, by: u8, out: &mut Vec<Event>) {
-        self.mission = mission;
-        self.highest_mission = self.highest_mission.max(mission);
-        self.round = 0;
-        self.r = RoundState::default();
-        self.agreed = None;
-        self.arrived = false;
-        out.push(Event::Joined { mission, by });
-    }
-
-    fn queue(&mut self, now: WallTime, key: Key, msg: MavMessage, to: u32, out: &mut Vec<Event>) {
-        if self.solo() {
-            return;
-        }
-        let pending: BTreeSet<u8> = ids(to).filter(|&i| i != self.me).collect();
-        out.push(Event::Send(Dest::All, msg.clone()));
-        if !pending.is_empty() {
-            self.outbox.retain(|o| o.key != key);
-            self.outbox.push(Outgoing {
-                key,
-                msg,
-                pending,
-                next: now + RESEND_S,
-            });
-        }
-    }
-
-    /// This member's function for `round` (ignored when the round is no longer current).
-    pub fn publish(
-        &mut self,
-        now: WallTime,
-        mission: u32,
-        round: u32,
-        offer: &Offer,
-        out: &mut Vec<Event>,
-    ) {
-        if (mission, round) != (self.mission, self.round) || !self.r.entered || self.r.published {
-            return;
-        }
-        let f = Function::new(
-            self.me,
-            mission,
-            round,
-            self.r.view,
-            offer.t0_us,
-            offer.ts_min_us,
-            offer.delta,
-            offer.tau,
-            offer.flags,
-            &offer.pieces,
-        );
-        self.r.published = true;
-        let view = self.r.view;
-        for c in f.chunks() {
-            let key = Key {
-                kind: CoopAckKind::COOP_ACK_FUNCTION as u8,
-                mission,
-                number: round,
-                chunk: c.chunk,
-            };
-            self.queue(now, key, MavMessage::COOP_FUNCTION(c), view, out);
-        }
-        self.r.functions.insert(self.me, f);
-        self.try_decide(now, out);
-    }
-
-    /// Reports exclusion circles to the team (a pop-up threat in this member's fence).
-    pub fn report_threats(&mut self, now: WallTime, circles: &[Circle], out: &mut Vec<Event>) {
-        if circles.is_empty() {
-            return;
-        }
-        self.report += 1;
-        let to = self.view | (self.expected & !bit(self.me));
-        for c in wire::threat_chunks(self.mission, self.report, circles) {
-            let key = Key {
-                kind: CoopAckKind::COOP_ACK_THREAT as u8,
-                mission: self.mission,
-                number: self.report,
-                chunk: c.chunk,
-            };
-            let to = to & self.alive_mask(now);
-            self.queue(now, key, MavMessage::COOP_THREAT(c), to, out);
-        }
-    }
-
-    fn alive_mask(&self, now: WallTime) -> u32 {
-        self.peers
-            .iter()
-            .filter(|(_, p)| now - p.last < SILENCE_S)
-            .fold(0, |m, (&id, _)| m | bit(id))
-    }
-
-    fn try_decide(&mut self, now: WallTime, out: &mut Vec<Event>) {
-        if self.r.own.is_some() || !self.r.published {
-            return;
-        }
-        let view = self.r.view;
-        let mut fs: Vec<&Function> = Vec::new();
-        for id in ids(view) {
-            match self.r.functions.get(&id) {
-                Some(f) if f.view == view => fs.push(f),
-                _ => return,
-            }
-        }
-        let outcome = wire::decide(&fs);
-        let digest = wire::digest(self.mission, self.round, view, &fs);
-        let msg = wire::decision_message(self.mission, self.round, view, digest, &outcome);
-        let own = DecisionMsg::of(&msg);
-        self.r.own = Some((own, outcome));
-        let key = Key {
-            kind: CoopAckKind::COOP_ACK_DECISION as u8,
-            mission: self.mission,
-            number: self.round,
-            chunk: 0,
-        };
-        self.queue(now, key, MavMessage::COOP_DECISION(msg), view, out);
-        self.try_commit(now, out);
-    }
-
-    fn try_commit(&mut self, now: WallTime, out: &mut Vec<Event>) {
-        if self.r.done {
-            return;
-        }
-        let Some((own, outcome)) = &self.r.own else {
-            return;
-        };
-        let view = self.r.view;
-        for id in ids(view).filter(|&i| i != self.me) {
-            match self.r.decisions.get(&id) {
-                None => return,
-                Some(d) if d.digest == own.digest && d.members == own.members => {}
-                Some(_) => {
-                    out.push(Event::Note(format!(
-                        "team round {}: UAV {id} decided on other functions; starting round {}",
-                        self.round,
-                        self.round + 1
-                    )));
-                    self.new_round(now, out);
-                    return;
-                }
-            }
-        }
-        self.r.done = true;
-        match outcome {
-            Ok(d) => {
-                let functions: Vec<Function> = ids(view)
-                    .filter_map(|i| self.r.functions.get(&i).cloned())
-                    .collect();
-                let a = Agreement {
-                    mission: self.mission,
-                    round: self.round,
-                    members: view,
-                    digest: own.digest,
-                    decision: d.clone(),
-                    functions,
-                };
-                self.agreed = Some(a.clone());
-                out.push(Event::Agreed(a));
-            }
-            Err(e) => out.push(Event::Failed {
-                mission: self.mission,
-                round: self.round,
-                members: view,
-                error: e.clone(),
-            }),
-        }
-    }
-
-    /// Membership from the liveness of teammates: a change in a mission starts a new round.
-    fn check_view(&mut self, now: WallTime, out: &mut Vec<Event>) {
-        let v = self.compute_view(now);
-        if v == self.view {
-            return;
-        }
-        for id in ids(self.view & !v).filter(|&i| i != self.me) {
-            out.push(Event::Lost(id));
-        }
-        for id in ids(v & !self.view).filter(|&i| i != self.me) {
-            out.push(Event::Back(id));
-        }
-        let gone = self.view & !v;
-        self.view = v;
-        for o in &mut self.outbox {
-            o.pending.retain(|&i| bit(i) & gone == 0);
-        }
-        self.outbox.retain(|o| !o.pending.is_empty());
-        if self.start_by.is_some() {
-            self.begin_when_ready(now, out);
-        } else if self.mission != 0 && self.ready {
-            self.new_round(now, out);
-        }
-    }
-
-    /// Time passing: the team heartbeat, re-sends, membership, stuck rounds.
+    /// Time passing: the team heartbeat, forwarding, membership, stuck rounds.
     pub fn tick(&mut self, now: WallTime, out: &mut Vec<Event>) {
         if self.solo() {
-            self.view = if self.ready { bit(self.me) } else { 0 };
+            self.view = Members::one(self.me);
             return;
-        }
-        if now >= self.next_peer {
-            self.next_peer = now + PEER_PERIOD_S;
-            out.push(Event::Send(
-                Dest::All,
-                MavMessage::COOP_PEER(COOP_PEER_DATA {
-                    team_mission: self.mission,
-                    round: self.round,
-                    agreed_round: self.agreed.as_ref().map_or(0, |a| a.round),
-                    view: self.view,
-                    state: self.state(),
-                    time_unix_usec: self.vehicle_now(now).map_or(0, VehicleTime::unix_us),
-                }),
-            ));
-        }
-        for o in &mut self.outbox {
-            if now >= o.next {
-                o.next = now + RESEND_S;
-                for &id in &o.pending {
-                    out.push(Event::Send(Dest::Member(id), o.msg.clone()));
-                }
-            }
         }
         self.check_view(now, out);
         self.begin_when_ready(now, out);
+        self.join_when_ready(now, out);
+        if let Some(by) = self.resume_by
+            && now >= by
+        {
+            self.resume_by = None;
+            self.new_round(now, out);
+        }
+        self.heartbeat(now, out);
+        self.send_lacking(now, out);
+        self.repeat_threats(now, out);
+        self.want_missed(now, out);
         if self.r.entered && !self.r.done && !self.r.stuck_said && now - self.r.started > STUCK_S {
             self.r.stuck_said = true;
             out.push(Event::Note(self.why_stuck()));
@@ -735,7 +561,8 @@ impl Team {
 
     fn why_stuck(&self) -> String {
         let view = self.r.view;
-        let missing: Vec<String> = ids(view)
+        let missing: Vec<String> = view
+            .iter()
             .filter(|i| !self.r.functions.contains_key(i))
             .map(|i| i.to_string())
             .collect();
@@ -744,18 +571,21 @@ impl Team {
             .functions
             .values()
             .filter(|f| f.view != view)
-            .map(|f| format!("UAV {} counts {}", f.sender, list(f.view)))
+            .map(|f| format!("UAV {} counts {}", f.sender, f.view))
             .collect();
         let mut s = format!(
-            "team round {} not agreed after {STUCK_S:.0} s: members {}",
-            self.round,
-            list(view)
+            "team round {} not agreed after {STUCK_S:.0} s: members {view}",
+            self.round
         );
         if !missing.is_empty() {
             s += &format!("; no function from {}", missing.join(","));
         }
         if !differ.is_empty() {
             s += &format!("; views differ: {}", differ.join(", "));
+        }
+        if self.r.own.is_some() {
+            let not: Members = view.minus(&self.r.voted);
+            s += &format!("; no equal vote heard from {not}");
         }
         s
     }

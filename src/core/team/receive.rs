@@ -1,23 +1,26 @@
-//! What a member does with each message from the team link.
+//! What a member does with each frame from the team link. `from` is the system that
+//! transmitted it (a forwarder, perhaps); a function's or a report's own sender is in it.
 
 use super::*;
+use cotiming_mav::dialect::cotiming::{COOP_FUNCTION_DATA, COOP_PEER_DATA, COOP_REACH_DATA};
 
 impl Team {
     /// A message from system `from` on the team link.
     pub fn receive(&mut self, now: WallTime, from: u8, msg: &MavMessage, out: &mut Vec<Event>) {
         if from == self.me {
-            if self.strangers.insert(from) {
-                out.push(Event::Note(format!(
-                    "another daemon on the team link uses this UAV's system id {from}"
-                )));
+            // This member's own broadcast come back, or another daemon with its id.
+            if let MavMessage::COOP_PEER(p) = msg
+                && p.incarnation != self.incarnation
+            {
+                self.own_id_elsewhere(now, out);
             }
             return;
         }
-        if self.expected & bit(from) == 0 {
+        if !self.roster.contains(from) {
             if self.strangers.insert(from) {
                 out.push(Event::Note(format!(
-                    "UAV {from} is on the team link but not in COOP_TEAM ({}): ignored",
-                    list(self.expected)
+                    "UAV {from} is on the team link but not in the team's members ({}): ignored",
+                    self.roster
                 )));
             }
             return;
@@ -27,59 +30,103 @@ impl Team {
             state: CoopPeerState::COOP_PEER_NOT_READY,
             mission: 0,
             round: 0,
+            agreed_round: 0,
+            agreed_digest: [0; 16],
+            view: Members::EMPTY,
+            have: Members::EMPTY,
+            direct: Members::EMPTY,
+            voted: Members::EMPTY,
+            vote: None,
+            incarnation: 0,
+            before: None,
         });
         peer.last = now;
         match msg {
             MavMessage::COOP_PEER(p) => self.on_peer(now, from, p, out),
-            MavMessage::COOP_FUNCTION(f) => self.on_function(now, from, f, out),
-            MavMessage::COOP_DECISION(d) => self.on_decision(now, from, d, out),
-            MavMessage::COOP_ACK(a) => self.on_ack(from, a),
-            MavMessage::COOP_THREAT(t) => self.on_threat(now, from, t, out),
+            MavMessage::COOP_REACH(r) => self.on_reach(now, from, r),
+            MavMessage::COOP_FUNCTION(f) => self.on_function(now, f, out),
+            MavMessage::COOP_THREAT(t) => self.on_threat(t, out),
+            MavMessage::COOP_WANT(w) => self.on_want(now, w.team_mission, w.round, w.digest, out),
             _ => {}
         }
     }
 
-    /// Sends `m` to teammate `from` in answer to its frame, within its budget
-    /// ([`ANSWERS_PER_S`], [`ANSWER_BURST`]); answers withheld are counted and said at most
-    /// every [`WITHHELD_SAY_S`]. A withheld acknowledgement only makes a real teammate send
-    /// its frame again.
-    fn answer(&mut self, now: WallTime, from: u8, m: MavMessage, out: &mut Vec<Event>) {
-        let b = self.answers.entry(from).or_insert(Budget {
-            tokens: ANSWER_BURST,
-            at: now,
-            withheld: 0,
-            said_at: WallTime::NEG_INFINITY,
-        });
-        b.tokens = (b.tokens + (now - b.at).max(0.0) * ANSWERS_PER_S).min(ANSWER_BURST);
-        b.at = now;
-        if b.tokens >= 1.0 {
-            b.tokens -= 1.0;
-            out.push(Event::Send(Dest::Member(from), m));
-            return;
-        }
-        b.withheld += 1;
-        let since = now - b.said_at;
-        if since >= WITHHELD_SAY_S {
-            let how_many = if since.is_finite() {
-                format!("{} answers withheld in the last {since:.0} s", b.withheld)
-            } else {
-                format!("answering at most {ANSWERS_PER_S:.0} a second")
-            };
-            out.push(Event::Note(format!(
-                "team link: UAV {from} sends more than {ANSWERS_PER_S:.0} frames a second that need an answer \
-                 (a flood, or a teammate gone wrong): {how_many}"
-            )));
-            b.withheld = 0;
-            b.said_at = now;
+    fn on_reach(&mut self, now: WallTime, from: u8, r: &COOP_REACH_DATA) {
+        for (k, &count) in r.heard.iter().enumerate() {
+            let id = k as u8 + 1;
+            self.on_count(now, id, count, id == from);
         }
     }
 
     fn on_peer(&mut self, now: WallTime, from: u8, p: &COOP_PEER_DATA, out: &mut Vec<Event>) {
         if let Some(peer) = self.peers.get_mut(&from) {
+            if peer.incarnation == 0 {
+                peer.incarnation = p.incarnation;
+            }
             peer.state = p.state;
             peer.mission = p.team_mission;
             peer.round = p.round;
+            peer.agreed_round = p.agreed_round;
+            peer.agreed_digest = p.agreed_digest;
+            peer.view = Members::from_bytes(p.view);
+            peer.have = Members::from_bytes(p.have);
+            peer.direct = Members::from_bytes(p.direct);
+            peer.voted = Members::from_bytes(p.voted);
+            peer.vote = Vote::from_wire(
+                p.vote_status,
+                p.vote_digest,
+                p.vote_ts_unix_usec,
+                p.vote_cost,
+            );
         }
+        self.on_incarnation(now, from, p.incarnation, out);
+        for id in Members::from_bytes(p.duplicated).iter() {
+            if self.roster.contains(id) {
+                self.dup_reported.insert(id, now + SILENCE_S);
+                self.say_duplicate(id, out);
+            }
+        }
+        self.check_clock(now, from, p, out);
+        self.check_view(now, out);
+        if !self.standing(now, from) {
+            return;
+        }
+        let active = matches!(
+            p.state,
+            CoopPeerState::COOP_PEER_ACTIVE | CoopPeerState::COOP_PEER_ARRIVED
+        );
+        if active && p.team_mission != self.mission && p.team_mission != 0 {
+            self.follow_mission(now, from, p.team_mission, out);
+        }
+        self.join_when_ready(now, out);
+        if p.team_mission == self.mission && self.mission != 0 {
+            if self.resume_by.is_some() || self.r.entered {
+                let behind = after(p.round, self.round) || !self.r.entered;
+                if behind && p.round != 0 {
+                    self.catch_up(now, from, p.team_mission, p.round, out);
+                }
+            }
+            if let Some(v) = Vote::from_wire(
+                p.vote_status,
+                p.vote_digest,
+                p.vote_ts_unix_usec,
+                p.vote_cost,
+            ) {
+                let voted = Members::from_bytes(p.voted);
+                self.on_vote(now, from, (p.team_mission, p.round), v, voted, out);
+            }
+            if p.agreed_round != 0 {
+                self.teammate_agreed(
+                    now,
+                    from,
+                    (p.team_mission, p.agreed_round, p.agreed_digest),
+                    out,
+                );
+            }
+        }
+    }
+
+    fn check_clock(&mut self, now: WallTime, from: u8, p: &COOP_PEER_DATA, out: &mut Vec<Event>) {
         if let (Some(mine), true) = (self.vehicle_now(now), p.time_unix_usec > 0) {
             let skew = VehicleTime::from_unix_us(p.time_unix_usec) - mine;
             if skew.abs() > CLOCK_SKEW_S {
@@ -95,164 +142,78 @@ impl Team {
                 self.skewed.remove(&from);
             }
         }
-        self.highest_mission = self.highest_mission.max(p.team_mission);
-        let active = matches!(
-            p.state,
-            CoopPeerState::COOP_PEER_ACTIVE | CoopPeerState::COOP_PEER_ARRIVED
-        );
-        if active && self.ready && p.team_mission > self.mission {
-            self.join(p.team_mission, from, out);
-            self.round = p.round;
-        }
-        self.check_view(now, out);
     }
 
-    /// Moves to `(mission, round)` when it is ahead of this member. `false`: stale.
-    fn catch_up(
-        &mut self,
-        now: WallTime,
-        from: u8,
-        mission: u32,
-        round: u32,
-        out: &mut Vec<Event>,
-    ) -> bool {
-        self.highest_mission = self.highest_mission.max(mission);
-        if mission > self.mission {
-            if !self.ready {
-                return false;
-            }
-            self.join(mission, from, out);
-        }
-        if mission < self.mission || round < self.round {
-            return false;
-        }
-        if round > self.round || !self.r.entered {
-            self.start_by = None;
-            self.view = self.compute_view(now);
-            self.enter(now, round, out);
-        }
-        true
-    }
-
-    fn on_function(
-        &mut self,
-        now: WallTime,
-        from: u8,
-        f: &COOP_FUNCTION_DATA,
-        out: &mut Vec<Event>,
-    ) {
-        self.answer(
-            now,
-            from,
-            ack(
-                CoopAckKind::COOP_ACK_FUNCTION,
-                from,
-                f.team_mission,
-                f.round,
-                f.chunk,
-            ),
-            out,
-        );
-        if !self.catch_up(now, from, f.team_mission, f.round, out) {
+    fn on_function(&mut self, now: WallTime, f: &COOP_FUNCTION_DATA, out: &mut Vec<Event>) {
+        let sender = f.sender;
+        if !self.roster.contains(sender) {
             return;
         }
-        if self.r.functions.contains_key(&from) {
+        let wanted = self
+            .wanted
+            .as_ref()
+            .is_some_and(|w| (w.mission, w.round) == (f.team_mission, f.round));
+        if wanted {
+            self.assemble_wanted(f, out);
+        }
+        if sender == self.me || self.duplicated(now, sender) {
             return;
         }
-        let r = match self.r.assemblies.get_mut(&from) {
+        if !self.catch_up(now, sender, f.team_mission, f.round, out) {
+            return;
+        }
+        if self.r.functions.contains_key(&sender) {
+            return;
+        }
+        let r = match self.r.assemblies.get_mut(&sender) {
             Some(a) => a.add(f),
             None => Assembly::new(f).map(|a| {
-                self.r.assemblies.insert(from, a);
+                self.r.assemblies.insert(sender, a);
             }),
         };
         if let Err(e) = r {
+            // A chunk of another incarnation's function, say: start again from this one.
+            self.r.assemblies.remove(&sender);
             out.push(Event::Note(format!(
-                "UAV {from}: coordination function refused: {e}"
+                "UAV {sender}: coordination function chunk refused: {e}"
             )));
             return;
         }
-        if let Some(func) = self.r.assemblies.get(&from).and_then(|a| a.function(from)) {
-            self.r.assemblies.remove(&from);
-            if let Err(e) = func.plausible(self.vehicle_now(now).map(VehicleTime::secs)) {
-                out.push(Event::Note(format!(
-                    "team round {}: coordination function from UAV {from} refused ({e}): \
-                     waiting for a valid one",
-                    self.round
-                )));
-                return;
-            }
-            self.r.functions.insert(from, func);
-            self.try_decide(now, out);
-        }
-    }
-
-    fn on_decision(
-        &mut self,
-        now: WallTime,
-        from: u8,
-        d: &COOP_DECISION_DATA,
-        out: &mut Vec<Event>,
-    ) {
-        self.answer(
-            now,
-            from,
-            ack(
-                CoopAckKind::COOP_ACK_DECISION,
-                from,
-                d.team_mission,
-                d.round,
-                0,
-            ),
-            out,
-        );
-        if !self.catch_up(now, from, d.team_mission, d.round, out) {
+        let Some(func) = self.r.assemblies.get(&sender).and_then(Assembly::function) else {
             return;
-        }
-        self.r.decisions.insert(from, DecisionMsg::of(d));
-        self.try_commit(now, out);
-    }
-
-    fn on_ack(&mut self, from: u8, a: &COOP_ACK_DATA) {
-        if a.target_system != self.me {
-            return;
-        }
-        let key = Key {
-            kind: a.kind as u8,
-            mission: a.team_mission,
-            number: a.number,
-            chunk: a.chunk,
         };
-        for o in &mut self.outbox {
-            if o.key == key {
-                o.pending.remove(&from);
-            }
+        self.r.assemblies.remove(&sender);
+        if !func.abstains()
+            && let Err(e) = func.plausible(self.vehicle_now(now).map(VehicleTime::secs))
+        {
+            out.push(Event::Note(format!(
+                "team round {}: coordination function from UAV {sender} refused ({e}): \
+                 waiting for a valid one",
+                self.round
+            )));
+            return;
         }
-        self.outbox.retain(|o| !o.pending.is_empty());
+        self.take_function(now, func, out);
     }
 
-    fn on_threat(&mut self, now: WallTime, from: u8, t: &COOP_THREAT_DATA, out: &mut Vec<Event>) {
-        self.answer(
-            now,
-            from,
-            ack(
-                CoopAckKind::COOP_ACK_THREAT,
-                from,
-                t.team_mission,
-                t.report,
-                t.chunk,
-            ),
-            out,
-        );
-        if self.threats_seen.insert((from, t.report, t.chunk)) {
-            // Bounded: the lowest report numbers (a sender's oldest) are forgotten first; one
-            // of those arriving again is a repeat the flight recognises by its position.
-            while self.threats_seen.len() > MAX_THREAT_CHUNKS_SEEN {
-                self.threats_seen.pop_first();
-            }
-            let circles = wire::threat_circles(t);
-            if !circles.is_empty() {
-                out.push(Event::Threats { from, circles });
-            }
+    fn assemble_wanted(&mut self, f: &COOP_FUNCTION_DATA, out: &mut Vec<Event>) {
+        let Some(w) = &mut self.wanted else { return };
+        if w.functions.contains_key(&f.sender) {
+            return;
+        }
+        let r = match w.assemblies.get_mut(&f.sender) {
+            Some(a) => a.add(f),
+            None => Assembly::new(f).map(|a| {
+                w.assemblies.insert(f.sender, a);
+            }),
+        };
+        if r.is_err() {
+            w.assemblies.remove(&f.sender);
+            return;
+        }
+        if let Some(func) = w.assemblies.get(&f.sender).and_then(Assembly::function) {
+            w.assemblies.remove(&f.sender);
+            self.take_wanted(func, out);
         }
     }
 }

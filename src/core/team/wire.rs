@@ -14,13 +14,13 @@ use sha2::{Digest as _, Sha256};
 use crate::cf::{CoordinationFunction, Piece};
 use crate::cm::{self, CmError, Decision, Member};
 use cotiming_mav::dialect::cotiming::{
-    COOP_DECISION_DATA, COOP_FUNCTION_DATA, COOP_THREAT_DATA, CoopDecisionStatus, CoopFunctionFlags,
+    COOP_FUNCTION_DATA, COOP_THREAT_DATA, CoopFunctionFlags, CoopVoteStatus,
 };
 
-/// Pieces per COOP_FUNCTION frame.
-pub const PIECES_PER_CHUNK: usize = 12;
-/// Members a COOP_DECISION can describe (and system ids a COOP_TEAM mask can name).
-pub const MAX_MEMBERS: usize = 24;
+use super::Members;
+
+/// Pieces per COOP_FUNCTION frame (233 bytes of payload at most).
+pub const PIECES_PER_CHUNK: usize = 10;
 /// Circles per COOP_THREAT frame.
 pub const CIRCLES_PER_CHUNK: usize = 16;
 /// Most pieces one function may have (the count is one byte).
@@ -36,10 +36,12 @@ pub type WirePiece = [f32; 4];
 #[derive(Debug, Clone, PartialEq)]
 pub struct Function {
     pub sender: u8,
+    /// The sender daemon's run.
+    pub incarnation: u32,
     pub mission: u32,
     pub round: u32,
-    /// Members the sender counts in the round (bit i-1 for system id i).
-    pub view: u32,
+    /// Members the sender counts in the round.
+    pub view: Members,
     /// Time zero of the pieces on the vehicle clock (unix us).
     pub t0_us: u64,
     /// Earliest Ts the sender accepts (unix us; 0 for none).
@@ -94,9 +96,10 @@ impl Function {
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         sender: u8,
+        incarnation: u32,
         mission: u32,
         round: u32,
-        view: u32,
+        view: Members,
         t0_us: u64,
         ts_min_us: u64,
         delta: f32,
@@ -106,6 +109,7 @@ impl Function {
     ) -> Function {
         Function {
             sender,
+            incarnation,
             mission,
             round,
             view,
@@ -157,6 +161,11 @@ impl Function {
         })
     }
 
+    /// It takes no part in the round (COOP_FUNCTION_ABSTAIN).
+    pub fn abstains(&self) -> bool {
+        self.flags & CoopFunctionFlags::COOP_FUNCTION_ABSTAIN.bits() != 0
+    }
+
     /// Whether a function just received can be a real one, checked before it enters a round:
     /// a valid function (as [`Function::member`] checks) whose times are within
     /// [`MAX_HORIZON_S`] of each other and, when the vehicle clock is known, of now (unix s).
@@ -198,7 +207,9 @@ impl Function {
                     ts_min_unix_usec: self.ts_min_us,
                     team_mission: self.mission,
                     round: self.round,
-                    view: self.view,
+                    incarnation: self.incarnation,
+                    sender: self.sender,
+                    view: self.view.bytes(),
                     delta: self.delta,
                     tau: self.tau,
                     count: n as u8,
@@ -246,6 +257,8 @@ fn header_matches(a: &COOP_FUNCTION_DATA, b: &COOP_FUNCTION_DATA) -> bool {
         && a.ts_min_unix_usec == b.ts_min_unix_usec
         && a.team_mission == b.team_mission
         && a.round == b.round
+        && a.sender == b.sender
+        && a.incarnation == b.incarnation
         && a.view == b.view
         && a.delta.to_bits() == b.delta.to_bits()
         && a.tau.to_bits() == b.tau.to_bits()
@@ -286,7 +299,7 @@ impl Assembly {
     }
 
     /// The whole function, once every chunk is in.
-    pub fn function(&self, sender: u8) -> Option<Function> {
+    pub fn function(&self) -> Option<Function> {
         let n = self.first.count as usize;
         let mut pieces = Vec::with_capacity(n);
         for (k, c) in self.have.iter().enumerate() {
@@ -298,10 +311,11 @@ impl Assembly {
         }
         let f = &self.first;
         Some(Function {
-            sender,
+            sender: f.sender,
+            incarnation: f.incarnation,
             mission: f.team_mission,
             round: f.round,
-            view: f.view,
+            view: Members::from_bytes(f.view),
             t0_us: f.t0_unix_usec,
             ts_min_us: f.ts_min_unix_usec,
             delta: f.delta,
@@ -313,14 +327,15 @@ impl Assembly {
 }
 
 /// First 16 bytes of SHA-256 over the round and its functions (in ascending sender id), each
-/// as on the wire, little-endian: mission u32, round u32, members u32; then per function:
+/// as on the wire, little-endian: mission u32, round u32, members as their 32 bytes; then per
+/// function:
 /// sender u8, t0 u64, ts_min u64, delta f32, tau f32, flags u8, count u8 and each piece's
 /// theta_min, theta_max, a, b as f32.
-pub fn digest(mission: u32, round: u32, members: u32, functions: &[&Function]) -> [u8; 16] {
+pub fn digest(mission: u32, round: u32, members: &Members, functions: &[&Function]) -> [u8; 16] {
     let mut h = Sha256::new();
     h.update(mission.to_le_bytes());
     h.update(round.to_le_bytes());
-    h.update(members.to_le_bytes());
+    h.update(members.bytes());
     let mut fs: Vec<&&Function> = functions.iter().collect();
     fs.sort_by_key(|f| f.sender);
     for f in fs {
@@ -344,7 +359,13 @@ pub fn digest(mission: u32, round: u32, members: u32, functions: &[&Function]) -
 
 /// The team decision on a complete set of functions: every member computes this from the
 /// same wire values and gets the same bits. The earliest Ts any member accepts bounds Ts.
+/// Abstentions (COOP_FUNCTION_ABSTAIN) take no part: the decision is on the others.
 pub fn decide(functions: &[&Function]) -> Result<Decision, CmError> {
+    let functions: Vec<&Function> = functions
+        .iter()
+        .copied()
+        .filter(|f| !f.abstains())
+        .collect();
     let members = functions
         .iter()
         .map(|f| f.member())
@@ -358,69 +379,54 @@ pub fn decide(functions: &[&Function]) -> Result<Decision, CmError> {
     cm::solve_bounded(&members, ts_min)
 }
 
-/// System ids in a member bitmask, ascending.
-pub fn ids(mask: u32) -> impl Iterator<Item = u8> {
-    (1..=MAX_MEMBERS as u8).filter(move |i| mask & (1 << (i - 1)) != 0)
-}
-
-/// The bit of system id `id` in a member mask (0 for ids beyond the mask).
-pub fn bit(id: u8) -> u32 {
-    if (1..=MAX_MEMBERS as u8).contains(&id) {
-        1 << (id - 1)
-    } else {
-        0
-    }
-}
-
-/// A decision as one member announces it.
-#[derive(Debug, Clone, PartialEq)]
-pub struct DecisionMsg {
-    pub mission: u32,
-    pub round: u32,
-    pub members: u32,
+/// A member's vote on a round, as COOP_PEER carries it: equal votes mean equal decisions,
+/// Ts and cost compared bit for bit as well as the digest of the functions.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Vote {
     pub digest: [u8; 16],
     /// Ts (unix us), 0 when infeasible.
     pub ts_us: u64,
+    /// F(Ts) as f32 bits.
+    pub cost_bits: u32,
     pub feasible: bool,
 }
 
-/// The COOP_DECISION for `outcome` of round `round`.
-pub fn decision_message(
-    mission: u32,
-    round: u32,
-    members: u32,
-    digest: [u8; 16],
-    outcome: &Result<Decision, CmError>,
-) -> COOP_DECISION_DATA {
-    let mut m = COOP_DECISION_DATA {
-        team_mission: mission,
-        round,
-        members,
-        digest,
-        status: CoopDecisionStatus::COOP_DECISION_INFEASIBLE,
-        ..Default::default()
-    };
-    if let Ok(d) = outcome {
-        m.status = CoopDecisionStatus::COOP_DECISION_OK;
-        m.ts_unix_usec = (d.ts * 1e6).round().max(0.0) as u64;
-        m.cost = d.cost as f32;
-        for (k, a) in d.members.iter().take(MAX_MEMBERS).enumerate() {
-            m.arrival[k] = (a.arrival - d.ts) as f32;
-            m.piece[k] = a.piece.min(255) as u8;
+impl Vote {
+    pub fn of(digest: [u8; 16], outcome: &Result<Decision, CmError>) -> Vote {
+        match outcome {
+            Ok(d) => Vote {
+                digest,
+                ts_us: (d.ts * 1e6).round().max(0.0) as u64,
+                cost_bits: (d.cost as f32).to_bits(),
+                feasible: true,
+            },
+            Err(_) => Vote {
+                digest,
+                ts_us: 0,
+                cost_bits: 0,
+                feasible: false,
+            },
         }
     }
-    m
-}
 
-impl DecisionMsg {
-    pub fn of(m: &COOP_DECISION_DATA) -> DecisionMsg {
-        DecisionMsg {
-            mission: m.team_mission,
-            round: m.round,
-            members: m.members,
-            digest: m.digest,
-            ts_us: m.ts_unix_usec,
-            feasible: m.status == CoopDecisionStatus::COOP_DECISION_OK,
+    pub fn status(&self) -> CoopVoteStatus {
+        if self.feasible {
+            CoopVoteStatus::COOP_VOTE_OK
+        } else {
+            CoopVoteStatus::COOP_VOTE_INFEASIBLE
+        }
+    }
+
+    /// From a heartbeat's fields (None: no vote).
+    pub fn from_wire(status: CoopVoteStatus, digest: [u8; 16], ts_us: u64, cost: f32) -> Option<Vote> {
+        match status {
+            CoopVoteStatus::COOP_VOTE_NONE => None,
+            s => Some(Vote {
+                digest,
+                ts_us,
+                cost_bits: cost.to_bits(),
+                feasible: s == CoopVoteStatus::COOP_VOTE_OK,
+            }),
         }
     }
 }
@@ -434,7 +440,12 @@ pub struct Circle {
 }
 
 /// A threat report's frames.
-pub fn threat_chunks(mission: u32, report: u32, circles: &[Circle]) -> Vec<COOP_THREAT_DATA> {
+pub fn threat_chunks(
+    sender: u8,
+    mission: u32,
+    report: u32,
+    circles: &[Circle],
+) -> Vec<COOP_THREAT_DATA> {
     let circles = &circles[..circles.len().min(255)];
     let chunks = circles.len().div_ceil(CIRCLES_PER_CHUNK).max(1);
     (0..chunks)
@@ -442,6 +453,7 @@ pub fn threat_chunks(mission: u32, report: u32, circles: &[Circle]) -> Vec<COOP_
             let mut m = COOP_THREAT_DATA {
                 team_mission: mission,
                 report,
+                sender,
                 count: circles.len() as u8,
                 chunk: k as u8,
                 chunks: chunks as u8,
@@ -505,7 +517,7 @@ mod tests {
                 Some(a) => a.add(&back).unwrap(),
             }
         }
-        asm.unwrap().function(f.sender).unwrap()
+        asm.unwrap().function().unwrap()
     }
 
     proptest! {
@@ -531,7 +543,7 @@ mod tests {
                 let lo = 100.0 + (seed as f64 * 0.37 + i as f64 * 13.1) % 300.0;
                 piece(lo, lo + 10.0 + i as f64, 0.01 * i as f64, 3.0e3 + seed as f64)
             }).collect();
-            let f = Function::new(3, 7, 9, 0b111, 1_800_000_000_123_456, 0, 40.0, 5.0, 0, &pieces);
+            let f = Function::new(3, 77, 7, 9, Members::range(1, 3), 1_800_000_000_123_456, 0, 40.0, 5.0, 0, &pieces);
             let back = on_the_wire(&f);
             prop_assert_eq!(&back, &f);
             prop_assert_eq!(f.chunks().len(), n.div_ceil(PIECES_PER_CHUNK).max(1));
@@ -543,15 +555,15 @@ mod tests {
         let pieces: Vec<Piece> = (0..20)
             .map(|i| piece(100.0 + i as f64, 200.0, 0.1, 1.0))
             .collect();
-        let f = Function::new(2, 1, 4, 3, 5_000_000, 0, 0.0, 0.0, 0, &pieces);
+        let f = Function::new(2, 1, 1, 4, Members::range(1, 2), 5_000_000, 0, 0.0, 0.0, 0, &pieces);
         let mut g = f.clone();
         g.round = 5;
         let mut asm = Assembly::new(&f.chunks()[0]).unwrap();
-        assert!(asm.function(2).is_none());
+        assert!(asm.function().is_none());
         assert_eq!(asm.add(&g.chunks()[1]), Err(ChunkError::Mismatch(1)));
         asm.add(&f.chunks()[1]).unwrap();
         asm.add(&f.chunks()[1]).unwrap();
-        assert_eq!(asm.function(2).unwrap(), f);
+        assert_eq!(asm.function().unwrap(), f);
         let mut bad = f.chunks()[0].clone();
         bad.chunks = 5;
         assert!(Assembly::new(&bad).is_err());
@@ -560,23 +572,26 @@ mod tests {
     #[test]
     fn the_digest_sees_every_bit_and_not_the_order() {
         let p = [piece(100.0, 150.0, 0.2, 300.0)];
-        let f1 = Function::new(1, 1, 1, 3, 1_000_000, 0, 0.0, 0.0, 0, &p);
-        let f2 = Function::new(2, 1, 1, 3, 1_000_000, 0, 0.0, 0.0, 0, &p);
-        let d = digest(1, 1, 3, &[&f1, &f2]);
-        assert_eq!(d, digest(1, 1, 3, &[&f2, &f1]));
+        let m = Members::range(1, 2);
+        let f1 = Function::new(1, 9, 1, 1, m, 1_000_000, 0, 0.0, 0.0, 0, &p);
+        let f2 = Function::new(2, 9, 1, 1, m, 1_000_000, 0, 0.0, 0.0, 0, &p);
+        let d = digest(1, 1, &m, &[&f1, &f2]);
+        assert_eq!(d, digest(1, 1, &m, &[&f2, &f1]));
+        assert_ne!(d, digest(1, 1, &Members::range(1, 3), &[&f1, &f2]));
         let mut g = f2.clone();
         g.pieces[0][3] = f32::from_bits(g.pieces[0][3].to_bits() + 1);
-        assert_ne!(d, digest(1, 1, 3, &[&f1, &g]));
-        assert_ne!(d, digest(1, 2, 3, &[&f1, &f2]));
+        assert_ne!(d, digest(1, 1, &m, &[&f1, &g]));
+        assert_ne!(d, digest(1, 2, &m, &[&f1, &f2]));
     }
 
     #[test]
     fn a_bad_function_is_an_error_everyone_reaches() {
         let mut f = Function::new(
             4,
+            9,
             1,
             1,
-            8,
+            Members::one(4),
             1_000_000,
             0,
             0.0,
@@ -594,10 +609,15 @@ mod tests {
     }
 
     #[test]
-    fn masks() {
-        assert_eq!(ids(0b1011).collect::<Vec<_>>(), vec![1, 2, 4]);
-        assert_eq!(bit(3), 4);
-        assert_eq!(bit(0), 0);
-        assert_eq!(bit(25), 0);
+    fn abstentions_take_no_part() {
+        let p = [piece(100.0, 150.0, 0.2, 300.0)];
+        let m = Members::range(1, 2);
+        let f1 = Function::new(1, 9, 1, 1, m, 1_000_000, 0, 0.0, 0.0, 0, &p);
+        let abstain = CoopFunctionFlags::COOP_FUNCTION_ABSTAIN.bits();
+        let f2 = Function::new(2, 9, 1, 1, m, 1_000_000, 0, 0.0, 0.0, abstain, &[]);
+        let d = decide(&[&f1, &f2]).unwrap();
+        assert_eq!(d.members.len(), 1);
+        assert_eq!(d, decide(&[&f1]).unwrap());
+        assert!(matches!(decide(&[&f2]), Err(CmError::Empty)));
     }
 }

@@ -1,217 +1,216 @@
-//! Teammates gone wrong and strangers: clocks that disagree, functions no planner makes, a
-//! stream of threat reports, a flood of frames needing answers. Each is refused or bounded,
-//! said once, and the real teammates still count.
+//! Frames an attacker (or a broken teammate) sends: each at most one frame's worth of harm.
 
 use super::*;
+use cotiming_mav::dialect::cotiming::COOP_REACH_DATA;
 
-/// Vehicle clocks that disagree (two simulators, a vehicle without GPS time) are said once.
+fn started(n: usize, seed: u64) -> Sim {
+    let mut sim = Sim::new(offers(n), Net::new(seed, 0.0, 0.0, 0.005));
+    sim.run_until(1.0);
+    sim.start(0);
+    sim.until_agreed(5.0).expect("agreed");
+    sim
+}
+
+/// One COOP_FUNCTION with round 0xFFFFFFFF (or a mission far ahead), claiming a real member:
+/// not followed, and the team re-agrees as ever after.
+#[test]
+fn a_forged_counter_cannot_wrap_the_team() {
+    let mut sim = started(3, 21);
+    let (m, r) = (sim.teams[0].mission(), sim.teams[0].round());
+    for (mission, round) in [(m, u32::MAX), (m, r + MAX_STEP + 1), (u32::MAX, 1), (m.wrapping_add(5000), 1)] {
+        let f = Function::new(2, 1002, mission, round, Members::range(1, 3), 1_800_000_000_000_000, 0, 0.0, 0.0, 0,
+            &[Piece { theta_min: 200.0, theta_max: 240.0, a: 0.05, b: 3e4 }]);
+        for c in f.chunks() {
+            sim.inject.push((sim.t, 0, 3, MavMessage::COOP_FUNCTION(c)));
+        }
+        let p = MavMessage::COOP_PEER(COOP_PEER_DATA {
+            team_mission: mission,
+            round,
+            state: CoopPeerState::COOP_PEER_NOT_READY,
+            incarnation: 1002,
+            ..Default::default()
+        });
+        sim.inject.push((sim.t, 0, 2, p));
+    }
+    sim.run_until(sim.t + 0.5);
+    assert_eq!((sim.teams[0].mission(), sim.teams[0].round()), (m, r), "not followed");
+    let mut ev = Vec::new();
+    sim.teams[1].new_round(WallTime(sim.t), &mut ev);
+    sim.handle(1, ev);
+    sim.until_agreed(3.0).expect("re-agrees");
+    assert!(after(sim.common().unwrap().round, r));
+    // A team that does count past 2^32 - 1 wraps and goes on.
+    let mut sim = Sim::new(offers(3), Net::new(22, 0.0, 0.0, 0.005));
+    for t in &mut sim.teams {
+        t.highest_mission = u32::MAX - 1;
+    }
+    sim.run_until(1.0);
+    sim.start(0);
+    sim.until_agreed(5.0).expect("agreed");
+    assert_eq!(sim.teams[0].mission(), u32::MAX);
+    for t in &mut sim.teams {
+        t.arrived = true;
+    }
+    sim.start(1);
+    sim.until_agreed(5.0).expect("agreed after the wrap");
+    assert_eq!(sim.teams[2].mission(), 1);
+}
+
+/// A forged heartbeat (and reach counts) once a second for an absent roster member: it is
+/// left out for want of a function, and the team agrees without it, every member alike.
+#[test]
+fn a_ghost_does_not_block_agreement() {
+    let n = 3;
+    let mut sim = Sim::new(offers(n), Net::new(23, 0.0, 0.0, 0.005));
+    for t in &mut sim.teams {
+        t.set_roster(Members::range(1, 4));
+    }
+    let mut count = 1u8;
+    for k in 0..20 {
+        let at = 0.5 + k as f64 * 1.0;
+        let mut heard = [0u8; 250];
+        heard[3] = count;
+        count = count.wrapping_add(4).max(1);
+        for to in 0..n {
+            sim.inject.push((at, to, 4, peer(0, 0, CoopPeerState::COOP_PEER_READY, 4444)));
+            sim.inject.push((at, to, 4, MavMessage::COOP_REACH(COOP_REACH_DATA { heard })));
+        }
+    }
+    sim.run_until(1.0);
+    sim.start(0);
+    let t = sim.until_agreed(10.0).expect("agreed without the ghost");
+    let a = sim.common().unwrap();
+    assert_eq!(a.members, Members::range(1, 3));
+    assert!(t < FUNCTION_WAIT_S + 2.0, "{t}");
+    eprintln!("ghost: agreed without it in {t:.2} s");
+}
+
+/// A member whose own function is invalid (NaN piece, or a time zero 1e5 s from its clock)
+/// does not publish it: it abstains, and the team decides without it at every member alike.
+#[test]
+fn an_own_bad_function_is_not_published() {
+    for bad in 0..2 {
+        let mut sim = Sim::new(offers(3), Net::new(24, 0.0, 0.0, 0.005));
+        if bad == 0 {
+            sim.offers[1].pieces[0].theta_min = f64::NAN;
+        } else {
+            for t in &mut sim.teams {
+                t.set_clock(VehicleTime(1.8e9), WallTime(0.0), 1.0);
+            }
+            sim.offers[1].t0_us += 200_000_000_000;
+        }
+        sim.run_until(1.0);
+        sim.start(0);
+        sim.until_agreed(3.0).expect("agreed");
+        let a = sim.common().unwrap();
+        assert!(a.function(2).unwrap().abstains());
+        assert_eq!(a.decision.members.len(), 2);
+        assert!(sim.notes[1].iter().any(|n| n.contains("own coordination function")));
+    }
+}
+
+/// Two daemons with system id 2: every member (not only the two) says so and the team
+/// agrees without id 2 while it lasts, and with it once one stops.
+#[test]
+fn duplicate_ids_are_said_by_every_member() {
+    let n = 4;
+    let mut sim = Sim::new(offers(n), Net::new(25, 0.0, 0.0, 0.005));
+    // Member index 3 is a second daemon with id 2 (another incarnation).
+    sim.teams[3] = Team::new(2, Members::range(1, 3), 7777);
+    sim.teams[3].set_ready(true);
+    for t in &mut sim.teams {
+        t.set_roster(Members::range(1, 3));
+    }
+    sim.run_until(2.0);
+    sim.start(0);
+    sim.run_until(6.0);
+    for i in [0usize, 2] {
+        assert!(
+            sim.notes[i].iter().any(|s| s.contains("two daemons use system id 2")),
+            "member {} said it: {:?}",
+            i + 1,
+            sim.notes[i]
+        );
+        let a = sim.agreed[i].last().expect("agreed without id 2");
+        assert_eq!(a.members, "1,3".parse().unwrap());
+    }
+    assert!(sim.notes[1].iter().any(|s| s.contains("uses this UAV's system id")));
+    sim.down[3] = true;
+    sim.until_agreed(8.0).expect("whole again");
+    assert_eq!(sim.agreed[0].last().unwrap().members, Members::range(1, 3));
+}
+
+/// A flood of frames claiming a teammate (10 000 heartbeats, functions and WANTs in a second):
+/// the team's traffic stays at its heartbeat rate, and it still agrees.
+#[test]
+fn a_flood_is_answered_at_the_heartbeat_rate() {
+    let mut sim = started(3, 26);
+    let (m, r) = (sim.teams[0].mission(), sim.teams[0].round());
+    let sent0 = sim.net.sent[0];
+    let t0 = sim.t;
+    let digest = sim.teams[0].agreed().unwrap().digest;
+    for k in 0..10_000 {
+        let at = t0 + k as f64 * 1e-4;
+        sim.inject.push((at, 0, 2, peer(m, r, CoopPeerState::COOP_PEER_ACTIVE, 1002)));
+        sim.inject.push((at, 0, 2, MavMessage::COOP_WANT(cotiming_mav::dialect::cotiming::COOP_WANT_DATA {
+            team_mission: m, round: r, digest,
+        })));
+    }
+    sim.run_until(t0 + 1.0);
+    let sent = sim.net.sent[0] - sent0;
+    // Heartbeats (2 frames, up to 10 a second) and re-sends of its agreement (3 functions, 5 a second).
+    assert!(sent <= 2 * 10 + 3 * 5 + 5, "{sent} frames in a second");
+    let mut ev = Vec::new();
+    sim.teams[0].new_round(WallTime(sim.t), &mut ev);
+    sim.handle(0, ev);
+    sim.until_agreed(3.0).expect("still agrees");
+}
+
+/// Clocks that disagree are said, once per teammate.
 #[test]
 fn teammates_clocks_that_disagree_are_said() {
-    let mut a = Team::new(1, 0b11);
-    a.set_ready(true);
-    a.set_clock(VehicleTime(1_800_000_000.0), WallTime(10.0), 20.0);
-    let peer = |t: f64| {
-        MavMessage::COOP_PEER(COOP_PEER_DATA {
-            state: CoopPeerState::COOP_PEER_READY,
-            time_unix_usec: (t * 1e6) as u64,
-            ..Default::default()
-        })
-    };
-    let notes = |ev: &[Event]| ev.iter().filter(|e| matches!(e, Event::Note(_))).count();
-    // 0.1 s of wall later at 20x, the teammate's clock reads 2 s later: in step.
-    let mut ev = Vec::new();
-    a.receive(WallTime(10.1), 2, &peer(1_800_000_002.0), &mut ev);
-    assert_eq!(notes(&ev), 0);
-    // 31 s ahead: said, once.
-    let mut ev = Vec::new();
-    a.receive(WallTime(10.1), 2, &peer(1_800_000_033.0), &mut ev);
-    a.receive(WallTime(10.2), 2, &peer(1_800_000_035.0), &mut ev);
-    assert_eq!(notes(&ev), 1);
-    assert!(
-        matches!(&ev[0], Event::Note(t) if t.contains("31.0 s ahead")),
-        "{ev:?}"
-    );
-}
-
-/// A damaged or forged function (NaN, negative or absurd times; one made to be refused) is
-/// refused at reception and said as such; the real function that follows is taken and the
-/// round decides on it. The chunk count is one byte, so "10,000 pieces" cannot be sent: a
-/// function claiming more pieces than its chunks carry is refused as malformed.
-#[test]
-fn implausible_functions_are_refused_and_the_real_one_still_counts() {
-    let mut a = Team::new(1, 0b11);
-    a.set_ready(true);
+    let mut a = Team::new(1, Members::range(1, 2), 1);
     a.set_clock(VehicleTime(1.8e9), WallTime(0.0), 1.0);
+    let p = MavMessage::COOP_PEER(COOP_PEER_DATA {
+        time_unix_usec: 1_800_000_010_000_000,
+        incarnation: 2,
+        ..Default::default()
+    });
     let mut ev = Vec::new();
-    a.receive(
-        WallTime(0.0),
-        2,
-        &MavMessage::COOP_PEER(COOP_PEER_DATA {
-            view: 0b11,
-            state: CoopPeerState::COOP_PEER_READY,
-            ..Default::default()
-        }),
-        &mut ev,
-    );
-    a.tick(WallTime(0.0), &mut ev);
-    let mut ev = Vec::new();
-    assert!(a.start_mission(WallTime(0.1), &mut ev));
-    let (mission, round) = (a.mission(), a.round());
-    let t0 = 1_800_000_000_000_000u64;
-    let f = |t0_us: u64, delta: f32, tau: f32, theta: (f64, f64)| {
-        Function::new(
-            2,
-            mission,
-            round,
-            0b11,
-            t0_us,
-            0,
-            delta,
-            tau,
-            0,
-            &[Piece {
-                theta_min: theta.0,
-                theta_max: theta.1,
-                a: 1.0,
-                b: 0.0,
-            }],
-        )
-    };
-    let offer = offer_of(vec![(100.0, 300.0, 1.0, 0.0)], 0.0, 0.0, t0);
-    let mut ev = Vec::new();
-    a.publish(WallTime(0.2), mission, round, &offer, &mut ev);
-    let mut raw = f(t0, 0.0, 0.0, (100.0, 120.0));
-    raw.pieces[0][0] = f32::NAN;
-    let bad = [
-        ("NaN arrival", raw),
-        ("NaN delta", f(t0, f32::NAN, 0.0, (100.0, 120.0))),
-        ("negative tau", f(t0, 0.0, -1.0, (100.0, 120.0))),
-        ("negative arrival", f(t0, 0.0, 0.0, (-5.0, 120.0))),
-        ("absurd arrival", f(t0, 0.0, 0.0, (100.0, 1e30))),
-        ("absurd delta", f(t0, 1e9, 0.0, (100.0, 120.0))),
-        (
-            "time zero in 2286",
-            f(u64::MAX / 2, 0.0, 0.0, (100.0, 120.0)),
-        ),
-        ("time zero of 0", f(0, 0.0, 0.0, (100.0, 120.0))),
-    ];
-    for (what, func) in bad {
-        let mut ev = Vec::new();
-        for c in func.chunks() {
-            a.receive(WallTime(0.3), 2, &MavMessage::COOP_FUNCTION(c), &mut ev);
-        }
-        assert!(
-            ev.iter()
-                .any(|e| matches!(e, Event::Note(n) if n.contains("from UAV 2 refused"))),
-            "{what}: {ev:?}"
-        );
-        assert!(a.r.own.is_none(), "{what}: decided on it");
-        assert!(!ev.iter().any(|e| matches!(e, Event::Failed { .. })));
-    }
-    // 255 pieces claimed in one chunk: malformed.
-    let mut c = f(t0, 0.0, 0.0, (100.0, 120.0)).chunks().remove(0);
-    c.count = 255;
-    let mut ev = Vec::new();
-    a.receive(WallTime(0.35), 2, &MavMessage::COOP_FUNCTION(c), &mut ev);
-    assert!(
-        ev.iter()
-            .any(|e| matches!(e, Event::Note(n) if n.contains("refused"))),
-        "{ev:?}"
-    );
-    // The real one.
-    let mut ev = Vec::new();
-    for c in f(t0, 0.0, 0.0, (100.0, 120.0)).chunks() {
-        a.receive(WallTime(0.4), 2, &MavMessage::COOP_FUNCTION(c), &mut ev);
-    }
-    let own = a.r.own.as_ref().expect("decided on the real function");
-    assert!(own.1.is_ok(), "{:?}", own.1);
+    a.receive(WallTime(0.0), 2, &p, &mut ev);
+    a.receive(WallTime(0.1), 2, &p, &mut ev);
+    let said = ev.iter().filter(|e| matches!(e, Event::Note(s) if s.contains("clock is 10.0 s ahead"))).count();
+    assert_eq!(said, 1);
 }
 
+/// A stranger's frames (not in the roster) are said once and change nothing.
 #[test]
-fn a_stream_of_threat_reports_is_announced_once_each_in_bounded_memory() {
-    let mut team = Team::new(1, 0b11);
-    let mut out = Vec::new();
-    let circle = [wire::Circle {
-        lat_e7: 402_338_000,
-        lon_e7: -1_116_585_000,
-        radius: 100.0,
-    }];
+fn strangers_are_ignored() {
+    let mut sim = started(3, 27);
+    let (m, r) = (sim.teams[0].mission(), sim.teams[0].round());
+    for k in 0..50 {
+        sim.inject.push((sim.t + 0.01 * k as f64, 0, 77, peer(m + 1, r, CoopPeerState::COOP_PEER_ACTIVE, 77)));
+    }
+    sim.run_until(sim.t + 1.0);
+    assert_eq!((sim.teams[0].mission(), sim.teams[0].round()), (m, r));
+    assert_eq!(sim.notes[0].iter().filter(|s| s.contains("UAV 77")).count(), 1);
+}
+
+/// A stream of threat reports is announced (and forwarded) once each, in bounded memory.
+#[test]
+fn threat_reports_are_flooded_once_each_in_bounded_memory() {
+    let mut a = Team::new(1, Members::range(1, 3), 1);
     let mut announced = 0;
-    for report in 1..=5_000u32 {
-        for c in wire::threat_chunks(0, report, &circle) {
-            // Each sent twice, as a lost ACK makes the sender repeat it.
-            for _ in 0..2 {
-                out.clear();
-                team.receive(
-                    WallTime(0.0),
-                    2,
-                    &MavMessage::COOP_THREAT(c.clone()),
-                    &mut out,
-                );
-                announced += out
-                    .iter()
-                    .filter(|e| matches!(e, Event::Threats { .. }))
-                    .count();
-            }
+    let mut forwarded = 0;
+    for report in 1..=3000u32 {
+        let c = wire::threat_chunks(2, 1, report, &[Circle { lat_e7: 1, lon_e7: 2, radius: 30.0 }]);
+        for _ in 0..2 {
+            let mut ev = Vec::new();
+            a.receive(WallTime(report as f64 * 0.01), 3, &MavMessage::COOP_THREAT(c[0].clone()), &mut ev);
+            announced += ev.iter().filter(|e| matches!(e, Event::Threats { from: 2, .. })).count();
+            forwarded += ev.iter().filter(|e| matches!(e, Event::Send(_, MavMessage::COOP_THREAT(_)))).count();
         }
     }
-    assert_eq!(announced, 5_000);
-    assert_eq!(team.threats_seen.len(), MAX_THREAT_CHUNKS_SEEN);
-    // The newest are the ones remembered.
-    assert_eq!(team.threats_seen.last(), Some(&(2, 5_000, 0)));
-}
-
-#[test]
-fn answers_to_one_teammate_are_rate_limited_and_the_withheld_said() {
-    let mut team = Team::new(1, 0b111);
-    let f = Function::new(2, 1, 1, 0b111, 0, 0, 0.0, 0.0, 0, &[])
-        .chunks()
-        .remove(0);
-    let m = MavMessage::COOP_FUNCTION(f);
-    let mut sent = [0usize; 2];
-    let mut notes = Vec::new();
-    // 10 s of 1,000 frames a second from UAV 2, and a frame a second from UAV 3.
-    for k in 0..10_000 {
-        let now = k as f64 * 1e-3;
-        let mut out = Vec::new();
-        team.receive(WallTime(now), 2, &m, &mut out);
-        if k % 1000 == 0 {
-            team.receive(WallTime(now), 3, &m, &mut out);
-        }
-        for e in out {
-            match e {
-                Event::Send(Dest::Member(to), MavMessage::COOP_ACK(_)) => {
-                    sent[to as usize - 2] += 1
-                }
-                Event::Note(n) if n.contains("that need an answer") => notes.push(n),
-                _ => {}
-            }
-        }
-    }
-    let budget = ANSWER_BURST + ANSWERS_PER_S * 10.0;
-    assert!(sent[0] as f64 <= budget + 1.0, "{} answers", sent[0]);
-    assert!(sent[0] as f64 >= budget - 2.0, "{} answers", sent[0]);
-    // The other teammate is answered every time.
-    assert_eq!(sent[1], 10);
-    // Said at once, then 10 s later at the earliest (with the count): once in these 10 s.
-    assert_eq!(notes.len(), 1, "{notes:?}");
-    assert!(
-        notes[0].contains("answering at most 50 a second"),
-        "{notes:?}"
-    );
-    let mut out = Vec::new();
-    for k in 0..=500 {
-        team.receive(WallTime(10.0 + k as f64 * 1e-3), 2, &m, &mut out);
-    }
-    let later: Vec<String> = out
-        .into_iter()
-        .filter_map(|e| match e {
-            Event::Note(n) => Some(n),
-            _ => None,
-        })
-        .collect();
-    assert!(
-        later.len() == 1 && later[0].contains("answers withheld in the last 10 s"),
-        "{later:?}"
-    );
+    assert_eq!((announced, forwarded), (3000, 3000));
+    assert!(a.threats_seen.len() <= MAX_THREAT_CHUNKS_SEEN);
 }
