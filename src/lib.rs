@@ -10,4 +10,5 @@
 pub mod daemon;
 pub mod demo;
 pub mod figures;
+pub mod keygen;
 pub mod offline;

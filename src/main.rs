@@ -61,6 +61,13 @@ enum Command {
         #[arg(long, value_name = "FD")]
         team_socket_fd: Option<i32>,
     },
+    /// Write a new MAVLink 2 signing key (32 random bytes as 64 hex digits, mode 600) for the
+    /// team link: every teammate's `[team] signing_key` names a copy of the same file. Never
+    /// overwrites; exit status 2 when the file exists or cannot be written.
+    Keygen {
+        /// The key file to create.
+        file: PathBuf,
+    },
     /// Fly the paper's missions with the whole system and write a report.
     ///
     /// Starts cotiming-sitl with the team's three vehicles and one `cotiming daemon` per UAV
@@ -95,7 +102,7 @@ enum Command {
 fn daemon_help() -> String {
     format!(
         "Configuration keys: system_id, autopilot, bind, origin, state_dir, params_file, state_file, tlog,\n\
-         geojson, log_level, [team] bind/peers, [airframe] airspeed_min/airspeed_max/roll_limit_deg,\n\
+         geojson, log_level, [team] members/bind/peers/signing_key/insecure, [airframe] airspeed_min/airspeed_max/roll_limit_deg,\n\
          [params] COOP_* defaults.\n\nCOOP_* parameters (set them from a GCS; kept in params_file):\n{}",
         cotiming::daemon::params::help()
     )
@@ -183,6 +190,16 @@ fn main() -> ExitCode {
             state_dir,
             team_socket_fd,
         } => daemon(&config, state_dir.as_deref(), team_socket_fd),
+        Command::Keygen { file } => match cotiming::keygen::keygen(&file) {
+            Ok(()) => {
+                eprintln!(
+                    "wrote {} (mode 600): copy it to every teammate and name it as [team] signing_key",
+                    file.display()
+                );
+                ExitCode::SUCCESS
+            }
+            Err(e) => fail(&e.to_string()),
+        },
         Command::Demo {
             offline: true,
             json,

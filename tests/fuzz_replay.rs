@@ -293,9 +293,10 @@ fn write_seed_corpus() {
     put("autopilot_link", "session", &session(&ap));
     let f = cotiming_core::team::wire::Function::new(
         2,
+        22,
         1,
         1,
-        0b111,
+        cotiming_core::team::Members::range(1, 3),
         1_800_000_001_000_000,
         0,
         0.0,
@@ -312,7 +313,8 @@ fn write_seed_corpus() {
         MavMessage::COOP_PEER(COOP_PEER_DATA {
             team_mission: 1,
             round: 1,
-            view: 0b111,
+            view: cotiming_core::team::Members::range(1, 3).bytes(),
+            incarnation: 22,
             state,
             time_unix_usec: 1_800_000_001_000_000,
             ..Default::default()
@@ -326,15 +328,16 @@ fn write_seed_corpus() {
     for c in f.chunks() {
         team.push((2, MavMessage::COOP_FUNCTION(c)));
     }
+    let mut heard = [0u8; 250];
+    heard[..3].copy_from_slice(&[4, 5, 6]);
+    team.push((2, MavMessage::COOP_REACH(COOP_REACH_DATA { heard })));
     team.push((
-        2,
-        MavMessage::COOP_DECISION(cotiming_core::team::wire::decision_message(
-            1,
-            1,
-            0b111,
-            [1; 16],
-            &Err(cotiming_core::cm::CmError::Empty),
-        )),
+        3,
+        MavMessage::COOP_WANT(COOP_WANT_DATA {
+            team_mission: 1,
+            round: 1,
+            digest: [1; 16],
+        }),
     ));
     put("team_link", "session", &session(&team));
     // signed_links: each datagram after a byte saying how: 1 signed with the key to the

@@ -13,7 +13,7 @@ mod missions;
 use std::net::SocketAddr;
 
 use cotiming_core::team::wire::{self, Circle};
-use cotiming_core::team::{ANSWER_BURST, ANSWERS_PER_S, Agreement};
+use cotiming_core::team::{Agreement, PEER_PERIOD_S};
 use cotiming_mav::dialect::cotiming::*;
 use cotiming_mav::frame;
 use cotiming_mav::signing::{Key, Rejected, Signing};
@@ -32,16 +32,16 @@ fn uav2() -> SocketAddr {
     SocketAddr::from(([127, 0, 0, 1], 14_602))
 }
 
-/// A decision "from UAV 2" for the next round, on functions nobody sent (a wrong digest):
-/// taken, it pulls the member into a new round.
-fn forged_decision(a: &Agreement) -> MavMessage {
-    MavMessage::COOP_DECISION(wire::decision_message(
-        a.mission,
-        a.round + 1,
-        a.members,
-        [0xEE; 16],
-        &Ok(a.decision.clone()),
-    ))
+/// A function "from UAV 2" for the next round that UAV 2 never published (its agreed one,
+/// 1 s later): taken, it pulls the member into a new round on functions the others do not
+/// hold, so votes differ.
+fn forged_round(a: &Agreement) -> MavMessage {
+    let f = a.function(2).expect("UAV 2 in the agreement");
+    let mut g = f.clone();
+    g.round = a.round + 1;
+    g.incarnation = 0xBAD;
+    g.t0_us += 1_000_000;
+    MavMessage::COOP_FUNCTION(g.chunks().remove(0))
 }
 
 /// A threat report "from UAV 2": a 300 m disc at `p` (local north, east m).
@@ -52,7 +52,7 @@ fn threat_at(sim: &Sim, a: &Agreement, p: (f64, f64)) -> MavMessage {
         lon_e7: (g.lon_deg * 1e7).round() as i32,
         radius: 300.0,
     };
-    MavMessage::COOP_THREAT(wire::threat_chunks(a.mission, 77, &[circle]).remove(0))
+    MavMessage::COOP_THREAT(wire::threat_chunks(2, a.mission, 77, &[circle]).remove(0))
 }
 
 fn same_round(a: &Agreement, b: &Agreement) -> bool {
@@ -86,9 +86,9 @@ fn a_signed_team_rejects_forged_and_replayed_frames_and_flies_on() {
     assert!(captured.len() > 100, "{} frames captured", captured.len());
     let base = sim.node(0).team_signing().map(|s| s.rejected);
     assert_eq!(base, Some(Rejected::default()), "{}", sim.texts());
-    // 1. Forged, unsigned: a decision for a new round and a threat on the team's path.
+    // 1. Forged, unsigned: a function for a new round and a threat on the team's path.
     let forged = [
-        forged_decision(&before),
+        forged_round(&before),
         threat_at(&sim, &before, (2500.0, 2500.0)),
     ];
     for m in &forged {
@@ -146,8 +146,8 @@ fn a_signed_team_rejects_forged_and_replayed_frames_and_flies_on() {
     assert_eq!(flown.errors.len(), 3);
 }
 
-/// Unsigned team (the default, a trusted link): a forged decision for a new round with a
-/// wrong digest pulls the team into re-agreeing (said as "decided on other functions"), and
+/// Unsigned team (`insecure = true`): a forged function for a new round pulls the team into
+/// re-agreeing (said as "decided on other functions"), and
 /// it re-agrees and arrives on time; a threat reported 200 km outside the area is ignored, and
 /// said; the real threat on the path is taken (the control: the forgery does reach the team).
 #[test]
@@ -171,7 +171,7 @@ fn an_unsigned_team_survives_a_forged_round_and_ignores_a_far_threat() {
     assert!(same_round(&before, &same_agreement(&sim)));
     // The forged round.
     let t1 = sim.t;
-    let m = forged_decision(&before);
+    let m = forged_round(&before);
     sim.deliver_team(0, attacker(), &frame::encode(2, 191, 0, &m));
     let moved = sim.run_until(20.0, |s| {
         let a = agreements(s);
@@ -187,7 +187,7 @@ fn an_unsigned_team_survives_a_forged_round_and_ignores_a_far_threat() {
     let after = same_agreement(&sim);
     let noted = sim.said_since(0, t1, "decided on other functions");
     println!(
-        "forged decision: round {} -> {} in {:.2} s, Ts moved {:+.3} s; UAV 1 said {noted:?}",
+        "forged round: round {} -> {} in {:.2} s, Ts moved {:+.3} s; UAV 1 said {noted:?}",
         before.round,
         after.round,
         sim.t - t1,
@@ -200,9 +200,8 @@ fn an_unsigned_team_survives_a_forged_round_and_ignores_a_far_threat() {
 
 /// A flood on the team link (unsigned): 1,000 forged frames a second for 10 s at UAV 1 in
 /// flight, heartbeats, peer states and stale functions claiming to be UAV 2. The tracker keeps
-/// its setpoint rate, what the daemon sends back is rate-limited (acknowledgements within the
-/// sender's answer budget, nothing per heartbeat; the rest withheld and said), and the team
-/// arrives on time.
+/// its setpoint rate, what the daemon sends stays at its heartbeat rate (nothing is answered
+/// per frame), and the team arrives on time.
 #[test]
 fn a_team_link_flood_leaves_the_tracker_its_rate() {
     let (mut sim, sc) = paper_sim("simultaneous", Net::new(43, 0.0, 0.0, 0.01));
@@ -222,6 +221,7 @@ fn a_team_link_flood_leaves_the_tracker_its_rate() {
     let sent_before = sim.seen[0].team_frames;
     let stale = wire::Function::new(
         2,
+        0xBAD,
         a.mission,
         a.round.saturating_sub(1),
         a.members,
@@ -239,7 +239,7 @@ fn a_team_link_flood_leaves_the_tracker_its_rate() {
         MavMessage::COOP_PEER(COOP_PEER_DATA {
             team_mission: a.mission,
             round: a.round,
-            view: a.members,
+            view: a.members.bytes(),
             state: CoopPeerState::COOP_PEER_ACTIVE,
             ..Default::default()
         }),
@@ -268,16 +268,13 @@ fn a_team_link_flood_leaves_the_tracker_its_rate() {
         (flooded - quiet).abs() <= 0.05 * quiet,
         "setpoint rate {quiet:.2} -> {flooded:.2}"
     );
-    // Answers within the budget (a burst, then ANSWERS_PER_S), not one per forged function
-    // (a third of the flood), and the team's own traffic (about 10 frames a second).
-    let budget = ANSWER_BURST + ANSWERS_PER_S * (sim.t - t0);
+    // The team's own traffic only: a heartbeat (COOP_PEER, COOP_REACH) to each of two
+    // peers every PEER_PERIOD_S and the MAVLink HEARTBEAT, nothing per forged frame.
+    let own = (sim.t - t0) * (2.0 * 2.0 / PEER_PERIOD_S + 2.0 * 1.0);
     assert!(
-        (answered as f64) < budget + 200.0,
-        "{answered} frames sent for {forged} (answer budget {budget:.0})"
+        (answered as f64) <= own * 1.2 + 10.0,
+        "{answered} frames sent for {forged} (own traffic {own:.0})"
     );
-    let withheld = sim.said_since(0, t0, "that need an answer");
-    println!("flood: UAV 1 said {withheld:?}");
-    assert!(!withheld.is_empty(), "{}", sim.texts());
     assert!(same_round(&a, &same_agreement(&sim)), "{}", sim.texts());
     let flown = fly_to_the_end(&mut sim, &sc, "after a team-link flood");
     assert_eq!(flown.errors.len(), 3);
@@ -303,8 +300,9 @@ fn a_stream_of_threat_reports_is_bounded_and_said() {
             lon_e7: (g.lon_deg * 1e7).round() as i32,
             radius: 2.0,
         };
-        let m =
-            MavMessage::COOP_THREAT(wire::threat_chunks(a.mission, 1000 + k, &[circle]).remove(0));
+        let m = MavMessage::COOP_THREAT(
+            wire::threat_chunks(2, a.mission, 1000 + k, &[circle]).remove(0),
+        );
         sim.deliver_team(0, attacker(), &frame::encode(2, 191, 0, &m));
         sim.run_for(0.1);
     }

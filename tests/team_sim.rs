@@ -11,7 +11,7 @@ mod missions;
 use std::time::Instant;
 
 use cotiming_core::geom::V2;
-use cotiming_core::team::Agreement;
+use cotiming_core::team::{Agreement, Members};
 use cotiming_core::time::VehicleTime;
 use harness::*;
 use missions::*;
@@ -35,7 +35,7 @@ fn the_paper_missions_fly_to_the_agreed_times() {
         );
         let took = sim.t - t_start;
         let a = same_agreement(&sim);
-        assert_eq!(a.members, 0b111);
+        assert_eq!(a.members, Members::range(1, 3));
         // The decision is the CM's on exactly the functions agreed on.
         let fs: Vec<&cotiming_core::team::wire::Function> = a.functions.iter().collect();
         assert_eq!(cotiming_core::team::wire::decide(&fs).unwrap(), a.decision);
@@ -196,7 +196,7 @@ fn a_lost_teammate_is_dropped_the_rest_re_agree_and_it_is_re_admitted() {
             let a = agreements(s);
             a.len() == 2
                 && a.iter()
-                    .all(|x| x.members == 0b011 && x.digest == a[0].digest)
+                    .all(|x| x.members == Members::range(1, 2) && x.digest == a[0].digest)
         }),
         "no re-agreement without UAV 3\n{}",
         sim.texts()
@@ -220,7 +220,7 @@ fn a_lost_teammate_is_dropped_the_rest_re_agree_and_it_is_re_admitted() {
             let a = agreements(s);
             a.len() == 3
                 && a.iter()
-                    .all(|x| x.members == 0b111 && x.digest == a[0].digest)
+                    .all(|x| x.members == Members::range(1, 3) && x.digest == a[0].digest)
         }),
         "UAV 3 not re-admitted\n{}",
         sim.texts()
@@ -383,7 +383,7 @@ fn in_six_metres_a_second_of_wind_the_team_still_arrives_on_time() {
     );
     upload_lists(&mut sim, &sc, 0..3);
     assert!(sim.run_until(10.0, |s| {
-        (0..3).all(|i| s.node(i).flight().team().view() == 0b111)
+        (0..3).all(|i| s.node(i).flight().team().view() == Members::range(1, 3))
     }));
     sim.command(
         0,

@@ -21,13 +21,19 @@
 //!                                      # frames from it, or routed through it, are refused
 //! autopilot_signing_link_id = 0        # optional: this link's id in the signatures (0..=255)
 //! log_level = "info"                   # optional: tracing filter (RUST_LOG overrides)
-//! [team]                               # optional
+//! [team]                               # optional: without it the UAV flies alone
+//! members = [1, 2, 3]                  # the team's system ids (1-250, this one's included), a
+//!                                      # list or a string of runs ("1-50,60")
 //! bind = "0.0.0.0:14600"               # the team link's own UDP socket
-//! peers = ["127.0.0.1:14601"]          # teammates' team sockets
-//! signing_key = "team.key"             # optional: MAVLink 2 signing of the team link with the
-//!                                      # key in this file (64 hex digits, mode 600; relative
+//! peers = ["127.0.0.1:14601"]          # where team frames go: teammates' sockets, or one
+//!                                      # broadcast (192.168.1.255:14600) or multicast
+//!                                      # (239.1.2.3:14600) address that reaches them all
+//! signing_key = "team.key"             # MAVLink 2 signing of the team link with the key in
+//!                                      # this file (`cotiming keygen FILE` makes one; relative
 //!                                      # to this file's directory); unsigned frames are refused
 //! signing_link_id = 0                  # optional: this link's id in the signatures (0..=255)
+//! insecure = false                     # true: an unsigned team link (said at WARN every
+//!                                      # minute); without it a signing_key is required
 //! [airframe]                           # optional; these are the defaults
 //! airspeed_min = 15.0                  # m/s, the autopilot's limits (AIRSPEED_MIN/MAX)
 //! airspeed_max = 35.0
@@ -49,6 +55,7 @@ use serde::Deserialize;
 use crate::daemon::autopilot::endpoint::Endpoint;
 use crate::daemon::params::CoopParams;
 use crate::daemon::shell::rotation::Limit;
+use cotiming_core::team::Members;
 use cotiming_mav::geodesy::Geodetic;
 use cotiming_mav::signing::Key;
 
@@ -89,6 +96,8 @@ struct Raw {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawTeam {
+    members: Option<toml::Spanned<Members>>,
+    insecure: Option<toml::Spanned<bool>>,
     bind: toml::Spanned<String>,
     #[serde(default)]
     peers: Vec<toml::Spanned<String>>,
@@ -113,9 +122,11 @@ pub struct Airframe {
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct Team {
+    /// The roster (this UAV included).
+    pub members: Members,
     pub bind: SocketAddr,
     pub peers: Vec<SocketAddr>,
-    /// MAVLink 2 signing of every team frame, both ways.
+    /// MAVLink 2 signing of every team frame, both ways; None only with `insecure = true`.
     pub signing: Option<LinkSigning>,
 }
 
@@ -153,6 +164,13 @@ pub struct DaemonConfig {
 }
 
 impl DaemonConfig {
+    /// The team's members: `[team] members`, or this UAV alone.
+    pub fn roster(&self) -> Members {
+        self.team
+            .as_ref()
+            .map_or(Members::one(self.system_id), |t| t.members)
+    }
+
     /// Reads `path`; `state_dir` (the `--state-dir` option) overrides the file's.
     pub fn load(path: &Path, state_dir: Option<&Path>) -> Result<DaemonConfig, ConfigError> {
         let file = path.display().to_string();
@@ -203,15 +221,72 @@ impl DaemonConfig {
         })?;
         let team = match &raw.team {
             None => None,
-            Some(t) => Some(Team {
-                bind: addr(&t.bind, "team bind")?,
-                peers: t
+            Some(t) => {
+                let members = match &t.members {
+                    Some(m) if !m.get_ref().contains(system_id) => {
+                        return Err(err(
+                            m.span().start,
+                            format!(
+                                "team members {} do not include this UAV's system_id {system_id}",
+                                m.get_ref()
+                            ),
+                        ));
+                    }
+                    Some(m) => *m.get_ref(),
+                    None => {
+                        return Err(err(
+                            t.bind.span().start,
+                            "[team] needs members: the team's system ids, like members = [1, 2, 3]"
+                                .into(),
+                        ));
+                    }
+                };
+                let peers: Vec<SocketAddr> = t
                     .peers
                     .iter()
                     .map(|p| addr(p, "team peer"))
-                    .collect::<Result<_, _>>()?,
-                signing: signing(&t.signing_key, &t.signing_link_id, "", file, &err)?,
-            }),
+                    .collect::<Result<_, _>>()?;
+                if peers.is_empty() && members.len() > 1 {
+                    return Err(err(
+                        t.bind.span().start,
+                        "[team] has teammates but no peers: list their team sockets, or one \
+                         broadcast or multicast address"
+                            .into(),
+                    ));
+                }
+                let signing = signing(&t.signing_key, &t.signing_link_id, "", file, &err)?;
+                match (&signing, &t.insecure) {
+                    (None, None) => {
+                        return Err(err(
+                            t.bind.span().start,
+                            "the team link is signed unless said otherwise: set signing_key \
+                             (`cotiming keygen team.key` makes one; every teammate uses the \
+                             same), or insecure = true for an unsigned link"
+                                .into(),
+                        ));
+                    }
+                    (None, Some(i)) if !*i.get_ref() => {
+                        return Err(err(
+                            i.span().start,
+                            "insecure = false needs a signing_key (`cotiming keygen team.key`)"
+                                .into(),
+                        ));
+                    }
+                    (Some(_), Some(i)) if *i.get_ref() => {
+                        return Err(err(
+                            i.span().start,
+                            "insecure = true and a signing_key: choose one".into(),
+                        ));
+                    }
+                    _ => {}
+                }
+                Some(Team {
+                    members,
+                    bind: addr(&t.bind, "team bind")?,
+                    peers,
+                    signing,
+                })
+            }
         };
         let airframe = match &raw.airframe {
             None => Airframe {

@@ -12,7 +12,7 @@
 //! effects come out in the order its causes happened.
 
 use cotiming_core::time::WallTime;
-use std::collections::{BTreeMap, VecDeque};
+use std::collections::VecDeque;
 use std::net::SocketAddr;
 
 use crate::daemon::COMPONENT;
@@ -30,7 +30,6 @@ use crate::daemon::planning::{Candidates, PlanningError};
 use crate::daemon::route::{self, Machine};
 use crate::daemon::texts::{self, Notices, Repeats};
 use cotiming_core::team::Dest;
-use cotiming_core::team::wire::bit;
 use cotiming_mav::dialect::cotiming::*;
 use cotiming_mav::frame::{self, Frame};
 use cotiming_mav::geodesy::LocalFrame;
@@ -104,8 +103,9 @@ pub struct Node {
     flight: Flight,
     peers: Vec<SocketAddr>,
     team_link: bool,
-    /// Where each teammate was last heard.
-    heard_at: BTreeMap<u8, SocketAddr>,
+    /// The team link is unsigned (`insecure = true`): said at start and every minute.
+    insecure: bool,
+    insecure_said: WallTime,
     ap_seq: u8,
     team_seq: u8,
     /// The latest wall time handed in.
@@ -132,21 +132,26 @@ pub struct Node {
     silence_said: WallTime,
 }
 
+/// How often an unsigned team link is said (wall s).
+pub const INSECURE_SAY_S: f64 = 60.0;
+
 impl Node {
     /// The daemon of `cfg` with its parameters (defaults and file applied) and the state file's
     /// mission, if one was in flight.
-    pub fn new(cfg: &DaemonConfig, params: CoopParams, resume: Option<Resume>) -> Node {
+    /// `incarnation` is this run's random number (it tells two daemons with one system id
+    /// apart on the team link).
+    pub fn new(
+        cfg: &DaemonConfig,
+        params: CoopParams,
+        resume: Option<Resume>,
+        incarnation: u32,
+    ) -> Node {
         let frame = LocalFrame::new(cfg.origin);
-        let teammates = params.get(crate::daemon::params::TEAM) as u32 & !bit(cfg.system_id);
-        if cfg.team.is_none() && teammates != 0 {
-            tracing::warn!(
-                "COOP_TEAM names teammates but {} has no [team] link: this UAV will agree alone",
-                cfg.file
-            );
-        }
         let flight = Flight::new(
             FlightConfig {
                 system_id: cfg.system_id,
+                roster: cfg.roster(),
+                incarnation,
                 airframe: cfg.airframe.clone(),
                 frame,
                 geojson: cfg.geojson.is_some(),
@@ -167,7 +172,8 @@ impl Node {
             flight,
             peers: cfg.team.as_ref().map_or(Vec::new(), |t| t.peers.clone()),
             team_link: cfg.team.is_some(),
-            heard_at: BTreeMap::new(),
+            insecure: cfg.team.as_ref().is_some_and(|t| t.signing.is_none()),
+            insecure_said: WallTime::NEG_INFINITY,
             ap_seq: 0,
             team_seq: 0,
             now: WallTime(0.0),
@@ -374,23 +380,31 @@ impl Node {
         Vec::new()
     }
 
-    /// A message for teammates: all of them, or one at the address it was last heard from.
+    /// A message for the team: to the configured peers (teammates' sockets, or a broadcast
+    /// or multicast address) only, never to an address learned from a frame.
     fn send_team(&mut self, dest: Dest, m: &MavMessage, fx: &mut Vec<Effect>) {
         if !self.team_link {
             return;
         }
-        let addrs = match dest {
-            Dest::All => self.peers.clone(),
-            Dest::Member(id) => match self.heard_at.get(&id) {
-                Some(a) => vec![*a],
-                None => self.peers.clone(),
-            },
-        };
+        let Dest::All = dest;
+        let addrs = self.peers.clone();
         if addrs.is_empty() {
             return;
         }
         let bytes = self.team_frame(m);
         fx.push(Effect::Team(addrs, bytes));
+    }
+
+    /// An unsigned team link is said at WARN at start and every [`INSECURE_SAY_S`].
+    fn say_insecure(&mut self, now: WallTime, fx: &mut Vec<Effect>) {
+        if !self.insecure || now - self.insecure_said < INSECURE_SAY_S {
+            return;
+        }
+        self.insecure_said = now;
+        let text =
+            "team link UNSIGNED (insecure = true): anyone who reaches it can forge team frames";
+        tracing::warn!("{text}");
+        self.say(MavSeverity::MAV_SEVERITY_WARNING, text, fx);
     }
 
     /// Something the ground station must hear about from before the link was up (a corrupt
@@ -637,9 +651,9 @@ impl Node {
         }
     }
 
-    /// A datagram from the team link, sent from `from` (kept: the address a teammate is
-    /// answered at, and, with the frame's signature bytes, what MAVLink 2 signing will check).
-    pub fn on_team(&mut self, now: WallTime, from: SocketAddr, datagram: &[u8]) -> Vec<Effect> {
+    /// A datagram from the team link, sent from `from` (which is never answered: replies go
+    /// to the configured peers; signing checks the frame's own bytes).
+    pub fn on_team(&mut self, now: WallTime, _from: SocketAddr, datagram: &[u8]) -> Vec<Effect> {
         self.now = now;
         let mut fx = Vec::new();
         for f in frame::frames(datagram) {
@@ -651,9 +665,6 @@ impl Node {
                         continue; // counted, and reported by `tick`
                     }
                     let Ok(msg) = frame.parse() else { continue };
-                    if frame.sysid != self.system_id {
-                        self.heard_at.insert(frame.sysid, from);
-                    }
                     let out = self.flight.on_team(now, frame.sysid, &msg);
                     self.carry(out, &mut fx);
                 }
@@ -681,6 +692,7 @@ impl Node {
     pub fn tick(&mut self, now: WallTime) -> Vec<Effect> {
         self.now = now;
         let mut fx = Vec::new();
+        self.say_insecure(now, &mut fx);
         let (beat, ev) = self.watch.tick(now);
         if beat {
             self.send_autopilot(&heartbeat::heartbeat(), &mut fx);

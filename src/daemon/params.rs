@@ -46,7 +46,7 @@ const fn spec(
 }
 
 /// Every parameter, in index order (PARAM_VALUE's param_index).
-pub const SPECS: [Spec; 15] = [
+pub const SPECS: [Spec; 14] = [
     spec(
         TIMING,
         "COOP_TIMING",
@@ -138,15 +138,6 @@ pub const SPECS: [Spec; 15] = [
         "turn-rate limit of planned paths (deg/s)",
     ),
     spec(
-        TEAM,
-        "COOP_TEAM",
-        0.0,
-        0.0,
-        16_777_215.0,
-        true,
-        "team members: bit i-1 set for system id i (1..24); 0 flies alone",
-    ),
-    spec(
         TS_MIN,
         "COOP_TS_MIN",
         0.0,
@@ -214,17 +205,30 @@ pub const C_FUEL: usize = 6;
 pub const V_MIN: usize = 7;
 pub const V_MAX: usize = 8;
 pub const TURN_RATE: usize = 9;
-pub const TEAM: usize = 10;
-pub const TS_MIN: usize = 11;
-pub const ACC_RAD: usize = 12;
-pub const END: usize = 13;
-pub const MARGIN: usize = 14;
+pub const TS_MIN: usize = 10;
+pub const ACC_RAD: usize = 11;
+pub const END: usize = 12;
+pub const MARGIN: usize = 13;
+
+/// Parameters there were, and what replaced them: refused in a PARAM_SET or the
+/// configuration's `[params]` with that said; skipped (and said) in a params file written
+/// before, so an old file still loads.
+pub const RETIRED: &[(&str, &str)] = &[(
+    "COOP_TEAM",
+    "the team's members are [team] members in the configuration (ids 1-250), no longer a \
+     24-bit parameter",
+)];
 
 /// Why a value was refused: said back to the GCS as STATUSTEXT.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ParamError {
     #[error("unknown parameter {0}")]
     Unknown(String),
+    #[error("{name} is retired: {why}")]
+    Retired {
+        name: &'static str,
+        why: &'static str,
+    },
     #[error("{name}: {value} is not a number")]
     NotFinite { name: &'static str, value: f32 },
     #[error("{name}: {value} is outside {min}..{max}")]
@@ -304,12 +308,6 @@ impl CoopParams {
         Ok(())
     }
 
-    /// Team members' system ids (ascending), this UAV's own included when set.
-    pub fn team(&self) -> Vec<u8> {
-        let mask = self.values[TEAM] as u32;
-        (1..=24u8).filter(|i| mask & (1 << (i - 1)) != 0).collect()
-    }
-
     /// The file form: one `NAME = value` line per parameter, exact (shortest round-trip
     /// decimal of the f32).
     pub fn to_file(&self) -> String {
@@ -342,6 +340,14 @@ impl CoopParams {
                 .trim()
                 .parse()
                 .map_err(|_| err(n + 1, format!("{} is not a number", value.trim())))?;
+            if let Some((_, why)) = RETIRED.iter().find(|(r, _)| *r == name.trim()) {
+                tracing::warn!(
+                    "{file}:{}: {} is retired and skipped: {why}",
+                    n + 1,
+                    name.trim()
+                );
+                continue;
+            }
             values.push((name.trim(), value));
             lines.push(n + 1);
         }
@@ -352,6 +358,9 @@ impl CoopParams {
 
 /// Checks `value` for parameter `name` on its own; its index.
 fn check(name: &str, value: f32) -> Result<usize, ParamError> {
+    if let Some((name, why)) = RETIRED.iter().find(|(r, _)| *r == name) {
+        return Err(ParamError::Retired { name, why });
+    }
     let i = CoopParams::index(name).ok_or_else(|| ParamError::Unknown(name.to_string()))?;
     let s = SPECS[i];
     let name = s.name;
@@ -420,11 +429,15 @@ mod tests {
     fn the_file_round_trips_exactly_and_reports_its_line() {
         let mut p = CoopParams::default();
         p.set("COOP_C_FUEL", 1.234_567e-4).unwrap();
-        p.set("COOP_TEAM", 7.0).unwrap();
         let mut q = CoopParams::default();
         q.apply_file(&p.to_file(), "x").unwrap();
         assert_eq!(p, q);
-        assert_eq!(q.team(), vec![1, 2, 3]);
+        // A file from before COOP_TEAM was retired still loads; setting it is refused.
+        q.apply_file(&format!("{}COOP_TEAM = 7\n", p.to_file()), "x")
+            .unwrap();
+        assert_eq!(p, q);
+        let e = q.set("COOP_TEAM", 7.0).unwrap_err();
+        assert!(e.to_string().contains("[team] members"), "{e}");
         let e = q
             .apply_file("# c\nCOOP_KAPPA = 0.2\nCOOP_K = nan\n", "f.params")
             .unwrap_err();

@@ -246,8 +246,8 @@ impl Ground {
     }
 
     /// Bit i-1 for every system id i of the team.
-    pub fn team_mask(&self) -> u32 {
-        (0..self.vehicles.len()).fold(0, |m, i| m | (1 << i))
+    pub fn team_mask(&self) -> [u8; 32] {
+        cotiming_core::team::Members::range(1, self.vehicles.len() as u8).bytes()
     }
 
     fn fail(&mut self, why: String) -> Vec<Effect> {

@@ -31,7 +31,7 @@ fn setups(n: u8) -> Vec<Setup> {
 struct Team {
     boot: f64,
     state: Vec<CoopState>,
-    view: u32,
+    view: [u8; 32],
     param_echo: f32,
     start_result: MavResult,
     starts: usize,
@@ -43,7 +43,7 @@ impl Team {
         Team {
             boot: 0.0,
             state: vec![CoopState::COOP_STATE_IDLE; n],
-            view: (1 << n) - 1,
+            view: cotiming_core::team::Members::range(1, n as u8).bytes(),
             param_echo: 0.0,
             start_result: MavResult::MAV_RESULT_ACCEPTED,
             starts: 0,
@@ -185,7 +185,7 @@ fn run(g: &mut Ground, team: &mut Team, from: f64, secs: f64) -> Vec<Effect> {
 fn prepares_starts_follows_and_ends() {
     let mut g = Ground::new(frame(), setups(3));
     let mut team = Team::new(3);
-    team.view = 0b011;
+    team.view = cotiming_core::team::Members::range(1, 2).bytes();
     run(&mut g, &mut team, 0.0, 2.0);
     assert!(g.vehicles.iter().all(Member::ready));
     assert_eq!(g.phase, Phase::Preparing, "UAV 3 is not heard by all yet");
@@ -199,7 +199,7 @@ fn prepares_starts_follows_and_ends() {
             ]
         );
     }
-    team.view = 0b111;
+    team.view = cotiming_core::team::Members::range(1, 3).bytes();
     run(&mut g, &mut team, 2.0, 0.2);
     assert!(matches!(g.phase, Phase::Flying(_)));
     assert_eq!(team.starts, 1);

@@ -176,6 +176,7 @@ pub fn daemon_config(
     autopilot_port: u16,
     team_ports: &[u16],
     monitor_port: u16,
+    key: &std::path::Path,
 ) -> Result<String, SetupError> {
     let bad = |e: String| SetupError::Other(format!("configs/team/uav{sysid}.toml: {e}"));
     let text = DAEMONS
@@ -208,6 +209,11 @@ pub fn daemon_config(
         .map(|p| s(format!("127.0.0.1:{p}")))
         .collect();
     team.insert("peers".into(), toml::Value::Array(peers));
+    let members: Vec<toml::Value> = (1..=team_ports.len() as i64)
+        .map(toml::Value::Integer)
+        .collect();
+    team.insert("members".into(), toml::Value::Array(members));
+    team.insert("signing_key".into(), s(key.display().to_string()));
     t.insert("team".into(), toml::Value::Table(team));
     toml::to_string(&t).map_err(|e| bad(e.to_string()))
 }
@@ -238,7 +244,10 @@ mod tests {
     /// the monitor among the peers.
     #[test]
     fn daemon_configs_load() {
-        let text = daemon_config(2, 20010, &[30001, 30002, 30003], 30099).unwrap();
+        let key = std::env::temp_dir().join(format!("cotiming-demo-key-{}", std::process::id()));
+        let _ = std::fs::remove_file(&key);
+        crate::keygen::keygen(&key).unwrap();
+        let text = daemon_config(2, 20010, &[30001, 30002, 30003], 30099, &key).unwrap();
         let c =
             DaemonConfig::parse(&text, "uav2.toml", Some(std::path::Path::new("/tmp/x"))).unwrap();
         assert_eq!(c.system_id, 2);
@@ -259,6 +268,6 @@ mod tests {
             c.tlog.as_deref(),
             Some(std::path::Path::new("/tmp/x/uav2.tlog"))
         );
-        assert!(daemon_config(4, 1, &[1, 2, 3], 4).is_err());
+        assert!(daemon_config(4, 1, &[1, 2, 3], 4, std::path::Path::new("/k")).is_err());
     }
 }

@@ -78,6 +78,9 @@ pub struct MissionReport {
     pub round: Option<u32>,
     pub ts_unix_s: Option<f64>,
     pub decision_cost: Option<f64>,
+    /// The decision recomputed from the functions heard on the team link equals every vote
+    /// heard on it (digest, Ts, cost): the agreement checked from the wire.
+    pub votes_match: Option<bool>,
     pub wall_s: f64,
     pub team_frames: u64,
     pub team_bytes: u64,
@@ -130,10 +133,8 @@ pub fn build(f: &Flown) -> Result<Built, FigureError> {
     let s1 = status(0).filter(|s| s.round > 0);
     let ts = s1.map(|s| s.ts_unix_usec as f64 * 1e-6);
     let (mission, round) = (s1.map(|s| s.team_mission), s1.map(|s| s.round));
-    let decision = mission
-        .zip(round)
-        .and_then(|k| f.link.decisions.get(&k))
-        .map(|(_, d)| d);
+    let checked = mission.zip(round).and_then(|(m, r)| f.link.decision(m, r));
+    let decision = checked.as_ref().map(|(d, _)| d);
     let mut uavs = Vec::new();
     for (i, v) in f.vehicles.iter().enumerate() {
         let s = v.status.as_ref();
@@ -202,12 +203,16 @@ pub fn build(f: &Flown) -> Result<Built, FigureError> {
     }
     let report = MissionReport {
         name: f.name.to_string(),
-        ok: f.failure.is_none() && !uavs.is_empty() && uavs.iter().all(|u| u.ok),
+        ok: f.failure.is_none()
+            && !uavs.is_empty()
+            && uavs.iter().all(|u| u.ok)
+            && checked.as_ref().is_none_or(|(_, m)| *m),
         failure: f.failure.clone(),
         team_mission: mission,
         round,
         ts_unix_s: ts,
-        decision_cost: decision.map(|d| f64::from(d.cost)),
+        decision_cost: decision.map(|d| d.cost),
+        votes_match: checked.as_ref().map(|(_, ok)| *ok),
         wall_s: f.wall_s,
         team_frames: uavs.iter().map(|u| u.team_frames).sum(),
         team_bytes: uavs.iter().map(|u| u.team_bytes).sum(),
@@ -226,7 +231,7 @@ fn draw(
     f: &Flown,
     ts: Option<f64>,
     round: Option<(u32, u32)>,
-    decision: Option<&cotiming_mav::dialect::cotiming::COOP_DECISION_DATA>,
+    decision: Option<&cotiming_core::cm::Decision>,
 ) -> Result<Vec<(&'static str, String)>, FigureError> {
     let offsets: Vec<Option<f64>> = f.vehicles.iter().map(unix_minus_boot).collect();
     // Time zero of the figures (unix s): the earliest plan start of the flown round.
@@ -288,12 +293,9 @@ fn draw(
         if let (Some(func), Some(ts), Some(s)) = (function, ts, s) {
             let t0 = func.t0_unix - t_ref;
             let arrival = s.arrival_unix_usec as f64 * 1e-6 - t_ref;
-            let rank = decision
-                .map(|d| (d.members & ((1u32 << (v.setup.sysid - 1)) - 1)).count_ones() as usize);
             let cost = decision
-                .zip(rank)
-                .and_then(|(d, k)| d.piece.get(k).copied())
-                .and_then(|p| func.pieces.get(usize::from(p)))
+                .and_then(|d| d.members.iter().find(|a| a.id == u32::from(v.setup.sysid)))
+                .and_then(|a| func.pieces.get(a.piece))
                 .map_or(f64::from(s.cost), |p| p.cost(arrival - t0));
             let w0 = ts - t_ref + func.delta;
             panels.push(CfPanel {
@@ -446,10 +448,15 @@ pub fn html(reports: &[(MissionReport, Vec<(&'static str, String)>)], header: &s
             body.push_str(&format!("<p class=bad>{}</p>\n", esc(w)));
         }
         body.push_str(&format!(
-            "<p>Team mission {}, round {}, team cost {}; flown in {:.1} s of wall time; the team link carried {} frames, {} bytes (as a peer hears them).</p>\n",
+            "<p>Team mission {}, round {}, team cost {} ({}); flown in {:.1} s of wall time; the team link carried {} frames, {} bytes (as a peer hears them).</p>\n",
             r.team_mission.map_or("-".into(), |m| m.to_string()),
             r.round.map_or("-".into(), |m| m.to_string()),
             opt(r.decision_cost, 4),
+            match r.votes_match {
+                Some(true) => "every vote heard is the decision recomputed from the wire",
+                Some(false) => "<span class=bad>a vote heard differs from the decision recomputed from the wire</span>",
+                None => "not recomputed: a function was not heard whole",
+            },
             r.wall_s,
             r.team_frames,
             r.team_bytes

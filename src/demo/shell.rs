@@ -386,12 +386,16 @@ async fn fly(
         .args(opts.wind.sitl_args());
     procs.spawn("cotiming-sitl", &mut cmd, &dir.join("sitl.log"))?;
     let vehicle_ports = sitl_ports(&ports_file, n, &mut procs)?;
+    // The team link is signed: a key of this run's own, in its directory.
+    let key = dir.join("team.key");
+    crate::keygen::keygen(&key).map_err(|e| DemoError::Setup(e.to_string()))?;
+    let key = std::path::absolute(&key).map_err(setup(format!("locating {}", key.display())))?;
     for (s, sock) in p.setups.iter().zip(&team) {
         let i = s.sysid;
         let state = dir.join(format!("uav{i}"));
         std::fs::create_dir_all(&state).map_err(setup(format!("creating {}", state.display())))?;
         let ap_port = vehicle_ports[usize::from(i) - 1];
-        let cfg = super::daemon_config(i, ap_port, &team_ports, monitor_port)
+        let cfg = super::daemon_config(i, ap_port, &team_ports, monitor_port, &key)
             .map_err(|e| DemoError::Setup(e.to_string()))?;
         let cfg_file = state.join(format!("uav{i}.toml"));
         write(&cfg_file, &cfg)?;

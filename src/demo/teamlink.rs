@@ -8,11 +8,10 @@
 use std::collections::BTreeMap;
 
 use cotiming_core::cf::Piece;
-use cotiming_mav::dialect::cotiming::{COOP_DECISION_DATA, COOP_FUNCTION_DATA, MavMessage};
+use cotiming_core::cm::Decision;
+use cotiming_core::team::wire::{self, Assembly, Vote};
+use cotiming_mav::dialect::cotiming::MavMessage;
 use cotiming_mav::frame::frames;
-
-/// Pieces per COOP_FUNCTION chunk (the message's arrays).
-const CHUNK: usize = 12;
 
 /// One sender's traffic.
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
@@ -34,13 +33,15 @@ pub struct Function {
 
 #[derive(Debug, Default)]
 pub struct TeamLink {
-    /// By sender system id.
+    /// By transmitting system id (a forwarder's frames count as its own).
     pub traffic: BTreeMap<u8, Traffic>,
     /// Frames that were not MAVLink of the dialect (counted, never fatal).
     pub unreadable: u64,
-    chunks: BTreeMap<(u32, u32, u8), BTreeMap<u8, COOP_FUNCTION_DATA>>,
-    /// The first decision heard for each (mission, round), with its sender.
-    pub decisions: BTreeMap<(u32, u32), (u8, COOP_DECISION_DATA)>,
+    /// Functions by (mission, round, sender), reassembled as the daemons do.
+    functions: BTreeMap<(u32, u32, u8), wire::Function>,
+    assemblies: BTreeMap<(u32, u32, u8), Assembly>,
+    /// The votes heard in heartbeats, by (mission, round), by voter.
+    pub votes: BTreeMap<(u32, u32), BTreeMap<u8, Vote>>,
 }
 
 impl TeamLink {
@@ -55,15 +56,38 @@ impl TeamLink {
             t.bytes += f.bytes.len() as u64;
             match f.parse() {
                 Ok(MavMessage::COOP_FUNCTION(c)) => {
-                    self.chunks
-                        .entry((c.team_mission, c.round, f.sysid))
-                        .or_default()
-                        .insert(c.chunk, c);
+                    let k = (c.team_mission, c.round, c.sender);
+                    if self.functions.contains_key(&k) {
+                        continue;
+                    }
+                    let done = match self.assemblies.get_mut(&k) {
+                        Some(a) => a.add(&c).ok().and_then(|_| a.function()),
+                        None => match Assembly::new(&c) {
+                            Ok(a) => {
+                                let f = a.function();
+                                self.assemblies.insert(k, a);
+                                f
+                            }
+                            Err(_) => None,
+                        },
+                    };
+                    if let Some(func) = done {
+                        self.assemblies.remove(&k);
+                        self.functions.insert(k, func);
+                    }
                 }
-                Ok(MavMessage::COOP_DECISION(d)) => {
-                    self.decisions
-                        .entry((d.team_mission, d.round))
-                        .or_insert((f.sysid, d));
+                Ok(MavMessage::COOP_PEER(p)) => {
+                    if let Some(v) = Vote::from_wire(
+                        p.vote_status,
+                        p.vote_digest,
+                        p.vote_ts_unix_usec,
+                        p.vote_cost,
+                    ) {
+                        self.votes
+                            .entry((p.team_mission, p.round))
+                            .or_default()
+                            .insert(f.sysid, v);
+                    }
                 }
                 Ok(_) => {}
                 Err(_) => self.unreadable += 1,
@@ -73,87 +97,113 @@ impl TeamLink {
 
     /// `sender`'s function of a round, if every chunk of it was heard.
     pub fn function(&self, mission: u32, round: u32, sender: u8) -> Option<Function> {
-        let cs = self.chunks.get(&(mission, round, sender))?;
-        let first = cs.values().next()?;
-        let count = usize::from(first.count);
-        let mut pieces = Vec::with_capacity(count);
-        for k in 0..first.chunks {
-            let c = cs.get(&k)?;
-            let here = count.saturating_sub(CHUNK * usize::from(k)).min(CHUNK);
-            pieces.extend((0..here).map(|j| Piece {
-                theta_min: f64::from(c.theta_min[j]),
-                theta_max: f64::from(c.theta_max[j]),
-                a: f64::from(c.a[j]),
-                b: f64::from(c.b[j]),
-            }));
-        }
+        let f = self.functions.get(&(mission, round, sender))?;
         Some(Function {
-            t0_unix: first.t0_unix_usec as f64 * 1e-6,
-            delta: f64::from(first.delta),
-            tau: f64::from(first.tau),
-            flags: first.flags.bits(),
-            pieces,
+            t0_unix: f.t0(),
+            delta: f64::from(f.delta),
+            tau: f64::from(f.tau),
+            flags: f.flags,
+            pieces: f.pieces_f64(),
         })
+    }
+
+    /// The round's decision computed here from the functions as heard (every member's of its
+    /// view, all with one view), with whether every vote heard on it is this decision, digest,
+    /// Ts and cost bit for bit: the team's agreement checked from the wire.
+    pub fn decision(&self, mission: u32, round: u32) -> Option<(Decision, bool)> {
+        let first = self
+            .functions
+            .range((mission, round, 0)..=(mission, round, u8::MAX))
+            .next()?
+            .1;
+        let view = first.view;
+        let fs: Vec<&wire::Function> = view
+            .iter()
+            .map(|id| self.functions.get(&(mission, round, id)))
+            .collect::<Option<Vec<_>>>()?;
+        if fs.iter().any(|f| f.view != view) {
+            return None;
+        }
+        let outcome = wire::decide(&fs);
+        let vote = Vote::of(wire::digest(mission, round, &view, &fs), &outcome);
+        let votes_match = self
+            .votes
+            .get(&(mission, round))
+            .is_some_and(|v| !v.is_empty() && v.values().all(|x| *x == vote));
+        outcome.ok().map(|d| (d, votes_match))
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use cotiming_mav::dialect::cotiming::CoopFunctionFlags;
     use cotiming_mav::frame::encode;
 
-    /// A 14-piece function in two chunks, sent out of order with a decision and a broken
-    /// frame: reassembled whole, traffic counted by sender, the broken frame only counted.
+    /// A 14-piece function in two chunks, sent out of order with a broken frame:
+    /// reassembled whole, traffic counted by sender, the broken frame only counted; the
+    /// decision computed from it matches the vote heard.
     #[test]
     fn functions_are_reassembled_and_traffic_counted() {
+        use cotiming_core::team::Members;
         let mut link = TeamLink::default();
-        let chunk = |k: u8| {
-            let mut c = COOP_FUNCTION_DATA {
-                t0_unix_usec: 1_700_000_000_500_000,
-                team_mission: 9,
-                round: 2,
-                delta: 40.0,
-                tau: 0.0,
-                count: 14,
-                chunk: k,
-                chunks: 2,
-                flags: CoopFunctionFlags::empty(),
-                ..Default::default()
-            };
-            for j in 0..12 {
-                let p = 12 * usize::from(k) + j;
-                c.theta_min[j] = 100.0 + p as f32;
-                c.theta_max[j] = 101.0 + p as f32;
-                c.a[j] = 0.5;
-                c.b[j] = p as f32;
-            }
-            encode(2, 191, k, &MavMessage::COOP_FUNCTION(c))
-        };
-        let (c0, c1) = (chunk(0), chunk(1));
+        let pieces: Vec<Piece> = (0..14)
+            .map(|p| Piece {
+                theta_min: 100.0 + p as f64,
+                theta_max: 101.0 + p as f64,
+                a: 0.5,
+                b: p as f64,
+            })
+            .collect();
+        let f = wire::Function::new(
+            2,
+            5,
+            9,
+            2,
+            Members::one(2),
+            1_700_000_000_500_000,
+            0,
+            40.0,
+            0.0,
+            0,
+            &pieces,
+        );
+        let c = f.chunks();
+        let (c0, c1) = (
+            encode(2, 191, 0, &MavMessage::COOP_FUNCTION(c[0].clone())),
+            encode(2, 191, 1, &MavMessage::COOP_FUNCTION(c[1].clone())),
+        );
         link.on_datagram(&c1);
         assert!(link.function(9, 2, 2).is_none(), "a chunk is missing");
-        let mut both = c0.clone();
-        let d = MavMessage::COOP_DECISION(COOP_DECISION_DATA {
+        let fs = [&f];
+        let outcome = wire::decide(&fs);
+        let vote = Vote::of(wire::digest(9, 2, &Members::one(2), &fs), &outcome);
+        let p = MavMessage::COOP_PEER(cotiming_mav::dialect::cotiming::COOP_PEER_DATA {
             team_mission: 9,
             round: 2,
+            vote_status: vote.status(),
+            vote_digest: vote.digest,
+            vote_ts_unix_usec: vote.ts_us,
+            vote_cost: f32::from_bits(vote.cost_bits),
             ..Default::default()
         });
-        both.extend(encode(3, 191, 0, &d));
+        let mut both = c0.clone();
+        both.extend(encode(3, 191, 0, &p));
         link.on_datagram(&both);
         let mut broken = c0.clone();
         let n = broken.len();
         broken[n - 1] ^= 0xff;
         link.on_datagram(&broken);
-        let f = link.function(9, 2, 2).unwrap();
-        assert_eq!(f.pieces.len(), 14);
-        assert_eq!(f.pieces[13].theta_min, 113.0);
-        assert_eq!(f.pieces[13].b, 13.0);
-        assert!((f.t0_unix - 1_700_000_000.5).abs() < 1e-6);
+        let g = link.function(9, 2, 2).unwrap();
+        assert_eq!(g.pieces.len(), 14);
+        assert_eq!(g.pieces[13].theta_min, 113.0);
+        assert_eq!(g.pieces[13].b, 13.0);
+        assert!((g.t0_unix - 1_700_000_000.5).abs() < 1e-6);
         assert_eq!(link.traffic[&2].frames, 2);
         assert_eq!(link.traffic[&2].bytes, (c0.len() + c1.len()) as u64);
         assert_eq!(link.traffic[&3].frames, 1);
-        assert_eq!(link.decisions[&(9, 2)].0, 3);
+        let (d, matches) = link.decision(9, 2).unwrap();
+        assert!(matches, "the vote heard is the decision");
+        assert_eq!(d, outcome.unwrap());
         assert_eq!(link.unreadable, 1);
     }
 }

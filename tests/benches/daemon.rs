@@ -161,7 +161,55 @@ fn team(c: &mut Criterion) {
     g.bench_function("agreement_3_members_10_pieces", |b| {
         b.iter(|| agree_offline(black_box(&o)))
     });
-    let f = Function::new(1, 1, 1, 7, o[0].1.t0_us, 0, 0.0, 0.0, 0, &o[0].1.pieces);
+    // The CM on a 100-member team of 10-piece functions, as every member runs it once all
+    // functions are in (issue target: under 5 ms).
+    let roster = cotiming_core::team::Members::range(1, 100);
+    let hundred: Vec<Function> = (1..=100u8)
+        .map(|id| {
+            let pieces: Vec<Piece> = (0..10)
+                .map(|k| {
+                    let lo = 300.0 + 7.0 * k as f64 + 0.7 * id as f64;
+                    Piece {
+                        theta_min: lo,
+                        theta_max: lo + 90.0,
+                        a: 0.02 + 0.003 * k as f64,
+                        b: 2.0e5 + 1.0e4 * k as f64,
+                    }
+                })
+                .collect();
+            Function::new(
+                id,
+                1,
+                1,
+                1,
+                roster,
+                1_800_000_000_000_000,
+                0,
+                0.0,
+                0.0,
+                0,
+                &pieces,
+            )
+        })
+        .collect();
+    let refs: Vec<&Function> = hundred.iter().collect();
+    assert!(cotiming_core::team::wire::decide(&refs).is_ok());
+    g.bench_function("cm_decision_100_members_10_pieces", |b| {
+        b.iter(|| cotiming_core::team::wire::decide(black_box(&refs)))
+    });
+    let f = Function::new(
+        1,
+        1,
+        1,
+        1,
+        cotiming_core::team::Members::range(1, 3),
+        o[0].1.t0_us,
+        0,
+        0.0,
+        0.0,
+        0,
+        &o[0].1.pieces,
+    );
     g.bench_function("function_10_pieces_through_the_wire", |b| {
         b.iter(|| {
             let mut asm: Option<Assembly> = None;
@@ -179,7 +227,7 @@ fn team(c: &mut Criterion) {
                     }
                 }
             }
-            asm.and_then(|a| a.function(1))
+            asm.and_then(|a| a.function())
         })
     });
     g.finish();

@@ -126,10 +126,10 @@ system_id = 1
 autopilot = "127.0.0.1:14560"
 origin = [40.2338, -111.6585, 1387.0]
 [team]
+members = [1, 2, 3]
+insecure = true
 bind = "127.0.0.1:14601"
 peers = ["127.0.0.1:14602", "127.0.0.1:14603"]
-[params]
-COOP_TEAM = 7.0
 "#;
 
 /// A fresh node per input, from a configuration parsed once per process: parsing the TOML
@@ -146,7 +146,7 @@ fn node() -> Node {
             Err(e) => panic!("{e}"),
         }
     });
-    Node::new(cfg, cfg.params, None)
+    Node::new(cfg, cfg.params, None, 1)
 }
 
 /// Plans what the node asks for (at most a few per input: planning is the slow part).
@@ -231,7 +231,7 @@ pub fn signed_links(data: &[u8]) {
         }
         cfg
     });
-    let mut n = Node::new(cfg, cfg.params, None);
+    let mut n = Node::new(cfg, cfg.params, None, 1);
     n.set_unix_epoch(EPOCH);
     let mut ours = Signing::new(key, 2, EPOCH);
     let mut theirs = Signing::new(Key::from_bytes([0xa5; 32]), 2, EPOCH);
@@ -341,7 +341,7 @@ fn sitl_vehicle() -> Option<cotiming_sitl::vehicle::Vehicle> {
 /// teammates 2 and 3 at member 1 (chunks, decisions, threats, peers), in any order.
 pub fn coordination_function(data: &[u8]) {
     use cotiming_core::team::{Event, Team};
-    let mut team = Team::new(1, 0b111);
+    let mut team = Team::new(1, cotiming_core::team::Members::range(1, 3), 1);
     team.set_ready(true);
     team.set_clock(VehicleTime(1.8e9), WallTime(0.0), 1.0);
     let coop = coop_ids();
@@ -363,7 +363,7 @@ pub fn coordination_function(data: &[u8]) {
         for e in out.drain(..) {
             if let Event::Agreed(a) = e {
                 // What the flight reads of an agreement must be there for every member.
-                for id in cotiming_core::team::wire::ids(a.members) {
+                for id in a.members.iter() {
                     assert!(a.assignment(id).is_some(), "member {id} unassigned");
                 }
             }

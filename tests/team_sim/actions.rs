@@ -180,7 +180,7 @@ impl Sim {
                 link_id: 1,
             });
             let cfg = &self.cfgs[i];
-            let mut node = Node::new(cfg, cfg.params, None);
+            let mut node = Node::new(cfg, cfg.params, None, 1000 + i as u32);
             node.set_unix_epoch(EPOCH_US as f64 * 1e-6);
             self.nodes[i] = Some(node);
             self.vehicles[i].set_signing_key(Some(cotiming_mav::signing::Key::from_bytes(key)));
@@ -238,7 +238,7 @@ impl Sim {
             let _ = p.apply_file(&self.params_files[i], "params");
         }
         let resume = cotiming::daemon::flight::resume::Resume::from_text(&self.state_files[i]);
-        let mut node = Node::new(cfg, p, resume);
+        let mut node = Node::new(cfg, p, resume, 2000 + i as u32 + 10 * self.steps as u32);
         node.set_unix_epoch(EPOCH_US as f64 * 1e-6);
         self.nodes[i] = Some(node);
     }
@@ -275,7 +275,7 @@ impl Sim {
                 });
             }
             let cfg = &self.cfgs[i];
-            let mut node = Node::new(cfg, cfg.params, None);
+            let mut node = Node::new(cfg, cfg.params, None, 1000 + i as u32);
             node.set_unix_epoch(EPOCH_US as f64 * 1e-6);
             self.nodes[i] = Some(node);
         }

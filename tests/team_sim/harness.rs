@@ -159,7 +159,7 @@ pub fn daemon_config(i: usize, n: usize, params: &[(&str, f64)]) -> DaemonConfig
         .map(|j| format!("\"{}\"", addr(j)))
         .collect();
     let mut text = format!(
-        "system_id = {}\nautopilot = \"127.0.0.1:{}\"\norigin = [{}, {}, {}]\n[team]\nbind = \"{}\"\npeers = [{}]\n[params]\n",
+        "system_id = {}\nautopilot = \"127.0.0.1:{}\"\norigin = [{}, {}, {}]\n[team]\nmembers = \"1-{n}\"\ninsecure = true\nbind = \"{}\"\npeers = [{}]\n[params]\n",
         i + 1,
         14_560 + 10 * i,
         ORIGIN[0],
@@ -263,7 +263,7 @@ impl Sim {
             let mut p: Vec<(&str, f64)> = common.to_vec();
             p.extend(params.get(i).cloned().unwrap_or_default());
             let cfg = daemon_config(i, n, &p);
-            let mut node = Node::new(&cfg, cfg.params, None);
+            let mut node = Node::new(&cfg, cfg.params, None, 1000 + i as u32);
             node.set_unix_epoch(EPOCH_US as f64 * 1e-6);
             nodes.push(Some(node));
             cfgs.push(cfg);
@@ -639,11 +639,10 @@ pub fn timing_params(sc: &Scenario) -> Vec<Vec<(&'static str, f64)>> {
         .collect()
 }
 
-/// What the default parameters need for a team of `n` (COOP_TEAM) and the paper's costs.
+/// What the default parameters need for the paper's costs (the team is the configuration's
+/// `[team] members`).
 pub fn common_params(sc: &Scenario) -> Vec<(&'static str, f64)> {
-    let n = sc.uavs.len();
     vec![
-        ("COOP_TEAM", ((1u32 << n) - 1) as f64),
         ("COOP_KAPPA", sc.planner.weights.kappa),
         ("COOP_K", sc.planner.k_paths as f64),
     ]

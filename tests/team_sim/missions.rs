@@ -5,7 +5,6 @@
 
 use cotiming_core::geom::V2;
 use cotiming_core::team::Agreement;
-use cotiming_core::team::wire::ids;
 use cotiming_mav::dialect::cotiming::MavCmd;
 
 use crate::harness::*;
@@ -64,7 +63,9 @@ pub fn wait_ready(sim: &mut Sim) {
             .iter()
             .flatten()
             .all(|n| n.flight().world().is_some())
-            && (0..3).all(|i| s.node(i).flight().team().view() == 0b111)
+            && (0..3).all(|i| {
+                s.node(i).flight().team().view() == cotiming_core::team::Members::range(1, 3)
+            })
     });
     assert!(synced, "not ready: {}", sim.texts());
 }
@@ -151,7 +152,7 @@ pub fn fly_to_the_end(
     );
     let a = same_agreement(sim);
     let mut errors = Vec::new();
-    for i in ids(a.members) {
+    for i in a.members.iter() {
         let k = i as usize - 1;
         let asg = a.assignment(i).expect("assigned");
         let lo = a.decision.ts + sc.timing.delta[k];
@@ -182,7 +183,7 @@ pub fn fly_to_the_end(
     }
     // At the arrival each asked for LOITER (COOP_END 0) and circles the target.
     sim.run_for(60.0);
-    for i in ids(a.members) {
+    for i in a.members.iter() {
         let v = &sim.vehicles[i as usize - 1];
         assert_eq!(
             v.mode(),

@@ -14,7 +14,11 @@ impl Team {
     fn lacking(&self) -> bool {
         self.r.entered
             && !self.r.done
-            && self.r.view.iter().any(|i| !self.r.functions.contains_key(&i))
+            && self
+                .r
+                .view
+                .iter()
+                .any(|i| !self.r.functions.contains_key(&i))
     }
 
     /// Members heard first hand now.
@@ -135,8 +139,11 @@ impl Team {
                 if z == me {
                     send = true;
                 } else if !direct.contains(z) {
-                    let forwarders: Vec<u8> =
-                        holders.intersection(direct).iter().take(FORWARDERS).collect();
+                    let forwarders: Vec<u8> = holders
+                        .intersection(direct)
+                        .iter()
+                        .take(FORWARDERS)
+                        .collect();
                     send |= forwarders.contains(&me) || direct.intersection(&holders).is_empty();
                 }
                 send |= now - since >= FALLBACK_S;

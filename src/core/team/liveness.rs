@@ -23,8 +23,13 @@ pub const MAX_BEAT_STEP: i32 = 40;
 impl Team {
     /// Alive: its heartbeat count moved within [`SILENCE_S`], or heard first hand.
     pub(super) fn alive(&self, now: WallTime, id: u8) -> bool {
-        self.beats.get(&id).is_some_and(|b| now - b.moved < SILENCE_S)
-            || self.peers.get(&id).is_some_and(|p| now - p.last < SILENCE_S)
+        self.beats
+            .get(&id)
+            .is_some_and(|b| now - b.moved < SILENCE_S)
+            || self
+                .peers
+                .get(&id)
+                .is_some_and(|p| now - p.last < SILENCE_S)
     }
 
     pub(super) fn duplicated(&self, now: WallTime, id: u8) -> bool {
@@ -83,12 +88,16 @@ impl Team {
     /// A first-hand COOP_PEER's incarnation: the one before again soon after a change is two
     /// daemons with one system id.
     pub(super) fn on_incarnation(&mut self, now: WallTime, id: u8, inc: u32, out: &mut Vec<Event>) {
-        let Some(p) = self.peers.get_mut(&id) else { return };
+        let Some(p) = self.peers.get_mut(&id) else {
+            return;
+        };
         if p.incarnation == inc {
             return;
         }
         let old = p.incarnation;
-        let alternating = p.before.is_some_and(|(b, t)| b == inc && now - t < SILENCE_S);
+        let alternating = p
+            .before
+            .is_some_and(|(b, t)| b == inc && now - t < SILENCE_S);
         p.before = Some((old, now));
         p.incarnation = inc;
         if old != 0 && alternating {

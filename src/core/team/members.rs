@@ -293,7 +293,14 @@ mod tests {
         assert_eq!(t.m.list(), "1-3");
         assert!(toml::from_str::<T>("m = [0]").is_err());
         assert!(toml::from_str::<T>("m = [300]").is_err());
-        assert_eq!(toml::to_string(&T { m: "4-5".parse().unwrap() }).unwrap().trim(), "m = [4, 5]");
+        assert_eq!(
+            toml::to_string(&T {
+                m: "4-5".parse().unwrap()
+            })
+            .unwrap()
+            .trim(),
+            "m = [4, 5]"
+        );
     }
 
     #[test]

@@ -459,11 +459,13 @@ impl Team {
         if self.mission != 0 && !self.arrived {
             return false;
         }
-        let m = next(if self.mission != 0 && after(self.mission, self.highest_mission) {
-            self.mission
-        } else {
-            self.highest_mission
-        });
+        let m = next(
+            if self.mission != 0 && after(self.mission, self.highest_mission) {
+                self.mission
+            } else {
+                self.highest_mission
+            },
+        );
         self.set_mission(m);
         self.joined = true;
         self.start_by = Some(now + START_WAIT_S);

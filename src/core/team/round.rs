@@ -250,7 +250,9 @@ impl Team {
     }
 
     fn settle(&mut self, r: &RoundState, out: &mut Vec<Event>) {
-        let Some((vote, outcome)) = &r.own else { return };
+        let Some((vote, outcome)) = &r.own else {
+            return;
+        };
         match outcome {
             Ok(d) => {
                 let functions: Vec<Function> = r
@@ -319,7 +321,11 @@ impl Team {
             self.commit_prev(out);
             return;
         }
-        if self.wanted.as_ref().is_some_and(|w| w.round == round && w.digest == digest) {
+        if self
+            .wanted
+            .as_ref()
+            .is_some_and(|w| w.round == round && w.digest == digest)
+        {
             return;
         }
         if now - self.other_said > STUCK_S {
@@ -363,7 +369,10 @@ impl Team {
         let Some(w) = &mut self.wanted else { return };
         let view = f.view;
         w.functions.insert(f.sender, f);
-        if !view.iter().all(|i| w.functions.get(&i).is_some_and(|g| g.view == view)) {
+        if !view
+            .iter()
+            .all(|i| w.functions.get(&i).is_some_and(|g| g.view == view))
+        {
             return;
         }
         let fs: Vec<&Function> = view.iter().filter_map(|i| w.functions.get(&i)).collect();
@@ -391,12 +400,22 @@ impl Team {
     }
 
     /// A teammate asks for the functions of an agreement: sent again if it is this member's.
-    pub(super) fn on_want(&mut self, now: WallTime, mission: u32, round: u32, digest: [u8; 16], out: &mut Vec<Event>) {
+    pub(super) fn on_want(
+        &mut self,
+        now: WallTime,
+        mission: u32,
+        round: u32,
+        digest: [u8; 16],
+        out: &mut Vec<Event>,
+    ) {
         let Some(a) = &self.agreed else { return };
         if (a.mission, a.round, a.digest) != (mission, round, digest) {
             return;
         }
-        let at = self.resent.entry((mission, round)).or_insert(WallTime::NEG_INFINITY);
+        let at = self
+            .resent
+            .entry((mission, round))
+            .or_insert(WallTime::NEG_INFINITY);
         if now - *at < RESEND_S {
             return;
         }

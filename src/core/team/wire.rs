@@ -418,7 +418,12 @@ impl Vote {
     }
 
     /// From a heartbeat's fields (None: no vote).
-    pub fn from_wire(status: CoopVoteStatus, digest: [u8; 16], ts_us: u64, cost: f32) -> Option<Vote> {
+    pub fn from_wire(
+        status: CoopVoteStatus,
+        digest: [u8; 16],
+        ts_us: u64,
+        cost: f32,
+    ) -> Option<Vote> {
         match status {
             CoopVoteStatus::COOP_VOTE_NONE => None,
             s => Some(Vote {
@@ -555,7 +560,19 @@ mod tests {
         let pieces: Vec<Piece> = (0..20)
             .map(|i| piece(100.0 + i as f64, 200.0, 0.1, 1.0))
             .collect();
-        let f = Function::new(2, 1, 1, 4, Members::range(1, 2), 5_000_000, 0, 0.0, 0.0, 0, &pieces);
+        let f = Function::new(
+            2,
+            1,
+            1,
+            4,
+            Members::range(1, 2),
+            5_000_000,
+            0,
+            0.0,
+            0.0,
+            0,
+            &pieces,
+        );
         let mut g = f.clone();
         g.round = 5;
         let mut asm = Assembly::new(&f.chunks()[0]).unwrap();

@@ -5,7 +5,7 @@
 //! messages for either link, planning jobs to run, texts for the ground station and files to
 //! write ([`Out`]).
 //!
-//! A mission is a team mission (a team of one when COOP_TEAM names no teammate): the daemon
+//! A mission is a team mission (a team of one when `[team] members` names no teammate): the daemon
 //! holds its course while the team agrees, plans the path it is assigned, flies it with the
 //! tracker, and takes part in a new round (re-plans from where it will be, publishes its new
 //! coordination function, flies the new decision) whenever the world, the parameters or the
@@ -43,7 +43,7 @@ use crate::daemon::params::{self, CoopParams};
 use crate::daemon::planning::world::{self, World};
 use crate::daemon::planning::{self, Candidates, Plan, PlanningError};
 use cotiming_core::geom::V2;
-use cotiming_core::team::{Dest, Team, wire::Circle};
+use cotiming_core::team::{Dest, Members, Team, wire::Circle};
 use cotiming_mav::dialect::cotiming::*;
 use cotiming_mav::frame::Frame;
 use cotiming_mav::geodesy::LocalFrame;
@@ -81,6 +81,10 @@ pub const WIND_MARGIN: f64 = 2.0;
 #[derive(Debug, Clone)]
 pub struct FlightConfig {
     pub system_id: u8,
+    /// The team's members (`[team] members`; this UAV alone without a team link).
+    pub roster: Members,
+    /// This run of the daemon, random: tells two daemons with one system id apart.
+    pub incarnation: u32,
     pub airframe: Airframe,
     pub frame: LocalFrame,
     /// Write the plan as GeoJSON at every plan.
@@ -154,7 +158,6 @@ impl Flight {
             airspeed_max: cfg.airframe.airspeed_max,
             ..TrackerConfig::default()
         };
-        let mask = params.get(params::TEAM) as u32;
         if let Some(r) = &resume {
             tracing::info!(
                 "state file: a mission was in flight (plan {}); resuming once the vehicle is heard",
@@ -163,7 +166,7 @@ impl Flight {
         }
         let idle = Phase::Idle { paused: false };
         Flight {
-            team: Team::new(cfg.system_id, mask),
+            team: Team::new(cfg.system_id, cfg.roster, cfg.incarnation),
             plan_id: resume.as_ref().map_or(0, |r| r.plan_id),
             phase: match resume {
                 Some(r) => Phase::Starting(Box::new(Starting {
@@ -308,12 +311,11 @@ impl Flight {
         )
     }
 
-    /// New parameters (one changed): COOP_TEAM changes the team; in a mission every other
-    /// change but COOP_TIMING (documentation) starts a new round.
+    /// New parameters (one changed): in a mission every change but COOP_TIMING
+    /// (documentation) starts a new round.
     pub fn on_params(&mut self, now: WallTime, p: CoopParams, changed: usize) -> Vec<Out> {
         let mut out = Vec::new();
         self.params = p;
-        self.team.set_members(p.get(params::TEAM) as u32);
         self.rebuild_world(&mut out);
         if self.in_mission() && changed != params::TIMING {
             self.new_round(now, &mut out);

@@ -5,6 +5,7 @@
 use crate::daemon::autopilot::stores::Stores;
 use crate::daemon::planning::Plan;
 use cotiming_core::geom::V2;
+use cotiming_core::team::Members;
 use cotiming_core::time::VehicleTime;
 
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -18,7 +19,7 @@ pub struct Resume {
     #[serde(default)]
     pub round: u32,
     #[serde(default)]
-    pub members: u32,
+    pub members: Members,
     pub t0: VehicleTime,
     pub ts: VehicleTime,
     pub speed: f64,

@@ -5,7 +5,7 @@
 
 use super::*;
 use cotiming_core::cf::Piece;
-use cotiming_core::team::{Agreement, Event, Offer, list};
+use cotiming_core::team::{Agreement, Event, Members, Offer};
 
 /// An aircraft further than this from where its plan has it (seconds of the plan's speed,
 /// along and across together) is off the plan: a re-plan starts from where it really is,
@@ -111,24 +111,18 @@ impl Flight {
                     round,
                     view,
                 } => {
-                    tracing::info!(
-                        "team mission {mission} round {round}: members {}",
-                        list(view)
-                    );
+                    tracing::info!("team mission {mission} round {round}: members {view}");
                     if !self.team.solo() {
-                        let missing = self.team.expected() & !view;
-                        let tail = if missing == 0 {
+                        let missing = self.team.roster().minus(&view);
+                        let tail = if missing.is_empty() {
                             String::new()
                         } else {
-                            format!(" (not {}: not heard or not ready)", list(missing))
+                            format!(" (not {missing}: not reachable, left out, or a shared id)")
                         };
                         self.say(
                             out,
                             MavSeverity::MAV_SEVERITY_INFO,
-                            format!(
-                                "team round {round}: agreeing with UAVs {}{tail}",
-                                list(view)
-                            ),
+                            format!("team round {round}: agreeing with UAVs {view}{tail}"),
                         );
                     }
                     self.status(out);
@@ -142,7 +136,7 @@ impl Flight {
                 } => self.on_failed(round, members, &error, out),
                 Event::Lost(id) => {
                     let text = format!(
-                        "team: UAV {id} lost (silent {:.1} s, or not ready)",
+                        "team: UAV {id} lost (unreachable {:.1} s, left out, or its id shared)",
                         cotiming_core::team::SILENCE_S
                     );
                     self.say(out, MavSeverity::MAV_SEVERITY_WARNING, text);
@@ -150,7 +144,7 @@ impl Flight {
                 Event::Back(id) => self.say(
                     out,
                     MavSeverity::MAV_SEVERITY_INFO,
-                    format!("team: UAV {id} heard, ready"),
+                    format!("team: UAV {id} counted again"),
                 ),
                 Event::Threats { from, circles } => self.on_threats(now, from, &circles, out),
                 Event::Note(s) => self.say(out, MavSeverity::MAV_SEVERITY_WARNING, s),
@@ -470,7 +464,7 @@ impl Flight {
             let text = format!(
                 "team round {} agreed (UAVs {}): Ts boot {:.1} s; UAV {me} arrives Ts{:+.1} s (boot {:.1} s)",
                 a.round,
-                list(a.members),
+                a.members,
                 boot(a.decision.ts),
                 mine.arrival - a.decision.ts,
                 boot(mine.arrival)
@@ -541,7 +535,7 @@ impl Flight {
     fn on_failed(
         &mut self,
         round: u32,
-        members: u32,
+        members: Members,
         error: &cotiming_core::cm::CmError,
         out: &mut Vec<Out>,
     ) {
@@ -549,7 +543,7 @@ impl Flight {
         let who = if self.team.solo() {
             String::new()
         } else {
-            format!("team round {round} (UAVs {}): ", list(members))
+            format!("team round {round} (UAVs {members}): ")
         };
         self.say(
             out,

@@ -214,7 +214,7 @@ impl Flight {
             replan_on_fix: false,
         });
         self.update_ready();
-        self.team.resume(r.team_mission, r.round);
+        self.team.resume(now, r.team_mission, r.round);
         match r.plan() {
             Ok(plan) => {
                 self.say(

@@ -11,7 +11,7 @@
 //! | `CT_ALONG`, `CT_CROSS` | along- and cross-track error (m) |
 //! | `CT_ERR` | arrival error (s), once arrived |
 //! | `CT_ROUND` | agreement round of the plan flown |
-//! | `CT_TEAM` | its members (bit i-1 for system id i) |
+//! | `CT_TEAM` | how many members it was agreed by |
 
 use super::*;
 
@@ -65,7 +65,7 @@ impl Flight {
             },
             team_mission: self.team.mission(),
             round_pending: self.team.round(),
-            view: self.team.view(),
+            view: self.team.view().bytes(),
             ..Default::default()
         };
         if let Some(f) = self.pilot.latest().filter(|f| !f.hold) {
@@ -83,7 +83,7 @@ impl Flight {
             m.path_index = p.piece.min(255) as u8;
             m.candidates = p.candidates.len().min(255) as u8;
             m.round = p.round;
-            m.members = p.members;
+            m.members = p.members.bytes();
         }
         let boot = |us: u64| {
             if us == 0 {
@@ -100,7 +100,7 @@ impl Flight {
             ("CT_CROSS", m.cross_track_error),
             ("CT_ERR", m.arrival_error),
             ("CT_ROUND", m.round as f32),
-            ("CT_TEAM", m.members as f32),
+            ("CT_TEAM", Members::from_bytes(m.members).len() as f32),
         ];
         self.send(out, MavMessage::COOP_STATUS(m));
         for (name, value) in named {

@@ -15,12 +15,21 @@ fn frame() -> LocalFrame {
 
 fn flight(params: &[(&str, f32)]) -> Flight {
     let mut p = CoopParams::default();
+    // "COOP_TEAM" here is the roster as the mask it once was (bit i-1 for id i).
+    let mut roster = Members::one(1);
     for (k, v) in params {
+        if *k == "COOP_TEAM" {
+            let m = *v as u32;
+            roster = (1..=32u8).filter(|i| m & (1 << (i - 1)) != 0).collect();
+            continue;
+        }
         p.set(k, *v).unwrap();
     }
     Flight::new(
         FlightConfig {
             system_id: 1,
+            roster,
+            incarnation: 1,
             airframe: Airframe {
                 airspeed_min: 15.0,
                 airspeed_max: 35.0,
@@ -208,7 +217,10 @@ fn a_solo_mission_plans_agrees_and_flies_from_the_lead_point() {
         plan.t0 - T0
     );
     assert!((plan.path.sample(0.0).pos - V2::new(25.0 * REPLAN_LEAD_S, 0.0)).norm() < 0.1);
-    assert_eq!((plan.mission, plan.round, plan.members), (1, 1, 1));
+    assert_eq!(
+        (plan.mission, plan.round, plan.members),
+        (1, 1, Members::one(1))
+    );
     // GUIDED, the altitude, then setpoints; the state file and the GeoJSON written.
     assert!(out.iter().any(|o| matches!(o, Out::Autopilot(MavMessage::COMMAND_LONG(c)) if c.command == MavCmd::MAV_CMD_DO_SET_MODE)));
     assert!(out.iter().any(|o| matches!(o, Out::Autopilot(MavMessage::COMMAND_INT(c)) if c.command == MavCmd::MAV_CMD_GUIDED_CHANGE_HEADING)));

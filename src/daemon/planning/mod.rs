@@ -20,7 +20,7 @@ use cotiming_core::cf::{CostWeights, Piece};
 use cotiming_core::cm::CmError;
 use cotiming_core::dts::{DtsError, Path};
 use cotiming_core::geom::{Rect, V2};
-use cotiming_core::team::{self, Offer};
+use cotiming_core::team::{self, Members, Offer};
 use cotiming_core::time::VehicleTime;
 use cotiming_core::wpp::{self, Candidate, Planner, SearchParams, Uav, WppError};
 
@@ -83,10 +83,10 @@ pub struct Plan {
     /// waypoints.
     pub waypoints: Vec<V2>,
     pub path: Path,
-    /// The team mission, round and members (bit i-1 for system id i) it was agreed in.
+    /// The team mission, round and members it was agreed in.
     pub mission: u32,
     pub round: u32,
-    pub members: u32,
+    pub members: Members,
 }
 
 /// The least and most airspeed (EAS, m/s) flying `path` at its ground speed takes in `wind`
@@ -286,7 +286,7 @@ pub fn smooth(
     ts: VehicleTime,
     cost: f64,
     keep_out: &[(V2, f64)],
-    agreed: (u32, u32, u32),
+    agreed: (u32, u32, Members),
 ) -> Result<Plan, PlanningError> {
     let cand = c
         .candidates
@@ -370,7 +370,7 @@ pub fn hold(at: &Measured, seconds: f64, turn_rate: f64) -> Result<Plan, DtsErro
         path,
         mission: 0,
         round: 0,
-        members: 0,
+        members: Members::EMPTY,
     })
 }
 
@@ -630,7 +630,7 @@ mod tests {
                 VehicleTime(0.0),
                 0.0,
                 &[],
-                (0, 0, 0)
+                (0, 0, Members::EMPTY)
             )
             .unwrap_err(),
             PlanningError::NoSuchPiece(99)

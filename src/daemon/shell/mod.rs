@@ -125,6 +125,9 @@ pub async fn run(
         (None, Some(_)) => return Err(DaemonError::NoTeam),
         (None, None) => None,
     };
+    if let (Some(t), Some(s)) = (&cfg.team, &team) {
+        open_to_the_team(s, &t.peers);
+    }
     // What was bound, as bound: an address given with port 0 gets one of the system's
     // choosing, which whoever started the daemon can read here.
     if let Some(a) = ap.local_addr() {
@@ -133,7 +136,7 @@ pub async fn run(
     if let Some(a) = team.as_ref().and_then(|s| s.local_addr().ok()) {
         tracing::info!("team link on udp {a}");
     }
-    let mut node = Node::new(&cfg, params, resume);
+    let mut node = Node::new(&cfg, params, resume, incarnation());
     for n in notices {
         node.notice(
             cotiming_mav::dialect::cotiming::MavSeverity::MAV_SEVERITY_ERROR,
@@ -273,6 +276,34 @@ impl Executor<'_> {
                         }
                     }
                 }
+            }
+        }
+    }
+}
+
+/// A random number for this run of the daemon (std's per-process random hash keys): it
+/// tells two daemons with one system id apart on the team link.
+fn incarnation() -> u32 {
+    use std::hash::{BuildHasher, Hasher};
+    let mut h = std::collections::hash_map::RandomState::new().build_hasher();
+    h.write_u32(std::process::id());
+    (h.finish() as u32).max(1)
+}
+
+/// The team socket reaches the whole team in one send where the peers say so: broadcast
+/// permitted (a peer like 192.168.1.255), multicast groups among the peers joined (their
+/// frames come back too; the team ignores its own).
+fn open_to_the_team(s: &UdpSocket, peers: &[SocketAddr]) {
+    if let Err(e) = s.set_broadcast(true) {
+        tracing::warn!("team link: cannot permit broadcast: {e}");
+    }
+    for p in peers {
+        if let std::net::IpAddr::V4(g) = p.ip()
+            && g.is_multicast()
+        {
+            match s.join_multicast_v4(g, std::net::Ipv4Addr::UNSPECIFIED) {
+                Ok(()) => tracing::info!("team link: joined multicast group {g}"),
+                Err(e) => tracing::warn!("team link: cannot join multicast group {g}: {e}"),
             }
         }
     }

@@ -17,9 +17,30 @@ fn started(n: usize, seed: u64) -> Sim {
 fn a_forged_counter_cannot_wrap_the_team() {
     let mut sim = started(3, 21);
     let (m, r) = (sim.teams[0].mission(), sim.teams[0].round());
-    for (mission, round) in [(m, u32::MAX), (m, r + MAX_STEP + 1), (u32::MAX, 1), (m.wrapping_add(5000), 1)] {
-        let f = Function::new(2, 1002, mission, round, Members::range(1, 3), 1_800_000_000_000_000, 0, 0.0, 0.0, 0,
-            &[Piece { theta_min: 200.0, theta_max: 240.0, a: 0.05, b: 3e4 }]);
+    for (mission, round) in [
+        (m, u32::MAX),
+        (m, r + MAX_STEP + 1),
+        (u32::MAX, 1),
+        (m.wrapping_add(5000), 1),
+    ] {
+        let f = Function::new(
+            2,
+            1002,
+            mission,
+            round,
+            Members::range(1, 3),
+            1_800_000_000_000_000,
+            0,
+            0.0,
+            0.0,
+            0,
+            &[Piece {
+                theta_min: 200.0,
+                theta_max: 240.0,
+                a: 0.05,
+                b: 3e4,
+            }],
+        );
         for c in f.chunks() {
             sim.inject.push((sim.t, 0, 3, MavMessage::COOP_FUNCTION(c)));
         }
@@ -33,7 +54,11 @@ fn a_forged_counter_cannot_wrap_the_team() {
         sim.inject.push((sim.t, 0, 2, p));
     }
     sim.run_until(sim.t + 0.5);
-    assert_eq!((sim.teams[0].mission(), sim.teams[0].round()), (m, r), "not followed");
+    assert_eq!(
+        (sim.teams[0].mission(), sim.teams[0].round()),
+        (m, r),
+        "not followed"
+    );
     let mut ev = Vec::new();
     sim.teams[1].new_round(WallTime(sim.t), &mut ev);
     sim.handle(1, ev);
@@ -72,8 +97,10 @@ fn a_ghost_does_not_block_agreement() {
         heard[3] = count;
         count = count.wrapping_add(4).max(1);
         for to in 0..n {
-            sim.inject.push((at, to, 4, peer(0, 0, CoopPeerState::COOP_PEER_READY, 4444)));
-            sim.inject.push((at, to, 4, MavMessage::COOP_REACH(COOP_REACH_DATA { heard })));
+            sim.inject
+                .push((at, to, 4, peer(0, 0, CoopPeerState::COOP_PEER_READY, 4444)));
+            sim.inject
+                .push((at, to, 4, MavMessage::COOP_REACH(COOP_REACH_DATA { heard })));
         }
     }
     sim.run_until(1.0);
@@ -105,7 +132,11 @@ fn an_own_bad_function_is_not_published() {
         let a = sim.common().unwrap();
         assert!(a.function(2).unwrap().abstains());
         assert_eq!(a.decision.members.len(), 2);
-        assert!(sim.notes[1].iter().any(|n| n.contains("own coordination function")));
+        assert!(
+            sim.notes[1]
+                .iter()
+                .any(|n| n.contains("own coordination function"))
+        );
     }
 }
 
@@ -126,7 +157,9 @@ fn duplicate_ids_are_said_by_every_member() {
     sim.run_until(6.0);
     for i in [0usize, 2] {
         assert!(
-            sim.notes[i].iter().any(|s| s.contains("two daemons use system id 2")),
+            sim.notes[i]
+                .iter()
+                .any(|s| s.contains("two daemons use system id 2")),
             "member {} said it: {:?}",
             i + 1,
             sim.notes[i]
@@ -134,7 +167,11 @@ fn duplicate_ids_are_said_by_every_member() {
         let a = sim.agreed[i].last().expect("agreed without id 2");
         assert_eq!(a.members, "1,3".parse().unwrap());
     }
-    assert!(sim.notes[1].iter().any(|s| s.contains("uses this UAV's system id")));
+    assert!(
+        sim.notes[1]
+            .iter()
+            .any(|s| s.contains("uses this UAV's system id"))
+    );
     sim.down[3] = true;
     sim.until_agreed(8.0).expect("whole again");
     assert_eq!(sim.agreed[0].last().unwrap().members, Members::range(1, 3));
@@ -151,10 +188,18 @@ fn a_flood_is_answered_at_the_heartbeat_rate() {
     let digest = sim.teams[0].agreed().unwrap().digest;
     for k in 0..10_000 {
         let at = t0 + k as f64 * 1e-4;
-        sim.inject.push((at, 0, 2, peer(m, r, CoopPeerState::COOP_PEER_ACTIVE, 1002)));
-        sim.inject.push((at, 0, 2, MavMessage::COOP_WANT(cotiming_mav::dialect::cotiming::COOP_WANT_DATA {
-            team_mission: m, round: r, digest,
-        })));
+        sim.inject
+            .push((at, 0, 2, peer(m, r, CoopPeerState::COOP_PEER_ACTIVE, 1002)));
+        sim.inject.push((
+            at,
+            0,
+            2,
+            MavMessage::COOP_WANT(cotiming_mav::dialect::cotiming::COOP_WANT_DATA {
+                team_mission: m,
+                round: r,
+                digest,
+            }),
+        ));
     }
     sim.run_until(t0 + 1.0);
     let sent = sim.net.sent[0] - sent0;
@@ -179,7 +224,10 @@ fn teammates_clocks_that_disagree_are_said() {
     let mut ev = Vec::new();
     a.receive(WallTime(0.0), 2, &p, &mut ev);
     a.receive(WallTime(0.1), 2, &p, &mut ev);
-    let said = ev.iter().filter(|e| matches!(e, Event::Note(s) if s.contains("clock is 10.0 s ahead"))).count();
+    let said = ev
+        .iter()
+        .filter(|e| matches!(e, Event::Note(s) if s.contains("clock is 10.0 s ahead")))
+        .count();
     assert_eq!(said, 1);
 }
 
@@ -189,11 +237,19 @@ fn strangers_are_ignored() {
     let mut sim = started(3, 27);
     let (m, r) = (sim.teams[0].mission(), sim.teams[0].round());
     for k in 0..50 {
-        sim.inject.push((sim.t + 0.01 * k as f64, 0, 77, peer(m + 1, r, CoopPeerState::COOP_PEER_ACTIVE, 77)));
+        sim.inject.push((
+            sim.t + 0.01 * k as f64,
+            0,
+            77,
+            peer(m + 1, r, CoopPeerState::COOP_PEER_ACTIVE, 77),
+        ));
     }
     sim.run_until(sim.t + 1.0);
     assert_eq!((sim.teams[0].mission(), sim.teams[0].round()), (m, r));
-    assert_eq!(sim.notes[0].iter().filter(|s| s.contains("UAV 77")).count(), 1);
+    assert_eq!(
+        sim.notes[0].iter().filter(|s| s.contains("UAV 77")).count(),
+        1
+    );
 }
 
 /// A stream of threat reports is announced (and forwarded) once each, in bounded memory.
@@ -203,12 +259,32 @@ fn threat_reports_are_flooded_once_each_in_bounded_memory() {
     let mut announced = 0;
     let mut forwarded = 0;
     for report in 1..=3000u32 {
-        let c = wire::threat_chunks(2, 1, report, &[Circle { lat_e7: 1, lon_e7: 2, radius: 30.0 }]);
+        let c = wire::threat_chunks(
+            2,
+            1,
+            report,
+            &[Circle {
+                lat_e7: 1,
+                lon_e7: 2,
+                radius: 30.0,
+            }],
+        );
         for _ in 0..2 {
             let mut ev = Vec::new();
-            a.receive(WallTime(report as f64 * 0.01), 3, &MavMessage::COOP_THREAT(c[0].clone()), &mut ev);
-            announced += ev.iter().filter(|e| matches!(e, Event::Threats { from: 2, .. })).count();
-            forwarded += ev.iter().filter(|e| matches!(e, Event::Send(_, MavMessage::COOP_THREAT(_)))).count();
+            a.receive(
+                WallTime(report as f64 * 0.01),
+                3,
+                &MavMessage::COOP_THREAT(c[0].clone()),
+                &mut ev,
+            );
+            announced += ev
+                .iter()
+                .filter(|e| matches!(e, Event::Threats { from: 2, .. }))
+                .count();
+            forwarded += ev
+                .iter()
+                .filter(|e| matches!(e, Event::Send(_, MavMessage::COOP_THREAT(_))))
+                .count();
         }
     }
     assert_eq!((announced, forwarded), (3000, 3000));

@@ -206,12 +206,8 @@ impl Sim {
             self.teams[i].publish(WallTime(t), m, r, &offer, &mut ev);
             self.handle(i, ev);
         }
-        let inject: Vec<(f64, usize, u8, MavMessage)> = self
-            .inject
-            .iter()
-            .filter(|x| x.0 <= t)
-            .cloned()
-            .collect();
+        let inject: Vec<(f64, usize, u8, MavMessage)> =
+            self.inject.iter().filter(|x| x.0 <= t).cloned().collect();
         self.inject.retain(|x| x.0 > t);
         for (_, to, from, msg) in inject {
             let mut ev = Vec::new();
@@ -257,7 +253,8 @@ impl Sim {
         let t0 = self.t;
         while self.t < t0 + limit {
             self.step(0.01);
-            let all = (0..self.teams.len()).all(|i| self.down[i] || self.agreed[i].len() > before[i]);
+            let all =
+                (0..self.teams.len()).all(|i| self.down[i] || self.agreed[i].len() > before[i]);
             if all && self.same_last() {
                 return Some(self.t - t0);
             }
@@ -478,12 +475,21 @@ fn a_member_that_never_publishes_is_left_out() {
     sim.run_until(1.0);
     sim.start(0);
     sim.run_until(1.0 + FUNCTION_WAIT_S - 0.2);
-    assert!(sim.agreed.iter().all(|a| a.is_empty()), "no decision from an incomplete set");
+    assert!(
+        sim.agreed.iter().all(|a| a.is_empty()),
+        "no decision from an incomplete set"
+    );
     sim.run_until(1.0 + FUNCTION_WAIT_S + 2.0);
     for i in 0..2 {
         let a = sim.agreed[i].last().expect("agreed without UAV 3");
         assert_eq!(a.members, Members::range(1, 2));
-        assert!(sim.notes[i].iter().any(|n| n.contains("no function from UAV 3")), "{:?}", sim.notes[i]);
+        assert!(
+            sim.notes[i]
+                .iter()
+                .any(|n| n.contains("no function from UAV 3")),
+            "{:?}",
+            sim.notes[i]
+        );
     }
     sim.check_complete().unwrap();
 }
@@ -560,30 +566,60 @@ fn a_start_waits_briefly_for_teammates_not_ready_yet() {
     let mut a = Team::new(1, two, 1);
     a.set_ready(true);
     let mut ev = Vec::new();
-    a.receive(WallTime(0.0), 2, &peer(0, 0, CoopPeerState::COOP_PEER_NOT_READY, 2), &mut ev);
+    a.receive(
+        WallTime(0.0),
+        2,
+        &peer(0, 0, CoopPeerState::COOP_PEER_NOT_READY, 2),
+        &mut ev,
+    );
     let mut ev = Vec::new();
     a.start_mission(WallTime(0.0), &mut ev);
     assert!(!ev.iter().any(|e| matches!(e, Event::NeedFunction { .. })));
     let mut ev = Vec::new();
-    a.receive(WallTime(0.5), 2, &peer(0, 0, CoopPeerState::COOP_PEER_READY, 2), &mut ev);
+    a.receive(
+        WallTime(0.5),
+        2,
+        &peer(0, 0, CoopPeerState::COOP_PEER_READY, 2),
+        &mut ev,
+    );
     a.tick(WallTime(0.5), &mut ev);
-    assert!(ev.contains(&Event::Round {
-        mission: 1,
-        round: 1,
-        view: two
-    }), "{ev:?}");
+    assert!(
+        ev.contains(&Event::Round {
+            mission: 1,
+            round: 1,
+            view: two
+        }),
+        "{ev:?}"
+    );
     // Never ready: the round begins at the deadline (it abstains in it).
     let mut b = Team::new(1, two, 1);
     b.set_ready(true);
-    b.receive(WallTime(0.0), 2, &peer(0, 0, CoopPeerState::COOP_PEER_NOT_READY, 2), &mut Vec::new());
+    b.receive(
+        WallTime(0.0),
+        2,
+        &peer(0, 0, CoopPeerState::COOP_PEER_NOT_READY, 2),
+        &mut Vec::new(),
+    );
     b.start_mission(WallTime(0.0), &mut Vec::new());
     let mut ev = Vec::new();
-    b.receive(WallTime(1.0), 2, &peer(0, 0, CoopPeerState::COOP_PEER_NOT_READY, 2), &mut ev);
+    b.receive(
+        WallTime(1.0),
+        2,
+        &peer(0, 0, CoopPeerState::COOP_PEER_NOT_READY, 2),
+        &mut ev,
+    );
     b.tick(WallTime(1.9), &mut ev);
     assert!(!ev.iter().any(|e| matches!(e, Event::Round { .. })));
     let mut ev = Vec::new();
     b.tick(WallTime(START_WAIT_S + 0.01), &mut ev);
-    assert!(ev.iter().any(|e| matches!(e, Event::Round { mission: 1, round: 1, .. })));
+    assert!(ev.iter().any(|e| matches!(
+        e,
+        Event::Round {
+            mission: 1,
+            round: 1,
+            ..
+        }
+    )));
 }
 
 /// A member not ready abstains; the others agree without it, and when it becomes ready it

@@ -90,7 +90,9 @@ fn an_unreachable_member_is_dropped_by_all_and_readmitted() {
         cut(&mut sim, j, 4);
     }
     sim.down[4] = true;
-    let t = sim.until_agreed(SILENCE_S + 3.0).expect("re-agreed without UAV 5");
+    let t = sim
+        .until_agreed(SILENCE_S + 3.0)
+        .expect("re-agreed without UAV 5");
     assert!(t < SILENCE_S + 2.0, "{t}");
     let a = sim.common().unwrap();
     assert!(!a.members.contains(5) && a.members.len() == n - 1);
@@ -122,7 +124,11 @@ fn a_lost_commit_then_an_infeasible_round_leaves_one_ts() {
     sim.run_until(sim.t + 0.6);
     let second = sim.agreed[0].last().unwrap().clone();
     assert!(after(second.round, first.round));
-    assert_eq!(sim.agreed[2].last().unwrap().round, first.round, "3 missed the commit");
+    assert_eq!(
+        sim.agreed[2].last().unwrap().round,
+        first.round,
+        "3 missed the commit"
+    );
     // Round 3 at everyone is infeasible (ts_min beyond every window).
     sim.net.cut.clear();
     for o in &mut sim.offers {
@@ -133,7 +139,11 @@ fn a_lost_commit_then_an_infeasible_round_leaves_one_ts() {
     sim.handle(0, ev);
     sim.run_until(sim.t + 2.0);
     for i in 0..n {
-        assert!(!sim.failed[i].is_empty(), "member {} saw the infeasible round", i + 1);
+        assert!(
+            !sim.failed[i].is_empty(),
+            "member {} saw the infeasible round",
+            i + 1
+        );
         let a = sim.agreed[i].last().unwrap();
         assert_eq!(
             (a.round, a.digest, a.decision.ts.to_bits()),

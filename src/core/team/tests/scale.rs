@@ -50,7 +50,10 @@ fn dropouts(n: usize, loss: f64, seed: u64, minutes: f64) -> (f64, f64) {
         }
         without += bad as usize;
     }
-    (drops as f64 / minutes / n as f64, without as f64 / steps as f64)
+    (
+        drops as f64 / minutes / n as f64,
+        without as f64 / steps as f64,
+    )
 }
 
 fn pct(v: &mut [f64], p: f64) -> f64 {
@@ -62,7 +65,10 @@ fn pct(v: &mut [f64], p: f64) -> f64 {
 fn a_hundred_members_lossless_agree_within_two_seconds_with_o_n_traffic() {
     let r = run(100, 0.0, 1);
     let t = r.time.expect("agreed");
-    eprintln!("100 members lossless: {t:.2} s, {:.1} frames, {:.0} B per member", r.frames, r.bytes);
+    eprintln!(
+        "100 members lossless: {t:.2} s, {:.1} frames, {:.0} B per member",
+        r.frames, r.bytes
+    );
     assert!(t <= 2.0, "{t}");
     // O(N) with broadcast: a handful of frames per member, not N acknowledgements each.
     assert!(r.frames < 40.0, "{} frames per member", r.frames);
@@ -77,7 +83,10 @@ fn fifty_members_at_30_percent_loss() {
     eprintln!("50 members, 30% loss: median {med:.2} s, p90 {p90:.2} s");
     assert!(med <= 2.0 && p90 <= 5.0, "median {med}, p90 {p90}");
     let (drops, without) = dropouts(50, 0.3, 7, 0.5);
-    eprintln!("50 members, 30% loss: {drops:.3} false drop-outs a minute, {:.2}% without agreement", 100.0 * without);
+    eprintln!(
+        "50 members, 30% loss: {drops:.3} false drop-outs a minute, {:.2}% without agreement",
+        100.0 * without
+    );
     assert!(drops < 0.1, "{drops}");
     assert!(without < 0.01, "{without}");
 }
@@ -85,7 +94,9 @@ fn fifty_members_at_30_percent_loss() {
 #[test]
 #[ignore = "the note's table: minutes of simulation"]
 fn table() {
-    eprintln!("| N | loss | median s | p90 s | worst s | frames/member | bytes/member | false drop-outs/min |");
+    eprintln!(
+        "| N | loss | median s | p90 s | worst s | frames/member | bytes/member | false drop-outs/min |"
+    );
     eprintln!("|---|---|---|---|---|---|---|---|");
     for n in [3usize, 10, 25, 50, 100] {
         for loss in [0.0, 0.1, 0.3] {
@@ -102,7 +113,11 @@ fn table() {
                 pct(&mut t, 0.5),
                 pct(&mut t, 0.9),
                 worst,
-                if failed > 0 { format!(" ({failed} of 20 not in 20 s)") } else { String::new() },
+                if failed > 0 {
+                    format!(" ({failed} of 20 not in 20 s)")
+                } else {
+                    String::new()
+                },
             );
         }
     }
