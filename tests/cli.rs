@@ -360,9 +360,57 @@ fn a_demo_whose_simulator_cannot_start_exits_2_saying_why() {
 
 /// `--team-socket-fd` takes only an open, bound UDP socket; anything else stops the daemon
 /// at start (exit 2) with the reason.
+/// `configs/team/uav<i>.toml` in a directory of its own with a team key made by
+/// `cotiming keygen` (the bundled configuration names `team.key` beside it, which a clone
+/// does not have: the README's first step makes it).
+fn bundled_team_config(i: u8) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("cotiming-cli-team-{}-{i}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let cfg = dir.join(format!("uav{i}.toml"));
+    std::fs::copy(root().join(format!("configs/team/uav{i}.toml")), &cfg).unwrap();
+    let out = bin()
+        .arg("keygen")
+        .arg(dir.join("team.key"))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    cfg
+}
+
+/// `cotiming keygen FILE` writes a key the daemon reads (mode 600) and never overwrites one:
+/// exit 2 saying so, the file unchanged.
+#[test]
+fn keygen_writes_a_key_once() {
+    let cfg = bundled_team_config(2);
+    let key = cfg.with_file_name("team.key");
+    let before = std::fs::read(&key).unwrap();
+    assert_eq!(before.len(), 65, "64 hex digits and a newline");
+    let out = bin().arg("keygen").arg(&key).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("not overwritten"));
+    assert_eq!(std::fs::read(&key).unwrap(), before);
+    // Without the key the bundled configuration stops the daemon saying how to make one.
+    std::fs::remove_file(&key).unwrap();
+    let out = bin()
+        .args(["daemon", "--config"])
+        .arg(&cfg)
+        .arg("--state-dir")
+        .arg(std::env::temp_dir())
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("cannot read the signing key"), "{err}");
+}
+
 #[test]
 fn a_bad_team_socket_fd_stops_the_daemon_with_the_reason() {
-    let cfg = root().join("configs/team/uav1.toml");
+    let cfg = bundled_team_config(1);
     for (fd, why) in [
         ("1", "standard input, output or error"),
         ("250", "not open"),

@@ -80,7 +80,7 @@ fn a_signed_team_rejects_forged_and_replayed_frames_and_flies_on() {
         .take()
         .unwrap_or_default()
         .into_iter()
-        .filter(|(_, from, to, _)| (*from, *to) == (1, 0))
+        .filter(|(t, from, to, _)| (*from, *to) == (1, 0) && *t < t_attack - 0.1)
         .map(|(_, _, _, b)| b)
         .collect();
     assert!(captured.len() > 100, "{} frames captured", captured.len());

@@ -148,6 +148,31 @@ class Sitl:
         return False
 
 
+def members_bytes(ids):
+    """A set of system ids as the dialect's uint8_t[32] member sets carry it (bit id % 8 of
+    byte id / 8), as a list of 32 ints, which is how pymavlink decodes it."""
+    b = [0] * 32
+    for i in ids:
+        b[i // 8] |= 1 << (i % 8)
+    return b
+
+
+def team_key(directory):
+    """A team signing key made by `cotiming keygen` in `directory`: its absolute path."""
+    path = os.path.abspath(os.path.join(directory, "team.key"))
+    if not os.path.exists(path):
+        subprocess.run([COTIMING, "keygen", path], check=True, capture_output=True)
+    return path
+
+
+def team_config(key, members, bind, peers):
+    """The `[team]` table of a daemon: signed with `key` (None: insecure = true)."""
+    lines = ["[team]", "members = [%s]" % ", ".join(str(m) for m in members),
+             'bind = "%s"' % bind, "peers = [%s]" % ", ".join('"%s"' % p for p in peers)]
+    lines.append('signing_key = "%s"' % key if key else "insecure = true")
+    return "\n".join(lines) + "\n"
+
+
 class Daemon:
     """A running `cotiming daemon` for vehicle `sysid` of a Sitl, with its files in `workdir`
     (kept across restarts, as on a companion computer); use as a context manager."""

@@ -23,7 +23,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 from sitl_harness import ROOT, Daemon, Sitl, connect, items, set_param, start_mission, upload, wait_for  # noqa: E402
 import test_team  # noqa: E402
-from test_team import TEAM, Watch, free_udp_port, geo, mav, settled  # noqa: E402
+from test_team import ALL, TEAM, Watch, free_udp_port, geo, mav, settled  # noqa: E402
 
 # The two targets (north, east m): the paper's, and the south-west of the field.
 TARGETS = [(4600.0, 4300.0), (500.0, 1000.0)]
@@ -92,9 +92,9 @@ def main():
         for i in range(1, 4):
             peers = ", ".join('"127.0.0.1:%d"' % ports[j - 1] for j in range(1, 4) if j != i)
             extra = ('tlog_max_mb = %r\nlog_file = "uav%d.log"\nlog_max_mb = %r\nrotate_keep = %d\n'
-                     '[team]\nbind = "127.0.0.1:%d"\npeers = [%s]\n'
+                     '[team]\nmembers = [1, 2, 3]\ninsecure = true\nbind = "127.0.0.1:%d"\npeers = [%s]\n'
                      % (TLOG_MAX_MB, i, LOG_MAX_MB, KEEP, ports[i - 1], peers))
-            params = {"COOP_TEAM": 7.0, "COOP_V_MIN": 20.0, "COOP_V_MAX": 28.0, "COOP_TURN_RATE": 10.0}
+            params = {"COOP_V_MIN": 20.0, "COOP_V_MAX": 28.0, "COOP_TURN_RATE": 10.0}
             daemons.append(Daemon(sitl, sysid=i, params=params, extra_config=extra).start())
         gcs = [connect(sitl.port(i)) for i in range(1, 4)]
         # At once LOITER where they are: at this speedup the setting up below takes minutes
@@ -122,7 +122,7 @@ def main():
                         assert a is not None and a.type == mav.MAV_MISSION_ACCEPTED, "fence upload"
                 w = Watch(gcs)
                 # Every daemon has read the new mission and sees the team (COOP_STATUS view).
-                w.until(lambda w: w.boot > 0 and all(s is not None and s.view == 0b111 for s in w.status), 30)
+                w.until(lambda w: w.boot > 0 and all(s is not None and list(s.view) == ALL for s in w.status), 30)
                 time.sleep(0.3)
                 ack = start_mission(gcs[0], sysid=1, timeout=30)
                 if ack is None or ack.result != mav.MAV_RESULT_ACCEPTED:
@@ -130,7 +130,7 @@ def main():
                     break
                 # Watch measures the closest approach to test_team.TARGET.
                 test_team.TARGET = target
-                if not w.until(lambda w: settled(w, 0b111), 60):
+                if not w.until(lambda w: settled(w, ALL), 60):
                     failures.append("mission %d: no agreement: %s" % (missions, w.summary()))
                     break
                 arrived = w.until(lambda w: all(s is not None and s.state in (mav.COOP_STATE_ARRIVED, mav.COOP_STATE_MISSED)

@@ -380,7 +380,7 @@ class BadInput(unittest.TestCase):
                 while time.time() < deadline and len(names) < 15:
                     pv = wait_for(gcs, "PARAM_VALUE", lambda m: m.param_id.startswith("COOP_"), timeout=1)
                     if pv is not None:
-                        self.assertEqual(pv.param_count, 15)
+                        self.assertEqual(pv.param_count, 14)
                         names.add(pv.param_id)
                 self.assertEqual(len(names), 15, names)
                 self.assertIn("COOP_MARGIN", names)
@@ -542,7 +542,7 @@ class TeamSigning(unittest.TestCase):
             with open(path, "w") as f:
                 f.write(key.hex() + "\n")
             os.chmod(path, key_mode)
-        team = '[team]\nbind = "127.0.0.1:%d"\npeers = ["127.0.0.1:%d"]\nsigning_key = "team.key"' % (
+        team = '[team]\nmembers = [1, 2]\nbind = "127.0.0.1:%d"\npeers = ["127.0.0.1:%d"]\nsigning_key = "team.key"' % (
             port, port + 10)
         return port + 10, Daemon(sitl, workdir=workdir, params=PARAMS, extra_config=team)
 

@@ -149,9 +149,9 @@ class NetnsTeamRun(TeamRun):
             with open(os.path.join(workdir, "team.key"), "w") as f:
                 f.write(key)
             os.chmod(os.path.join(workdir, "team.key"), 0o600)
-            team = '[team]\nbind = "%s.%d:14600"\npeers = [%s]\nsigning_key = "team.key"\n' % (
+            team = '[team]\nmembers = [1, 2, 3]\nbind = "%s.%d:14600"\npeers = [%s]\nsigning_key = "team.key"\n' % (
                 NET, 10 + i, ", ".join(peers))
-            params = {"COOP_TEAM": 7.0, "COOP_V_MIN": 20.0, "COOP_V_MAX": 28.0, "COOP_TURN_RATE": 10.0, "COOP_KAPPA": 0.5}
+            params = {"COOP_V_MIN": 20.0, "COOP_V_MAX": 28.0, "COOP_TURN_RATE": 10.0, "COOP_KAPPA": 0.5}
             d = Daemon(self.sitl, sysid=i, workdir=workdir, params=params, extra_config=team, prefix=h.uav[i - 1])
             self.daemons.append(d.start())
         self.gcs = [connect(self.sitl.port(i), host=SITL_IP) for i in range(1, 4)]

@@ -4,10 +4,10 @@ driven over MAVLink only, as a ground station would: each vehicle gets its missi
 by the mission protocol, each daemon its window (COOP_DELTA, COOP_TAU) by PARAM_SET, and
 MISSION_START goes to UAV 1 alone, which starts the team's mission.
 
-The team link is watched by a monitor socket that every daemon counts among its peers: the
-test decodes COOP_FUNCTION and COOP_DECISION with the mavgen module of the project's XML,
-recomputes the digest, and checks that the decision is the brute-force optimum of exactly the
-functions on the wire.
+The team link is signed (a key made by `cotiming keygen`) and watched by a monitor socket
+that every daemon counts among its peers: the test decodes COOP_FUNCTION and the votes in
+COOP_PEER with the mavgen module of the project's XML, recomputes the digest, and checks that
+every vote is the brute-force optimum of exactly the functions on the wire.
 
 Run: python3 tests/test_team.py (after `cargo build --release`); tests/run does both.
 """
@@ -18,6 +18,7 @@ import os
 import socket
 import struct
 import sys
+import tempfile
 import threading
 import time
 import tomllib
@@ -26,8 +27,12 @@ import unittest
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 from sitl_harness import (  # noqa: E402
-    ROOT, Daemon, Sitl, connect, load_dialect, set_param, start_mission, upload, wait_for, write,
+    ROOT, Daemon, Sitl, connect, load_dialect, members_bytes, set_param, start_mission, team_config,
+    team_key, upload, wait_for, write,
 )
+
+ALL = members_bytes([1, 2, 3])
+CHUNK = 10  # pieces per COOP_FUNCTION
 
 mav = load_dialect()
 
@@ -131,9 +136,9 @@ class Monitor(threading.Thread):
 def functions_of(monitor, mission, rnd):
     """Each sender's coordination function of one round, reassembled from its chunks."""
     chunks = {}
-    for _, sender, m in monitor.of("COOP_FUNCTION"):
+    for _, _, m in monitor.of("COOP_FUNCTION"):
         if m.team_mission == mission and m.round == rnd:
-            chunks.setdefault(sender, {})[m.chunk] = m
+            chunks.setdefault(m.sender, {})[m.chunk] = m
     out = {}
     for sender, cs in chunks.items():
         first = cs[min(cs)]
@@ -142,11 +147,11 @@ def functions_of(monitor, mission, rnd):
         pieces = []
         for k in range(first.chunks):
             c = cs[k]
-            here = min(12, first.count - 12 * k)
+            here = min(CHUNK, first.count - CHUNK * k)
             for j in range(here):
                 pieces.append((c.theta_min[j], c.theta_max[j], c.a[j], c.b[j]))
         out[sender] = dict(t0_us=first.t0_unix_usec, ts_min_us=first.ts_min_unix_usec, delta=first.delta,
-                           tau=first.tau, flags=first.flags, view=first.view, pieces=pieces)
+                           tau=first.tau, flags=first.flags, view=list(first.view), pieces=pieces)
     return out
 
 
@@ -157,7 +162,7 @@ def f32(x):
 def digest(mission, rnd, members, functions):
     """The README's digest: SHA-256 over the round and its functions as on the wire."""
     h = hashlib.sha256()
-    h.update(struct.pack("<III", mission, rnd, members))
+    h.update(struct.pack("<II", mission, rnd) + bytes(members))
     for sender in sorted(functions):
         f = functions[sender]
         h.update(struct.pack("<BQQ", sender, f["t0_us"], f["ts_min_us"]))
@@ -301,7 +306,7 @@ def settled(w, members, uavs=(1, 2, 3)):
     st = [w.status[i - 1] for i in uavs]
     if any(s is None or s.round == 0 for s in st):
         return False
-    return all((s.team_mission, s.round, s.members, s.ts_unix_usec, s.round_pending)
+    return all((s.team_mission, s.round, list(s.members), s.ts_unix_usec, s.round_pending)
                == (st[0].team_mission, st[0].round, members, st[0].ts_unix_usec, st[0].round)
                for s in st)
 
@@ -322,11 +327,12 @@ class TeamRun:
         self.monitor.start()
         ports = [free_udp_port() for _ in range(3)]
         self.daemons = []
+        key = team_key(tempfile.mkdtemp(prefix="cotiming-team-"))
         for i in range(1, 4):
-            peers = ['"127.0.0.1:%d"' % ports[j - 1] for j in range(1, 4) if j != i]
-            peers.append('"127.0.0.1:%d"' % self.monitor.port)
-            team = '[team]\nbind = "127.0.0.1:%d"\npeers = [%s]\n' % (ports[i - 1], ", ".join(peers))
-            params = {"COOP_TEAM": 7.0, "COOP_V_MIN": 20.0, "COOP_V_MAX": 28.0, "COOP_TURN_RATE": 10.0, "COOP_KAPPA": 0.5}
+            peers = ["127.0.0.1:%d" % ports[j - 1] for j in range(1, 4) if j != i]
+            peers.append("127.0.0.1:%d" % self.monitor.port)
+            team = team_config(key, [1, 2, 3], "127.0.0.1:%d" % ports[i - 1], peers)
+            params = {"COOP_V_MIN": 20.0, "COOP_V_MAX": 28.0, "COOP_TURN_RATE": 10.0, "COOP_KAPPA": 0.5}
             d = Daemon(self.sitl, sysid=i, params=params, extra_config=team)
             self.daemons.append(d.start())
         self.gcs = [connect(self.sitl.port(i)) for i in range(1, 4)]
@@ -341,7 +347,7 @@ class TeamRun:
         self.sitl.__exit__(*exc)
         return False
 
-    def prepare(self, tc):
+    def prepare(self, tc, view=ALL):
         for i, g in enumerate(self.gcs):
             tgt = (i + 1, 1)
             a = upload(g, mission_items(i + 1), mav.MAV_MISSION_TYPE_MISSION, target=tgt)
@@ -357,8 +363,8 @@ class TeamRun:
         # operator would check before starting.
         time.sleep(0.5)
         w = Watch(self.gcs)
-        tc.assertTrue(w.until(lambda w: all(s is not None and s.view == 0b111 for s in w.status), 15),
-                      "not ready: %s\n%s" % ([s and s.view for s in w.status], self.outputs()))
+        tc.assertTrue(w.until(lambda w: all(s is not None and list(s.view) == view for s in w.status), 15),
+                      "not ready: %s\n%s" % ([s and list(s.view)[:1] for s in w.status], self.outputs()))
 
     def start(self, tc):
         """MISSION_START to UAV 1 only; returns the Watch once every UAV flies, and the wall
@@ -368,7 +374,7 @@ class TeamRun:
         tc.assertIsNotNone(ack)
         tc.assertEqual(ack.result, mav.MAV_RESULT_ACCEPTED)
         w = Watch(self.gcs)
-        agreed = w.until(lambda w: settled(w, 0b111), 20)
+        agreed = w.until(lambda w: settled(w, ALL), 20)
         t_agree = time.time() - t0
         tc.assertTrue(agreed, "no agreement: %s\n%s" % (w.states(), self.outputs()))
         return w, t_agree
@@ -380,9 +386,10 @@ class TeamRun:
         """The agreed round is the same at every member, its times meet the windows, and the
         decision on the wire is the optimum of exactly the functions on the wire."""
         st = [w.status[i - 1] for i in members]
-        rnd, mission, mask = st[0].round, st[0].team_mission, st[0].members
+        rnd, mission, mask = st[0].round, st[0].team_mission, list(st[0].members)
+        tc.assertEqual(mask, members_bytes(members))
         for s in st:
-            tc.assertEqual((s.team_mission, s.round, s.members), (mission, rnd, mask))
+            tc.assertEqual((s.team_mission, s.round, list(s.members)), (mission, rnd, mask))
             tc.assertEqual(s.ts_unix_usec, st[0].ts_unix_usec)
         ts = st[0].ts_unix_usec * 1e-6
         for i, s in zip(members, st):
@@ -391,17 +398,21 @@ class TeamRun:
             tc.assertLessEqual(arr, self.delta[i - 1] + self.tau[i - 1] + 1e-3, "UAV %d window" % i)
         fs = functions_of(self.monitor, mission, rnd)
         tc.assertEqual(sorted(fs), list(members))
-        want = [(s, m) for _, s, m in self.monitor.of("COOP_DECISION") if m.team_mission == mission and m.round == rnd]
+        for f in fs.values():
+            tc.assertEqual(f["view"], mask, "a function of another view")
+        want = [(s, m) for _, s, m in self.monitor.of("COOP_PEER")
+                if m.team_mission == mission and m.round == rnd and m.vote_status != mav.COOP_VOTE_NONE]
         tc.assertEqual(sorted({s for s, _ in want}), list(members))
         d = digest(mission, rnd, mask, fs)
         for s, m in want:
-            tc.assertEqual(bytes(m.digest), d, "UAV %d decided on other functions" % s)
-            tc.assertEqual(m.status, mav.COOP_DECISION_OK)
+            tc.assertEqual(bytes(m.vote_digest), d, "UAV %d voted on other functions" % s)
+            tc.assertEqual(m.vote_status, mav.COOP_VOTE_OK)
+            tc.assertEqual((m.vote_ts_unix_usec, m.vote_cost), (want[0][1].vote_ts_unix_usec, want[0][1].vote_cost))
         cost, ts_bf = brute_force(fs)
         dec = want[0][1]
-        tc.assertLess(abs(dec.cost - cost), 1e-5 * cost, "decision %.6f vs brute force %.6f" % (dec.cost, cost))
-        tc.assertLess(abs(dec.ts_unix_usec * 1e-6 - ts), 1e-6)
-        return dict(round=rnd, ts=ts, cost=dec.cost, brute=cost, ts_brute=ts_bf, functions=fs)
+        tc.assertLess(abs(dec.vote_cost - cost), 1e-5 * cost, "decision %.6f vs brute force %.6f" % (dec.vote_cost, cost))
+        tc.assertLess(abs(dec.vote_ts_unix_usec * 1e-6 - ts), 1e-6)
+        return dict(round=rnd, ts=ts, cost=dec.vote_cost, brute=cost, ts_brute=ts_bf, functions=fs, mission=mission)
 
     def check_arrivals(self, tc, w, members=(1, 2, 3), label=""):
         errs = []
@@ -477,7 +488,7 @@ class Changes(unittest.TestCase):
             t_up = time.time()
             a = upload(run.gcs[1], fence_items(fence_with([(n, e, 150)])), mav.MAV_MISSION_TYPE_FENCE, target=(2, 1))
             self.assertEqual(a.type, mav.MAV_MISSION_ACCEPTED)
-            ok = w.until(lambda w: w.status[0].round > first["round"] and settled(w, 0b111), 30)
+            ok = w.until(lambda w: w.status[0].round > first["round"] and settled(w, ALL), 30)
             self.assertTrue(ok, "no re-agreement: %s\n%s" % (w.summary(), run.outputs()))
             again = run.check_agreement(self, w)
             print("pop-up threat: re-agreed in %.2f s of wall time (round %d -> %d), Ts moved %+.2f s"
@@ -502,7 +513,7 @@ class Changes(unittest.TestCase):
             self.assertTrue(w.until(lambda w: w.boot >= w.status[0].arrival_boot_ms / 1000.0 - 250, 60))
             run.daemons[2].kill()
             t_kill = time.time()
-            ok = w.until(lambda w: w.status[0].round > first["round"] and settled(w, 0b011, (1, 2)), 15)
+            ok = w.until(lambda w: w.status[0].round > first["round"] and settled(w, members_bytes([1, 2]), (1, 2)), 15)
             took = time.time() - t_kill
             self.assertTrue(ok, "UAVs 1 and 2 did not re-agree: %s\n%s" % (w.summary(), run.outputs()))
             again = run.check_agreement(self, w, members=(1, 2))

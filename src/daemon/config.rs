@@ -521,7 +521,7 @@ COOP_V_MIN = 19.0
         let cfg = dir.join("uav.toml");
         let cfg = cfg.to_str().unwrap();
         let team = |extra: &str| {
-            format!("{GOOD}[team]\nbind = \"127.0.0.1:0\"\n{extra}")
+            format!("{GOOD}[team]\nmembers = [1]\nbind = \"127.0.0.1:0\"\n{extra}")
                 .replace("[params]\nCOOP_V_MIN = 19.0\n", "")
         };
         // Relative to the configuration file's directory.
@@ -551,6 +551,48 @@ COOP_V_MIN = 19.0
             assert!(e.to_string().contains(says), "{e}");
             assert!(e.line >= 9, "points at the team table: {e}");
         }
+        // Signed unless said otherwise; members and peers as the team needs them.
+        for (extra, says) in [
+            ("", "signed unless said otherwise"),
+            ("insecure = false\n", "needs a signing_key"),
+            (
+                "insecure = true\nsigning_key = \"team.key\"\n",
+                "choose one",
+            ),
+        ] {
+            let e = DaemonConfig::parse(&team(extra), cfg, None).unwrap_err();
+            assert!(e.to_string().contains(says), "{extra}: {e}");
+            assert!(
+                e.to_string().contains("keygen") || says == "choose one",
+                "{e}"
+            );
+        }
+        let c = DaemonConfig::parse(&team("insecure = true\n"), cfg, None).unwrap();
+        assert!(c.team.as_ref().unwrap().signing.is_none());
+        assert_eq!(c.roster(), Members::one(1));
+        let t = |members: &str, peers: &str| {
+            format!("{GOOD}[team]\nmembers = {members}\nbind = \"127.0.0.1:0\"\n{peers}insecure = true\n")
+                .replace("[params]\nCOOP_V_MIN = 19.0\n", "")
+        };
+        let peers = "peers = [\"192.168.1.255:14600\"]\n";
+        let c = DaemonConfig::parse(&t("\"1-100,200\"", peers), cfg, None).unwrap();
+        assert_eq!(c.roster().len(), 101);
+        for (members, peers, says) in [
+            ("[2, 3]", peers, "do not include this UAV"),
+            ("[1, 2]", "", "no peers"),
+            ("[1, 251]", peers, "1-250"),
+            ("\"1-x\"", peers, "not a system id"),
+        ] {
+            let e = DaemonConfig::parse(&t(members, peers), cfg, None).unwrap_err();
+            assert!(e.to_string().contains(says), "{members}: {e}");
+        }
+        let e = DaemonConfig::parse(
+            &format!("{GOOD}[team]\nbind = \"127.0.0.1:0\"\ninsecure = true\n"),
+            cfg,
+            None,
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("needs members"), "{e}");
         std::fs::set_permissions(&key, std::fs::Permissions::from_mode(0o640)).unwrap();
         let e = DaemonConfig::parse(&team("signing_key = \"team.key\"\n"), cfg, None).unwrap_err();
         assert!(e.to_string().contains("chmod 600"), "{e}");

@@ -401,10 +401,15 @@ impl Node {
             return;
         }
         self.insecure_said = now;
-        let text =
-            "team link UNSIGNED (insecure = true): anyone who reaches it can forge team frames";
-        tracing::warn!("{text}");
-        self.say(MavSeverity::MAV_SEVERITY_WARNING, text, fx);
+        tracing::warn!(
+            "team link UNSIGNED (insecure = true): anyone who reaches it can forge team frames"
+        );
+        // One STATUSTEXT (under 50 characters), so no ground station sees it in pieces.
+        self.say(
+            MavSeverity::MAV_SEVERITY_WARNING,
+            "team link UNSIGNED (insecure = true)",
+            fx,
+        );
     }
 
     /// Something the ground station must hear about from before the link was up (a corrupt

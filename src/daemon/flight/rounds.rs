@@ -168,6 +168,12 @@ impl Flight {
     }
 
     fn need_function(&mut self, now: WallTime, mission: u32, round: u32, out: &mut Vec<Out>) {
+        // A round begun anywhere in the team plans in the world as it is now: threats waiting
+        // for a round of their own are in this one, and the gap runs from it. (Reports reach
+        // every member, forwarded: each would otherwise start its own round for them.)
+        if self.rounds.threat_round_due.take().is_some() {
+            self.rounds.threat_round_at = self.now_v().unwrap_or(self.rounds.threat_round_at);
+        }
         if let Phase::Flying(m) = *self.phase.settled() {
             *self.phase.settled_mut() = Phase::Agreeing(m);
         }

@@ -46,7 +46,7 @@ impl std::fmt::Debug for Key {
 /// Why a key file was not a key.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum KeyError {
-    #[error("cannot read the signing key {path}: {why}")]
+    #[error("cannot read the signing key {path}: {why} (a new one: `cotiming keygen FILE`)")]
     Unreadable { path: String, why: String },
     #[error(
         "the signing key {path} can be read by others (mode {mode:o}): chmod 600 it and use a new key"
