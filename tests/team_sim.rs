@@ -455,3 +455,32 @@ fn a_pop_up_too_close_to_turn_away_from_is_crossed_at_its_edge_and_said() {
     }
     fly_to_the_end(&mut sim, &sc, "pop-up ahead");
 }
+
+/// Through a one-way link (UAV 1 never hears UAV 2) and a relay-only pair (UAVs 1 and 3 hear
+/// each other only through UAV 2), with the daemons' wall clock 20 times slower than the
+/// simulation's (as the scripted tests' SITL at --speedup 20): the team agrees on everyone and
+/// every UAV arrives on its agreed time.
+#[test]
+fn through_a_one_way_link_or_a_relay_the_team_agrees_and_arrives_at_speedup_20() {
+    for (label, cuts) in [
+        ("one-way 2->1", vec![(0usize, 1usize)]),
+        ("relay-only 1-3", vec![(0, 2), (2, 0)]),
+    ] {
+        let (mut sim, sc) = paper_uploaded("simultaneous", Net::new(51, 0.0, 0.0, 0.01));
+        sim.speedup = 20.0;
+        sim.net.cut = cuts.into_iter().collect();
+        wait_ready(&mut sim);
+        let t0 = sim.t;
+        start_and_agree(&mut sim, label);
+        let a = same_agreement(&sim);
+        assert_eq!(a.members, Members::range(1, 3), "{label}");
+        println!(
+            "{label}: agreed in {:.1} s of flight ({:.2} s of daemon wall time), round {}",
+            sim.t - t0,
+            (sim.t - t0) / 20.0,
+            a.round
+        );
+        let flown = fly_to_the_end(&mut sim, &sc, label);
+        assert_eq!(flown.errors.len(), 3);
+    }
+}

@@ -35,9 +35,9 @@ from test_team import (  # noqa: E402
 class RadioRun(TeamRun):
     """TeamRun over a RadioMedium: every daemon's only peer is its port of the medium."""
 
-    def __init__(self, mission, signed=True, roster=(1, 2, 3), loss=0.0):
+    def __init__(self, mission, signed=True, roster=(1, 2, 3), loss=0.0, cuts=()):
         super().__init__(mission)
-        self.signed, self.roster, self.loss = signed, list(roster), loss
+        self.signed, self.roster, self.loss, self.cuts = signed, list(roster), loss, list(cuts)
 
     def __enter__(self):
         self.sitl = Sitl(vehicles=3, speedup=str(SPEEDUP), extra=["--config", os.path.join(TEAM, "sitl.toml")])
@@ -46,6 +46,8 @@ class RadioRun(TeamRun):
         self.monitor.start()
         ports = {i: free_udp_port() for i in (1, 2, 3)}
         self.radio = RadioMedium(ports, monitor=self.monitor.port, loss=self.loss, seed=5).__enter__()
+        for to, frm in self.cuts:
+            self.radio.cut(to, frm)
         key = team_key(tempfile.mkdtemp(prefix="cotiming-radio-")) if self.signed else None
         self.daemons = []
         for i in (1, 2, 3):
@@ -106,9 +108,22 @@ def counter_forgeries(run):
 
 
 class Radio(unittest.TestCase):
-    def fly(self, run, label, view=ALL):
+    def fly(self, run, label, view=ALL, campaign=None):
+        """Prepares and starts the mission; `campaign` (frames to inject) runs from before the
+        start in a signed team, and from the agreement on in an unsigned one (unsigned, a
+        forged heartbeat before any mission is a forged MISSION_START: nothing tells it from
+        a teammate's)."""
         run.prepare(self, view)
+        if campaign and run.signed:
+            run.campaign(campaign)
         w, t_agree = run.start(self)
+        if campaign and not run.signed:
+            first = w.status[0].round
+            run.campaign(campaign)
+            # The forgeries from here to the arrival; a ghost among them makes the team
+            # re-agree, and leave it out: settled again on the three, later than before.
+            ok = w.until(lambda w: w.status[0].round > first and settled(w, ALL), 30)
+            self.assertTrue(ok, "no re-agreement without the ghost: %s\n%s" % (w.summary(), run.outputs()))
         a = run.check_agreement(self, w)
         print("%s: agreed in %.2f s of wall time (round %d)" % (label, t_agree, a["round"]))
         ok = w.until(lambda w: all(s == mav.COOP_STATE_ARRIVED for s in w.states()), 600 / SPEEDUP + 60)
@@ -120,17 +135,14 @@ class Radio(unittest.TestCase):
         return w, errs
 
     def test_signed_team_flies_through_a_one_way_link_and_a_forgery_campaign(self):
-        with RadioRun("simultaneous", signed=True, loss=0.1) as run:
-            run.radio.cut(1, 2)
-            run.campaign(lambda: counter_forgeries(run))
-            w, _ = self.fly(run, "signed, one-way 2->1, 10% loss, forgeries")
+        with RadioRun("simultaneous", signed=True, loss=0.1, cuts=[(1, 2)]) as run:
+            w, _ = self.fly(run, "signed, one-way 2->1, 10% loss, forgeries",
+                            campaign=lambda: counter_forgeries(run))
             out = run.daemons[0].output()
             self.assertIn("rejected", out, "the forgeries were counted as rejected")
 
     def test_unsigned_team_flies_through_a_relay_a_ghost_and_counter_forgeries(self):
-        with RadioRun("simultaneous", signed=False, roster=(1, 2, 3, 4)) as run:
-            run.radio.cut(1, 3)
-            run.radio.cut(3, 1)
+        with RadioRun("simultaneous", signed=False, roster=(1, 2, 3, 4), cuts=[(1, 3), (3, 1)]) as run:
 
             def ghost_and_counters():
                 g = forger(4)
@@ -139,11 +151,10 @@ class Radio(unittest.TestCase):
                                         [0] * 16, [0] * 16).pack(g)
                 return [hb] + counter_forgeries(run)
 
-            run.campaign(ghost_and_counters)
-            # The ghost is in the roster and forged alive: every daemon counts it until a round
-            # leaves it out for want of a function.
+            # The ghost (in the roster, forged alive from the agreement on) is counted until a
+            # round leaves it out for want of a function.
             w, _ = self.fly(run, "insecure, 1 and 3 only through 2, a ghost, forgeries",
-                            view=members_bytes([1, 2, 3, 4]))
+                            campaign=ghost_and_counters)
             said = "\n".join(d.output() for d in run.daemons)
             self.assertIn("team link UNSIGNED", said)
             self.assertIn("no function from UAV 4", said)

@@ -201,7 +201,7 @@ impl Sim {
     fn deliver_to_node(&mut self, i: usize, bytes: &[u8]) {
         let t = self.t;
         if let Some(n) = &mut self.nodes[i] {
-            let fx = n.on_autopilot(WallTime(t), Some(ap_addr(i)), bytes);
+            let fx = n.on_autopilot(WallTime(t / self.speedup), Some(ap_addr(i)), bytes);
             self.effects(i, fx);
         }
     }
@@ -220,7 +220,7 @@ impl Sim {
         let t = self.t;
         let from = from.or(Some(ap_addr(i)));
         if let Some(n) = &mut self.nodes[i] {
-            let fx = n.on_autopilot(WallTime(t), from, &bytes);
+            let fx = n.on_autopilot(WallTime(t / self.speedup), from, &bytes);
             self.effects(i, fx);
         }
     }

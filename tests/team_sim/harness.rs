@@ -71,6 +71,8 @@ pub struct Net {
     pub max_delay: f64,
     queue: Vec<(f64, u64, usize, SocketAddr, Vec<u8>)>,
     seq: u64,
+    /// Team links that carry nothing: (to, from) by index (a one-way link, a relay-only pair).
+    pub cut: std::collections::BTreeSet<(usize, usize)>,
 }
 
 impl Net {
@@ -82,6 +84,7 @@ impl Net {
             max_delay,
             queue: Vec::new(),
             seq: 0,
+            cut: std::collections::BTreeSet::new(),
         }
     }
 }
@@ -133,6 +136,9 @@ pub struct Sim {
     /// When on, every team datagram sent is kept here: (time, from, to, bytes), as a
     /// listener on the network would capture them.
     pub tap: Option<Vec<Tapped>>,
+    /// Simulated seconds per daemon wall second (the SITL's --speedup): the team's timers
+    /// (silence, function waits, re-sends) run on the daemon's wall clock.
+    pub speedup: f64,
     /// How each vehicle was made (start, wind), to make it again.
     made: Vec<(Start, Wind)>,
     /// Each vehicle's unix time at its boot (us).
@@ -291,6 +297,7 @@ impl Sim {
             ap_rng: Rng(0x5DEE_CE66_D1CE_4E5B),
             ap_dropped: 0,
             tap: None,
+            speedup: 1.0,
             epochs: vec![EPOCH_US; made.len()],
             made,
             ap_key: None,
@@ -302,7 +309,7 @@ impl Sim {
     pub fn deliver_team(&mut self, to: usize, from: SocketAddr, bytes: &[u8]) {
         let t = self.t;
         if let Some(node) = &mut self.nodes[to] {
-            let fx = node.on_team(WallTime(t), from, bytes);
+            let fx = node.on_team(WallTime(t / self.speedup), from, bytes);
             self.effects(to, fx);
         }
     }
@@ -331,7 +338,7 @@ impl Sim {
                                     let mut all = Vec::new();
                                     for r in replies {
                                         all.extend(n.on_autopilot(
-                                            WallTime(t),
+                                            WallTime(t / self.speedup),
                                             Some(ap_addr(i)),
                                             &r,
                                         ));
@@ -374,6 +381,9 @@ impl Sim {
             tap.push((self.t, from, to, bytes.to_vec()));
         }
         let net = &mut self.net;
+        if net.cut.contains(&(to, from)) {
+            return;
+        }
         let copies = if net.rng.uniform() < net.dup { 2 } else { 1 };
         for _ in 0..copies {
             if net.rng.uniform() < net.loss {
@@ -471,7 +481,7 @@ impl Sim {
             if let Some(n) = &mut self.nodes[i] {
                 let mut fx = Vec::new();
                 for bytes in sent {
-                    fx.extend(n.on_autopilot(WallTime(t), Some(ap_addr(i)), &bytes));
+                    fx.extend(n.on_autopilot(WallTime(t / self.speedup), Some(ap_addr(i)), &bytes));
                 }
                 self.effects(i, fx);
             }
@@ -484,7 +494,7 @@ impl Sim {
         let due: Vec<_> = self.net.queue.drain(..n).collect();
         for (_, _, to, from, bytes) in due {
             if let Some(node) = &mut self.nodes[to] {
-                let fx = node.on_team(WallTime(t), from, &bytes);
+                let fx = node.on_team(WallTime(t / self.speedup), from, &bytes);
                 self.effects(to, fx);
             }
         }
@@ -494,7 +504,7 @@ impl Sim {
             if self.jobs[k].0 <= t {
                 let (_, i, id, r) = self.jobs.remove(k);
                 if let Some(node) = &mut self.nodes[i] {
-                    let fx = node.on_planned(WallTime(t), id, r);
+                    let fx = node.on_planned(WallTime(t / self.speedup), id, r);
                     self.effects(i, fx);
                 }
             } else {
@@ -517,9 +527,13 @@ impl Sim {
                     .collect();
                 replies.retain(|_| !self.ap_lost(i));
                 if let Some(node) = &mut self.nodes[i] {
-                    let mut fx = node.tick(WallTime(t));
+                    let mut fx = node.tick(WallTime(t / self.speedup));
                     for r in replies {
-                        fx.extend(node.on_autopilot(WallTime(t), Some(ap_addr(i)), &r));
+                        fx.extend(node.on_autopilot(
+                            WallTime(t / self.speedup),
+                            Some(ap_addr(i)),
+                            &r,
+                        ));
                     }
                     self.effects(i, fx);
                 }

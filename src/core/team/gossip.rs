@@ -41,10 +41,19 @@ impl Team {
         };
         self.next_peer = now + period;
         self.my_beat = next_beat(self.my_beat);
-        let (vote, voted) = match &self.r.own {
+        let (mut vote, mut voted) = match &self.r.own {
             Some((v, _)) if self.r.entered => (Some(*v), self.r.voted),
             _ => (None, Members::EMPTY),
         };
+        let (mut mission, mut round) = (self.mission, self.round);
+        if let Some(l) = &mut self.linger {
+            if self.mission == 0 && l.beats > 0 {
+                l.beats -= 1;
+                (mission, round, vote, voted) = (l.mission, l.round, Some(l.vote), l.voted);
+            } else {
+                self.linger = None;
+            }
+        }
         let have: Members = self.r.functions.keys().copied().collect();
         let a = self.agreed.as_ref();
         out.push(Event::Send(
@@ -52,8 +61,8 @@ impl Team {
             MavMessage::COOP_PEER(COOP_PEER_DATA {
                 time_unix_usec: self.vehicle_now(now).map_or(0, VehicleTime::unix_us),
                 vote_ts_unix_usec: vote.map_or(0, |v| v.ts_us),
-                team_mission: self.mission,
-                round: self.round,
+                team_mission: mission,
+                round,
                 agreed_round: a.map_or(0, |a| a.round),
                 incarnation: self.incarnation,
                 vote_cost: vote.map_or(0.0, |v| f32::from_bits(v.cost_bits)),

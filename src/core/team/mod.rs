@@ -258,6 +258,19 @@ struct Wanted {
     functions: BTreeMap<u8, Function>,
 }
 
+/// Heartbeats a member that left its mission keeps saying its committed vote in.
+pub const LINGER_BEATS: u8 = 10;
+
+/// The vote of a round committed before leaving its mission, still said.
+#[derive(Debug, Clone, Copy)]
+struct Linger {
+    mission: u32,
+    round: u32,
+    vote: Vote,
+    voted: Members,
+    beats: u8,
+}
+
 /// A threat report chunk this member sends again.
 #[derive(Debug, Clone)]
 struct Repeat {
@@ -288,6 +301,7 @@ pub struct Team {
     view: Members,
     agreed: Option<Agreement>,
     wanted: Option<Wanted>,
+    linger: Option<Linger>,
     /// Agreements re-sent on request, and when (wall s).
     resent: BTreeMap<(u32, u32), WallTime>,
     next_peer: WallTime,
@@ -305,8 +319,10 @@ pub struct Team {
     /// ... and as teammates report it.
     dup_reported: BTreeMap<u8, WallTime>,
     dup_said: BTreeSet<u8>,
-    /// A mission started here whose first round waits for teammates until then (wall s).
+    /// A mission started here whose first round waits for teammates until then (wall s),
+    /// and whether the wait was said.
     start_by: Option<WallTime>,
+    start_said: bool,
     /// Resumed after a restart: listening for the team's round until then (wall s).
     resume_by: Option<WallTime>,
     /// This vehicle's clock, as last read.
@@ -350,6 +366,7 @@ impl Team {
             view: Members::EMPTY,
             agreed: None,
             wanted: None,
+            linger: None,
             resent: BTreeMap::new(),
             next_peer: WallTime::NEG_INFINITY,
             report: 0,
@@ -362,6 +379,7 @@ impl Team {
             dup_reported: BTreeMap::new(),
             dup_said: BTreeSet::new(),
             start_by: None,
+            start_said: false,
             resume_by: None,
             clock: None,
             skewed: BTreeSet::new(),
@@ -469,6 +487,7 @@ impl Team {
         self.set_mission(m);
         self.joined = true;
         self.start_by = Some(now + START_WAIT_S);
+        self.start_said = false;
         self.begin_when_ready(now, out);
         true
     }
@@ -492,12 +511,29 @@ impl Team {
     /// hand is ready, or at `start_by`.
     fn begin_when_ready(&mut self, now: WallTime, out: &mut Vec<Event>) {
         let Some(by) = self.start_by else { return };
-        let waiting = self.peers.iter().any(|(&id, p)| {
-            self.roster.contains(id)
-                && now - p.last < SILENCE_S
-                && p.state == CoopPeerState::COOP_PEER_NOT_READY
-        });
-        if !waiting || now >= by {
+        // Teammates heard not ready and not in this mission yet (one that has joined it is
+        // taking part; one not ready in it abstains).
+        let waiting: Members = self
+            .peers
+            .iter()
+            .filter(|(id, p)| {
+                // Heard first hand lately: a state heard once, before a link went one way, is
+                // no teammate getting ready.
+                self.roster.contains(**id)
+                    && now - p.last < 3.0 * PEER_PERIOD_S
+                    && p.state == CoopPeerState::COOP_PEER_NOT_READY
+                    && p.mission != self.mission
+            })
+            .map(|(&id, _)| id)
+            .collect();
+        if !waiting.is_empty() && !self.start_said {
+            self.start_said = true;
+            out.push(Event::Note(format!(
+                "team mission {}: waiting up to {START_WAIT_S:.0} s for UAVs {waiting} (heard, not ready)",
+                self.mission
+            )));
+        }
+        if waiting.is_empty() || now >= by {
             self.start_by = None;
             self.enter(now, 1, out);
         }
@@ -520,6 +556,19 @@ impl Team {
 
     /// Leaves the team mission (stopped by the operator): no more rounds until the next.
     pub fn leave(&mut self) {
+        // A round committed here (a first round found infeasible, say) is still said for a
+        // while: teammates that have not heard every vote yet commit it too, instead of
+        // waiting for a vote this member would no longer send.
+        self.linger = match &self.r.own {
+            Some((v, _)) if self.r.done => Some(Linger {
+                mission: self.mission,
+                round: self.round,
+                vote: *v,
+                voted: self.r.voted,
+                beats: LINGER_BEATS,
+            }),
+            _ => None,
+        };
         self.set_mission(0);
         self.joined = false;
     }

@@ -441,10 +441,8 @@ impl Team {
         round: u32,
         out: &mut Vec<Event>,
     ) -> bool {
-        if mission != self.mission {
-            if !self.follow_mission(now, sender, mission, out) {
-                return false;
-            }
+        if mission != self.mission && !self.follow_mission(now, sender, mission, out) {
+            return false;
         }
         if (mission, round) == (self.mission, self.round) && self.r.entered {
             return true;

@@ -153,3 +153,17 @@ fn a_lost_commit_then_an_infeasible_round_leaves_one_ts() {
         );
     }
 }
+
+/// A start heard by a teammate only through a relay begins at once: a member known only
+/// second hand is not waited for as "not ready".
+#[test]
+fn a_start_through_a_relay_does_not_wait() {
+    let mut sim = Sim::new(offers(3), Net::new(12, 0.0, 0.0, 0.005));
+    cut(&mut sim, 2, 0);
+    cut(&mut sim, 0, 2);
+    sim.run_until(1.0);
+    sim.start(0);
+    let t = sim.until_agreed(5.0).expect("agreed");
+    assert!(t < 0.5, "{t} s");
+    assert_eq!(sim.common().unwrap().round, 1, "one round");
+}
