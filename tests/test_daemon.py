@@ -377,12 +377,12 @@ class BadInput(unittest.TestCase):
                 gcs.mav.param_request_list_send(COMPANION[0], COMPANION[1])
                 names = set()
                 deadline = time.time() + 5
-                while time.time() < deadline and len(names) < 15:
+                while time.time() < deadline and len(names) < 14:
                     pv = wait_for(gcs, "PARAM_VALUE", lambda m: m.param_id.startswith("COOP_"), timeout=1)
                     if pv is not None:
                         self.assertEqual(pv.param_count, 14)
                         names.add(pv.param_id)
-                self.assertEqual(len(names), 15, names)
+                self.assertEqual(len(names), 14, names)
                 self.assertIn("COOP_MARGIN", names)
                 # Starting before there is a mission: refused with a reason.
                 ack = start_mission(gcs, timeout=5)

@@ -60,7 +60,13 @@ pub(super) struct Rounds {
     pub last_behind: VehicleTime,
     /// The world changed while the stores were downloading: a round is due once they are in.
     pub when_synced: bool,
+    /// The paths of the last rounds before the current one: a teammate's commit of one of them
+    /// can arrive after this member has moved on (it then flies that agreement).
+    pub recent: std::collections::VecDeque<(u32, u32, Candidates)>,
 }
+
+/// Rounds whose paths are kept after the next begins.
+pub const RECENT_ROUNDS: usize = 4;
 
 impl Rounds {
     pub fn new() -> Rounds {
@@ -77,6 +83,7 @@ impl Rounds {
             behind_since: None,
             last_behind: VehicleTime::NEG_INFINITY,
             when_synced: false,
+            recent: std::collections::VecDeque::new(),
         }
     }
 }
@@ -177,6 +184,14 @@ impl Flight {
         }
         if let Phase::Flying(m) = *self.phase.settled() {
             *self.phase.settled_mut() = Phase::Agreeing(m);
+        }
+        if let Some(w) = self.rounds.work.take()
+            && let Some(c) = w.candidates
+        {
+            self.rounds.recent.push_back((w.mission, w.round, c));
+            while self.rounds.recent.len() > RECENT_ROUNDS {
+                self.rounds.recent.pop_front();
+            }
         }
         self.rounds.work = Some(RoundWork {
             mission,
@@ -460,6 +475,13 @@ impl Flight {
         let (Some(mine), Some(f)) = (a.assignment(me).copied(), a.function(me).cloned()) else {
             return;
         };
+        // A teammate's commit of an older round than the one flown (it arrived late): the
+        // plan flown is already newer.
+        if flown_plan(&self.pilot)
+            .is_some_and(|p| p.mission == a.mission && cotiming_core::team::after(p.round, a.round))
+        {
+            return;
+        }
         if let Some(w) = &self.rounds.work {
             if (w.mission, w.round) == (a.mission, a.round) {
                 self.rounds.agree_wall =
@@ -487,7 +509,14 @@ impl Flight {
             .work
             .as_ref()
             .filter(|w| (w.mission, w.round) == (a.mission, a.round))
-            .and_then(|w| w.candidates.clone());
+            .and_then(|w| w.candidates.clone())
+            .or_else(|| {
+                self.rounds
+                    .recent
+                    .iter()
+                    .find(|(m, r, _)| (*m, *r) == (a.mission, a.round))
+                    .map(|(_, _, c)| c.clone())
+            });
         let (Some(c), Some(w)) = (cands, self.known.world.clone()) else {
             self.say(
                 out,
