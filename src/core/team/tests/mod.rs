@@ -575,6 +575,10 @@ fn a_start_waits_briefly_for_teammates_not_ready_yet() {
     let mut ev = Vec::new();
     a.start_mission(WallTime(0.0), &mut ev);
     assert!(!ev.iter().any(|e| matches!(e, Event::NeedFunction { .. })));
+    assert!(
+        ev.iter()
+            .any(|e| matches!(e, Event::Note(n) if n.contains("waiting up to 2 s for UAVs 2")))
+    );
     let mut ev = Vec::new();
     a.receive(
         WallTime(0.5),
@@ -602,12 +606,14 @@ fn a_start_waits_briefly_for_teammates_not_ready_yet() {
     );
     b.start_mission(WallTime(0.0), &mut Vec::new());
     let mut ev = Vec::new();
-    b.receive(
-        WallTime(1.0),
-        2,
-        &peer(0, 0, CoopPeerState::COOP_PEER_NOT_READY, 2),
-        &mut ev,
-    );
+    for t in [0.5, 1.0, 1.5] {
+        b.receive(
+            WallTime(t),
+            2,
+            &peer(0, 0, CoopPeerState::COOP_PEER_NOT_READY, 2),
+            &mut ev,
+        );
+    }
     b.tick(WallTime(1.9), &mut ev);
     assert!(!ev.iter().any(|e| matches!(e, Event::Round { .. })));
     let mut ev = Vec::new();
