@@ -145,17 +145,18 @@ impl Team {
                     // It does not hear this member: sending is of no use to it.
                     continue;
                 }
+                // Forwarders: when it does not hear the sender, the FORWARDERS lowest ids among
+                // the holders it hears at once; the longer it lacks the function, the more of
+                // them (FORWARDERS more every FALLBACK_S), so a lost frame is repaired without
+                // every holder sending at once.
+                let widen = ((now - since) / FALLBACK_S).floor().max(0.0) as usize;
+                let k = if direct.contains(z) { 0 } else { FORWARDERS } + FORWARDERS * widen;
                 if z == me {
                     send = true;
-                } else if !direct.contains(z) {
-                    let forwarders: Vec<u8> = holders
-                        .intersection(direct)
-                        .iter()
-                        .take(FORWARDERS)
-                        .collect();
-                    send |= forwarders.contains(&me) || direct.intersection(&holders).is_empty();
+                } else if k > 0 {
+                    let heard = holders.intersection(direct);
+                    send |= heard.iter().take(k).any(|h| h == me) || heard.is_empty();
                 }
-                send |= now - since >= FALLBACK_S;
             }
             if send && let Some(f) = self.r.functions.get(&z) {
                 for c in f.chunks() {

@@ -31,7 +31,8 @@
 //! **Delivery.** A member's heartbeat says which functions of the round it holds; whoever it
 //! hears and holds what it lacks sends it: the function's own sender, or when the lacking
 //! member does not hear the sender, the [`FORWARDERS`] lowest ids among the holders it hears,
-//! and anyone after [`FALLBACK_S`]; each function at most every [`RESEND_S`].
+//! and more of them for every [`FALLBACK_S`] it goes on lacking it; each function at most every
+//! [`RESEND_S`].
 
 mod gossip;
 mod liveness;
@@ -68,7 +69,8 @@ pub const LACKING_PERIOD_S: f64 = 0.1;
 /// Holders of a function that a member lacks and that it cannot hear the sender of forward it:
 /// the lowest ids among those it hears, at once ...
 pub const FORWARDERS: usize = 2;
-/// ... and any holder it hears once it has lacked the function this long (wall s).
+/// ... and FORWARDERS more of them for every this long it has lacked it (wall s; also when it
+/// hears the sender, whose frames may be what is lost).
 pub const FALLBACK_S: f64 = 0.5;
 /// A round that has not decided after this long (wall s) is reported as stuck, once.
 pub const STUCK_S: f64 = 5.0;
