@@ -31,9 +31,14 @@ impl Team {
     }
 
     pub(super) fn heartbeat(&mut self, now: WallTime, out: &mut Vec<Event>) {
-        if now < self.next_peer {
+        // A vote formed, grown or committed goes out at once (at most every MIN_BEAT_GAP_S):
+        // votes travel in heartbeats, and a commit should not wait a whole period.
+        let early = self.beat_soon && now - self.last_beat >= MIN_BEAT_GAP_S;
+        if now < self.next_peer && !early {
             return;
         }
+        self.beat_soon = false;
+        self.last_beat = now;
         let period = if self.lacking() {
             LACKING_PERIOD_S
         } else {

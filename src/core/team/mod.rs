@@ -72,6 +72,9 @@ pub const FORWARDERS: usize = 2;
 /// ... and FORWARDERS more of them for every this long it has lacked it (wall s; also when it
 /// hears the sender, whose frames may be what is lost).
 pub const FALLBACK_S: f64 = 0.5;
+/// A heartbeat with a changed vote goes out early, but never sooner than this after the last
+/// (wall s).
+pub const MIN_BEAT_GAP_S: f64 = 0.05;
 /// A round that has not decided after this long (wall s) is reported as stuck, once.
 pub const STUCK_S: f64 = 5.0;
 /// Teammates whose vehicle clocks differ by more than this (s) are warned about: the team's
@@ -307,6 +310,9 @@ pub struct Team {
     /// Agreements re-sent on request, and when (wall s).
     resent: BTreeMap<(u32, u32), WallTime>,
     next_peer: WallTime,
+    /// A heartbeat is due before its period (a vote changed), and when the last went.
+    beat_soon: bool,
+    last_beat: WallTime,
     report: u32,
     repeats: Vec<Repeat>,
     threats_seen: BTreeSet<(u8, u32, u32, u8)>,
@@ -371,6 +377,8 @@ impl Team {
             linger: None,
             resent: BTreeMap::new(),
             next_peer: WallTime::NEG_INFINITY,
+            beat_soon: false,
+            last_beat: WallTime::NEG_INFINITY,
             report: 0,
             repeats: Vec::new(),
             threats_seen: BTreeSet::new(),

@@ -130,15 +130,16 @@ impl Team {
     /// A complete function of the current round from a teammate (checked).
     pub(super) fn take_function(&mut self, now: WallTime, f: Function, out: &mut Vec<Event>) {
         let id = f.sender;
+        // Readmission changes the view, which starts a new round: decided first, done last,
+        // so this round's function goes into this round.
+        let readmit = f.view.contains(self.me)
+            && match self.left_out.get(&id) {
+                Some(false) => true,
+                Some(true) => f.view == self.view.union(&Members::one(id)),
+                None => false,
+            };
         if f.view.contains(self.me) {
             self.waiting.remove(&id);
-            match self.left_out.get(&id) {
-                Some(false) => self.readmit(now, id, out),
-                Some(true) if f.view == self.view.union(&Members::one(id)) => {
-                    self.readmit(now, id, out)
-                }
-                _ => {}
-            }
         }
         // Members of the view this member does not hear cannot say what they lack: a new
         // function is forwarded once at once, for them (a one-way ring, a relay).
@@ -154,8 +155,12 @@ impl Team {
             }
             self.r.sent.insert(id, now);
         }
+        debug_assert_eq!((f.mission, f.round), (self.mission, self.round));
         self.r.functions.insert(id, f);
         self.try_decide(now, out);
+        if readmit {
+            self.readmit(now, id, out);
+        }
     }
 
     pub(super) fn try_decide(&mut self, now: WallTime, out: &mut Vec<Event>) {
@@ -174,6 +179,7 @@ impl Team {
         let digest = wire::digest(self.mission, self.round, &view, &fs);
         self.r.own = Some((Vote::of(digest, &outcome), outcome));
         self.r.voted = Members::one(self.me);
+        self.beat_soon = true;
         // Votes already heard.
         let heard: Vec<(u32, u32, Option<Vote>, Members)> = self
             .peers
@@ -213,7 +219,9 @@ impl Team {
         }
         let Some((own, _)) = &self.r.own else { return };
         if *own == vote {
-            self.r.voted = self.r.voted.union(&voted);
+            let grown = self.r.voted.union(&voted);
+            self.beat_soon |= grown != self.r.voted;
+            self.r.voted = grown;
             self.try_commit(now, out);
         } else if voted.contains(from) && self.r.view.contains(from) {
             out.push(Event::Note(format!(

@@ -74,8 +74,7 @@ impl Rounds {
             work: None,
             next_job: 0,
             plan_wall: 0.01,
-            // A first guess of a heartbeat: votes travel in heartbeats (and through relays).
-            agree_wall: cotiming_core::team::PEER_PERIOD_S,
+            agree_wall: 0.05,
             lead_boost: 1.0,
             retry_at: None,
             threat_round_at: VehicleTime::NEG_INFINITY,
