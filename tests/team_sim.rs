@@ -484,3 +484,30 @@ fn through_a_one_way_link_or_a_relay_the_team_agrees_and_arrives_at_speedup_20()
         assert_eq!(flown.errors.len(), 3);
     }
 }
+
+/// An unsigned team link (`insecure = true`, the harness's default) is said to the ground
+/// station at start and every minute, by every daemon; a signed one never is.
+#[test]
+fn an_unsigned_team_link_is_said_at_start_and_every_minute() {
+    let (mut sim, _) = paper_sim("simultaneous", Net::new(52, 0.0, 0.0, 0.01));
+    sim.run_for(125.0 - sim.t);
+    for i in 0..3 {
+        let at: Vec<f64> = sim.seen[i]
+            .texts
+            .iter()
+            .filter(|(_, x)| x.contains("team link UNSIGNED"))
+            .map(|(t, _)| *t)
+            .collect();
+        println!("UAV {}: unsigned said at {at:?}", i + 1);
+        assert_eq!(at.len(), 3, "UAV {}: said at {at:?}", i + 1);
+        assert!(at[0] < 5.0 && (at[1] - at[0] - 60.0).abs() < 1.0, "{at:?}");
+    }
+    let (mut sim, _) = paper_uploaded("simultaneous", Net::new(53, 0.0, 0.0, 0.01));
+    sim.sign_team([0x42; 32]);
+    sim.run_for(70.0);
+    assert!(
+        sim.said_since(0, 0.0, "UNSIGNED").is_empty(),
+        "{}",
+        sim.texts()
+    );
+}
