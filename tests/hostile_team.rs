@@ -219,6 +219,9 @@ fn a_team_link_flood_leaves_the_tracker_its_rate() {
     let quiet = rate(&sim, sim.t - 10.0, sim.t);
     let t0 = sim.t;
     let sent_before = sim.seen[0].team_frames;
+    // Every forged frame comes from the attacker's address claiming UAV 2: nothing is ever
+    // sent there (replies go to the configured peers only, never to an address learned).
+    assert_eq!(sim.seen[0].to_strangers, 0);
     let stale = wire::Function::new(
         2,
         0xBAD,
@@ -275,6 +278,7 @@ fn a_team_link_flood_leaves_the_tracker_its_rate() {
         (answered as f64) <= own * 1.2 + 10.0,
         "{answered} frames sent for {forged} (own traffic {own:.0})"
     );
+    assert_eq!(sim.seen[0].to_strangers, 0, "a reply went to the attacker");
     assert!(same_round(&a, &same_agreement(&sim)), "{}", sim.texts());
     let flown = fly_to_the_end(&mut sim, &sc, "after a team-link flood");
     assert_eq!(flown.errors.len(), 3);
