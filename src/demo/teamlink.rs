@@ -60,19 +60,7 @@ impl TeamLink {
                     if self.functions.contains_key(&k) {
                         continue;
                     }
-                    let done = match self.assemblies.get_mut(&k) {
-                        Some(a) => a.add(&c).ok().and_then(|_| a.function()),
-                        None => match Assembly::new(&c) {
-                            Ok(a) => {
-                                let f = a.function();
-                                self.assemblies.insert(k, a);
-                                f
-                            }
-                            Err(_) => None,
-                        },
-                    };
-                    if let Some(func) = done {
-                        self.assemblies.remove(&k);
+                    if let Ok(Some(func)) = wire::assemble(&mut self.assemblies, k, &c) {
                         self.functions.insert(k, func);
                     }
                 }

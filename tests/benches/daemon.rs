@@ -133,20 +133,25 @@ fn daemon(c: &mut Criterion) {
     g.finish();
 }
 
+/// Ten pieces of a coordination function, their arrivals `shift` s later than the first UAV's.
+fn ten_pieces(shift: f64) -> Vec<Piece> {
+    (0..10)
+        .map(|k| {
+            let lo = 300.0 + 7.0 * k as f64 + shift;
+            Piece {
+                theta_min: lo,
+                theta_max: lo + 90.0,
+                a: 0.02 + 0.003 * k as f64,
+                b: 2.0e5 + 1.0e4 * k as f64,
+            }
+        })
+        .collect()
+}
+
 fn offers() -> Vec<(u8, Offer)> {
     (1..=3u8)
         .map(|id| {
-            let pieces: Vec<Piece> = (0..10)
-                .map(|k| {
-                    let lo = 300.0 + 7.0 * k as f64 + 11.0 * id as f64;
-                    Piece {
-                        theta_min: lo,
-                        theta_max: lo + 90.0,
-                        a: 0.02 + 0.003 * k as f64,
-                        b: 2.0e5 + 1.0e4 * k as f64,
-                    }
-                })
-                .collect();
+            let pieces = ten_pieces(11.0 * id as f64);
             let offer =
                 cotiming_core::team::Offer::new(&pieces, VehicleTime(1.8e9), None, 0.0, 0.0);
             (id, offer)
@@ -166,17 +171,7 @@ fn team(c: &mut Criterion) {
     let roster = cotiming_core::team::Members::range(1, 100);
     let hundred: Vec<Function> = (1..=100u8)
         .map(|id| {
-            let pieces: Vec<Piece> = (0..10)
-                .map(|k| {
-                    let lo = 300.0 + 7.0 * k as f64 + 0.7 * id as f64;
-                    Piece {
-                        theta_min: lo,
-                        theta_max: lo + 90.0,
-                        a: 0.02 + 0.003 * k as f64,
-                        b: 2.0e5 + 1.0e4 * k as f64,
-                    }
-                })
-                .collect();
+            let pieces = ten_pieces(0.7 * id as f64);
             Function::new(
                 id,
                 1,

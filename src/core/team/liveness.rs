@@ -75,11 +75,8 @@ impl Team {
                     b.moved = now;
                 }
             }
-            None if first_hand => {
-                self.beats.insert(id, Beat { count, moved: now });
-            }
+            // First heard of (itself or from others): alive from now.
             None => {
-                // Known only from others: alive from now.
                 self.beats.insert(id, Beat { count, moved: now });
             }
         }

@@ -59,6 +59,12 @@ impl Team {
     }
 
     fn on_peer(&mut self, now: WallTime, from: u8, p: &COOP_PEER_DATA, out: &mut Vec<Event>) {
+        let vote = Vote::from_wire(
+            p.vote_status,
+            p.vote_digest,
+            p.vote_ts_unix_usec,
+            p.vote_cost,
+        );
         if let Some(peer) = self.peers.get_mut(&from) {
             if peer.incarnation == 0 {
                 peer.incarnation = p.incarnation;
@@ -72,12 +78,7 @@ impl Team {
             peer.have = Members::from_bytes(p.have);
             peer.direct = Members::from_bytes(p.direct);
             peer.voted = Members::from_bytes(p.voted);
-            peer.vote = Vote::from_wire(
-                p.vote_status,
-                p.vote_digest,
-                p.vote_ts_unix_usec,
-                p.vote_cost,
-            );
+            peer.vote = vote;
         }
         self.on_incarnation(now, from, p.incarnation, out);
         for id in Members::from_bytes(p.duplicated).iter() {
@@ -106,12 +107,7 @@ impl Team {
                     self.catch_up(now, from, p.team_mission, p.round, out);
                 }
             }
-            if let Some(v) = Vote::from_wire(
-                p.vote_status,
-                p.vote_digest,
-                p.vote_ts_unix_usec,
-                p.vote_cost,
-            ) {
+            if let Some(v) = vote {
                 let voted = Members::from_bytes(p.voted);
                 self.on_vote(now, from, (p.team_mission, p.round), v, voted, out);
             }
@@ -165,24 +161,17 @@ impl Team {
         if self.r.functions.contains_key(&sender) {
             return;
         }
-        let r = match self.r.assemblies.get_mut(&sender) {
-            Some(a) => a.add(f),
-            None => Assembly::new(f).map(|a| {
-                self.r.assemblies.insert(sender, a);
-            }),
+        let func = match wire::assemble(&mut self.r.assemblies, sender, f) {
+            Ok(Some(func)) => func,
+            Ok(None) => return,
+            Err(e) => {
+                // A chunk of another incarnation's function, say: begun again from the next.
+                out.push(Event::Note(format!(
+                    "UAV {sender}: coordination function chunk refused: {e}"
+                )));
+                return;
+            }
         };
-        if let Err(e) = r {
-            // A chunk of another incarnation's function, say: start again from this one.
-            self.r.assemblies.remove(&sender);
-            out.push(Event::Note(format!(
-                "UAV {sender}: coordination function chunk refused: {e}"
-            )));
-            return;
-        }
-        let Some(func) = self.r.assemblies.get(&sender).and_then(Assembly::function) else {
-            return;
-        };
-        self.r.assemblies.remove(&sender);
         if !func.abstains()
             && let Err(e) = func.plausible(self.vehicle_now(now).map(VehicleTime::secs))
         {
@@ -201,18 +190,7 @@ impl Team {
         if w.functions.contains_key(&f.sender) {
             return;
         }
-        let r = match w.assemblies.get_mut(&f.sender) {
-            Some(a) => a.add(f),
-            None => Assembly::new(f).map(|a| {
-                w.assemblies.insert(f.sender, a);
-            }),
-        };
-        if r.is_err() {
-            w.assemblies.remove(&f.sender);
-            return;
-        }
-        if let Some(func) = w.assemblies.get(&f.sender).and_then(Assembly::function) {
-            w.assemblies.remove(&f.sender);
+        if let Ok(Some(func)) = wire::assemble(&mut w.assemblies, f.sender, f) {
             self.take_wanted(func, out);
         }
     }

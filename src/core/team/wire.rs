@@ -272,6 +272,29 @@ fn chunk_ok(m: &COOP_FUNCTION_DATA) -> bool {
     m.chunks as usize == want && m.chunk < m.chunks
 }
 
+/// Files chunk `m` into the assembly at `key` (begun by it if there is none): the whole
+/// function once its last chunk is in (the assembly is then gone). A chunk that does not fit
+/// drops the assembly, so the next chunk begins it again (another incarnation's, say).
+pub fn assemble<K: Ord>(
+    assemblies: &mut std::collections::BTreeMap<K, Assembly>,
+    key: K,
+    m: &COOP_FUNCTION_DATA,
+) -> Result<Option<Function>, ChunkError> {
+    if let Some(a) = assemblies.get_mut(&key) {
+        let done = a.add(m).map(|_| a.function());
+        if !matches!(done, Ok(None)) {
+            assemblies.remove(&key);
+        }
+        return done;
+    }
+    let a = Assembly::new(m)?;
+    let f = a.function();
+    if f.is_none() {
+        assemblies.insert(key, a);
+    }
+    Ok(f)
+}
+
 impl Assembly {
     pub fn new(first: &COOP_FUNCTION_DATA) -> Result<Assembly, ChunkError> {
         if !chunk_ok(first) {
